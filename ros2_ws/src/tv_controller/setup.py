@@ -1,0 +1,30 @@
+"""ament_python package tv_controller (see package.xml for its description)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tv_controller"
+DESCRIPTION = (
+    "Command interpreter, optimal torque-vectoring allocator, in-process closed loop "
+    "and the controller node."
+)
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["presets/*.yaml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="tv developers",
+    maintainer_email="tv-dev@example.com",
+    description=DESCRIPTION,
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)
