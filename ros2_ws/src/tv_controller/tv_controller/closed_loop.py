@@ -1,0 +1,683 @@
+"""In-process closed loop: plant (tv_sim) + manoeuvre + torque-vectoring controller (SPEC §2–4, 7).
+
+Timing: physics step dt_physics (1 ms, RK4), control period dt_control (10 ms), agent period
+dt_agent (0.5 s = 50 control steps). Control step k at t_k = k dt_control:
+
+1. driver inputs (δ_k, T_ff,k) = manoeuvre sampled at t_k, held over the period;
+2. wheel-frame tyre forces f_x, f_y at the current state x(t_k) (what the sim publishes);
+3. `controller_step_nb` → T_cmd,k (same kernel as the ROS controller node);
+4. the trace row k records x(t_k), the inputs, forces, errors, P, T_cmd, u_k and W_df;
+5. `advance_nb`: dt_control / dt_physics RK4 steps with (δ_k, T_cmd,k) held;
+6. terminated if |β(x(t_{k+1}))| > 8° (or the state is non-finite): stop, t_end = t_{k+1}.
+
+W_df is held over an agent period j (control steps 50 j … 50 j + 49). The **observation** at agent
+step j is ``[e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y]`` at t_j: the force error the controller computes
+at control step 50 j (it depends on the state and driver input only, not on W_df) and the state
+x(t_j). So the observation that chooses W_df for period j is exactly row 50 j's error of the trace.
+After termination it is the error/state at the terminal state (inputs at that time).
+
+Each agent period is one numba call (`_run_steps_nb`); a whole episode with a fixed W_df is one
+call. The batch kernels loop over vehicles calling the single-vehicle kernel, so a batch equals the
+single runs bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from tv_sim.integrate import advance_nb
+from tv_sim.params import SimConfig, VehicleParams, load_params, validate_mu
+from tv_sim.vehicle import BETA_MAX, N_STATE, initial_state, tyre_forces_nb
+
+from .allocation import cg_forces_nb
+from .cim import desired_forces_nb
+from .controller import controller_step_nb
+from .params import C_IZ, C_TAUR, ControllerParams, controller_array, validate_w_df
+
+# ----------------------------------------------------------------------------- trace layout
+T_T = 0  # time t_k, s
+T_STATE = 1  # state x(t_k) (10,)
+T_DELTA = 11  # road-wheel steer δ_k, rad
+T_TFF = 12  # driver torque T_ff (4,), N m
+T_FX = 16  # wheel-frame longitudinal tyre force (4,), N
+T_FY = 20  # wheel-frame lateral tyre force (4,), N
+T_DES = 24  # desired C.G. forces F* (3,), N, N, N m
+T_ACT = 27  # actual C.G. forces F (3,)
+T_ERR = 30  # error E = F* − F (3,)
+T_P = 33  # performance index P
+T_TORQUE = 34  # commanded torque T_cmd (4,), N m
+T_CORR = 38  # accumulated correction u_k (4,), N m
+T_WDF = 42  # W_df used (4,)
+T_BETA = 46  # sideslip β(t_k), rad
+N_TRACE = 47
+
+WHEELS = ("FL", "FR", "RL", "RR")
+STATE_NAMES = ("vx", "vy", "psi", "r", "X", "Y", "tact_FL", "tact_FR", "tact_RL", "tact_RR")
+FORCE_NAMES = ("Fx", "Fy", "Gz")
+OBS_NAMES = ("e_x", "e_y", "e_Mz", "vx", "vy", "psi", "r", "X", "Y")
+N_OBS = 9
+
+WdfSpec = (
+    None | float | Sequence[float] | np.ndarray | Callable[[int, np.ndarray], Any]
+)
+
+
+def trace_column_names() -> list[str]:
+    """Column names of the trace table, in `N_TRACE` order (SI units)."""
+    names = ["t", *STATE_NAMES, "delta"]
+    names += [f"tff_{w}" for w in WHEELS]
+    names += [f"fx_{w}" for w in WHEELS] + [f"fy_{w}" for w in WHEELS]
+    for kind in ("desired", "actual", "error"):
+        names += [f"{kind}_{f}" for f in FORCE_NAMES]
+    names += ["P"]
+    names += [f"torque_{w}" for w in WHEELS] + [f"correction_{w}" for w in WHEELS]
+    names += [f"w_df_{w}" for w in WHEELS] + ["beta"]
+    assert len(names) == N_TRACE
+    return names
+
+
+# ----------------------------------------------------------------------------- kernels
+@njit(cache=True)
+def _errors_nb(x, delta, tff, mu, p, c, err):
+    """Force error E = F* − F (3,) at state x with driver inputs (δ, T_ff), no side effects."""
+    fx = np.empty(4)
+    fy = np.empty(4)
+    tyre_forces_nb(x, delta, mu, p, fx, fy)
+    des = np.empty(3)
+    act = np.empty(3)
+    desired_forces_nb(delta, tff, x[0], x[3], c, des)
+    cg_forces_nb(fx, fy, delta, c, act)
+    for a in range(3):
+        err[a] = des[a] - act[a]
+
+
+@njit(cache=True)
+def _run_steps_nb(x, u, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phys, dt_ctrl,
+                  tv_on, beta_max, buf):
+    """Run control steps k0 … k1−1 of one vehicle (x (10,), u (4,) updated in place).
+
+    delta_seq (K+1,), tff_seq (K+1, 4): driver inputs per control step; buf (K, N_TRACE): trace.
+    Returns (k_next, terminated).
+    """
+    fx = np.empty(4)
+    fy = np.empty(4)
+    torque = np.empty(4)
+    des = np.empty(3)
+    act = np.empty(3)
+    err = np.empty(3)
+    for k in range(k0, k1):
+        delta = delta_seq[k]
+        tff = tff_seq[k]
+        tyre_forces_nb(x, delta, mu, p, fx, fy)
+        pidx = controller_step_nb(
+            delta, tff, x[0], x[3], fx, fy, x[6:10], w_df, u, c, tv_on, torque, des, act, err
+        )
+        row = buf[k]
+        row[T_T] = k * dt_ctrl
+        for j in range(N_STATE):
+            row[T_STATE + j] = x[j]
+        row[T_DELTA] = delta
+        for i in range(4):
+            row[T_TFF + i] = tff[i]
+            row[T_FX + i] = fx[i]
+            row[T_FY + i] = fy[i]
+            row[T_TORQUE + i] = torque[i]
+            row[T_CORR + i] = u[i]
+            row[T_WDF + i] = w_df[i]
+        for a in range(3):
+            row[T_DES + a] = des[a]
+            row[T_ACT + a] = act[a]
+            row[T_ERR + a] = err[a]
+        row[T_P] = pidx
+        row[T_BETA] = math.atan2(x[1], x[0])
+        advance_nb(x, delta, torque, mu, p, dt_phys, n_sub)
+        beta = math.atan2(x[1], x[0])
+        finite = True
+        for j in range(N_STATE):
+            if not math.isfinite(x[j]):
+                finite = False
+        if not (finite and abs(beta) <= beta_max):
+            return k + 1, True
+    return k1, False
+
+
+@njit(cache=True)
+def _run_batch_nb(X, U, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub, dt_phys,
+                  dt_ctrl, tv_on, beta_max, buf):
+    """Batch of `_run_steps_nb` up to k1: X (N,10), U (N,4), mu (N,), delta_seq (N,K+1),
+    tff_seq (N,K+1,4), W (N,4), k_next (N,) int64 and done (N,) bool updated, buf (N,K,N_TRACE)."""
+    for n in range(X.shape[0]):
+        if done[n] or k_next[n] >= k1:
+            continue
+        kn, term = _run_steps_nb(X[n], U[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
+                                 k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, beta_max, buf[n])
+        k_next[n] = kn
+        done[n] = term
+
+
+@njit(cache=True, parallel=True)
+def _run_batch_par_nb(X, U, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub, dt_phys,
+                      dt_ctrl, tv_on, beta_max, buf):
+    """`_run_batch_nb` over vehicles in parallel threads (identical results)."""
+    for n in prange(X.shape[0]):
+        if done[n] or k_next[n] >= k1:
+            continue
+        kn, term = _run_steps_nb(X[n], U[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
+                                 k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, beta_max, buf[n])
+        k_next[n] = kn
+        done[n] = term
+
+
+@njit(cache=True)
+def _errors_batch_nb(X, delta_seq, tff_seq, k_idx, mu, p, c, out):
+    for n in range(X.shape[0]):
+        _errors_nb(X[n], delta_seq[n, k_idx[n]], tff_seq[n, k_idx[n]], mu[n], p, c, out[n])
+
+
+# ----------------------------------------------------------------------------- results
+@dataclass
+class Trace:
+    """Per-control-step trace of one run (SI units). ``data`` is (K_run, N_TRACE) in the
+    ``T_*`` column layout; the properties are views. ``x_final`` is the state after the last
+    step (at t_end)."""
+
+    data: np.ndarray
+    x_final: np.ndarray
+    terminated: bool
+    t_end: float
+    mu: float
+    v0: float
+    tv_enabled: bool = True
+    n_clipped: int = 0
+
+    def _cols(self, start: int, n: int) -> np.ndarray:
+        return self.data[:, start : start + n]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data[:, T_T]
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._cols(T_STATE, N_STATE)
+
+    @property
+    def delta(self) -> np.ndarray:
+        return self.data[:, T_DELTA]
+
+    @property
+    def tff(self) -> np.ndarray:
+        return self._cols(T_TFF, 4)
+
+    @property
+    def fx(self) -> np.ndarray:
+        return self._cols(T_FX, 4)
+
+    @property
+    def fy(self) -> np.ndarray:
+        return self._cols(T_FY, 4)
+
+    @property
+    def desired(self) -> np.ndarray:
+        return self._cols(T_DES, 3)
+
+    @property
+    def actual(self) -> np.ndarray:
+        return self._cols(T_ACT, 3)
+
+    @property
+    def error(self) -> np.ndarray:
+        return self._cols(T_ERR, 3)
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 - the paper's symbol
+        return self.data[:, T_P]
+
+    @property
+    def torque(self) -> np.ndarray:
+        return self._cols(T_TORQUE, 4)
+
+    @property
+    def correction(self) -> np.ndarray:
+        return self._cols(T_CORR, 4)
+
+    @property
+    def w_df(self) -> np.ndarray:
+        return self._cols(T_WDF, 4)
+
+    @property
+    def beta(self) -> np.ndarray:
+        return self.data[:, T_BETA]
+
+    def __len__(self) -> int:
+        return self.data.shape[0]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Mapping column name → 1-D array (names from `trace_column_names`)."""
+        return {n: self.data[:, i] for i, n in enumerate(trace_column_names())}
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Per-run metrics (SPEC §7), SI except ``max_abs_beta_deg``.
+
+    max_abs_ex / max_abs_ey: max |e_x|, |e_y| (N); rms_ex, rms_ey: N; rms_emz: N m;
+    max_abs_beta_deg: max |β| incl. the final state (deg); terminated: |β| > 8° reached;
+    t_end: time of the final state (s); mean_P: mean performance index;
+    rms_yaw_rate_error: RMS of r_d − r (rad/s); n_steps: control steps run.
+    """
+
+    max_abs_ex: float
+    rms_ex: float
+    rms_ey: float
+    rms_emz: float
+    max_abs_beta_deg: float
+    terminated: bool
+    t_end: float
+    mean_P: float  # noqa: N815 - the paper's symbol
+    max_abs_ey: float
+    rms_yaw_rate_error: float
+    n_steps: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def compute_metrics(trace: Trace, c: np.ndarray) -> Metrics:
+    """Metrics of a trace; ``c`` is the controller array (for τ_r / I_z in r_d − r)."""
+    e = trace.error
+    if len(trace) == 0:
+        nan = float("nan")
+        return Metrics(nan, nan, nan, nan, nan, trace.terminated, trace.t_end, nan, nan, nan, 0)
+    beta_final = math.atan2(trace.x_final[1], trace.x_final[0])
+    max_beta = max(float(np.max(np.abs(trace.beta))), abs(beta_final))
+    yaw_err = trace.desired[:, 2] * c[C_TAUR] / c[C_IZ]  # Gz* = I_z (r_d − r) / τ_r
+    return Metrics(
+        max_abs_ex=float(np.max(np.abs(e[:, 0]))),
+        rms_ex=float(np.sqrt(np.mean(e[:, 0] ** 2))),
+        rms_ey=float(np.sqrt(np.mean(e[:, 1] ** 2))),
+        rms_emz=float(np.sqrt(np.mean(e[:, 2] ** 2))),
+        max_abs_beta_deg=math.degrees(max_beta),
+        terminated=bool(trace.terminated),
+        t_end=float(trace.t_end),
+        mean_P=float(np.mean(trace.P)),
+        max_abs_ey=float(np.max(np.abs(e[:, 1]))),
+        rms_yaw_rate_error=float(np.sqrt(np.mean(yaw_err**2))),
+        n_steps=len(trace),
+    )
+
+
+@dataclass(frozen=True)
+class PeriodResult:
+    """Outcome of one agent period (single vehicle; batch: leading axis N on every array).
+
+    observation: [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] at the next agent step (see module doc);
+    mean_sq_error: mean over the period's control steps of (e_x², e_y², e_Mz²);
+    max_abs_error: max over the period of (|e_x|, |e_y|, |e_Mz|);
+    terminated: |β| > 8° reached in this period; truncated: episode time is up (not terminated);
+    agent_step: index of the period just run; t: time of the observation, s;
+    n_steps: control steps run in the period; n_clipped: W_df entries clipped to the bounds.
+    """
+
+    observation: np.ndarray
+    mean_sq_error: np.ndarray
+    max_abs_error: np.ndarray
+    terminated: Any
+    truncated: Any
+    agent_step: int
+    t: Any
+    n_steps: Any
+    n_clipped: Any
+
+
+# ----------------------------------------------------------------------------- scenarios
+@dataclass(frozen=True)
+class ResolvedScenario:
+    """Manoeuvre plus default condition (mu, v0 m/s, duration s) of a scenario."""
+
+    name: str
+    manoeuvre: Any
+    mu: float | None
+    v0: float | None
+    duration: float
+
+
+def resolve_scenario(scenario: Any, duration: float | None = None) -> ResolvedScenario:
+    """Accept a scenario name (tv_sim SCENARIOS registry, else a manoeuvre name for
+    `make_manoeuvre`), a tv_sim Scenario, or any object with ``sample(t) -> (delta, tff)``."""
+    if isinstance(scenario, str):
+        from tv_sim import manoeuvres as mv
+
+        reg = getattr(mv, "SCENARIOS", {})
+        if scenario in reg:
+            scenario = reg[scenario]
+        else:
+            man = mv.make_manoeuvre(scenario)
+            return ResolvedScenario(scenario, man, None, None, duration or 15.0)
+    if hasattr(scenario, "manoeuvre") and not hasattr(scenario, "sample"):
+        v0_kmh = getattr(scenario, "v0_kmh", None)
+        return ResolvedScenario(
+            str(getattr(scenario, "name", "scenario")),
+            scenario.manoeuvre,
+            getattr(scenario, "mu", None),
+            None if v0_kmh is None else float(v0_kmh) / 3.6,
+            float(duration or getattr(scenario, "duration", None) or 15.0),
+        )
+    if hasattr(scenario, "sample"):
+        return ResolvedScenario(
+            str(getattr(scenario, "name", type(scenario).__name__)),
+            scenario,
+            None,
+            None,
+            float(duration or getattr(scenario, "duration", None) or 15.0),
+        )
+    raise ValueError(f"cannot interpret scenario {scenario!r}")
+
+
+def sample_driver_inputs(manoeuvre: Any, n_steps: int, dt_control: float):
+    """Driver inputs at t_k = k dt_control, k = 0 … n_steps: (delta (K+1,), tff (K+1, 4))."""
+    t = np.arange(n_steps + 1, dtype=np.float64) * dt_control
+    delta, tff = manoeuvre.sample(t)
+    delta = np.ascontiguousarray(np.broadcast_to(np.asarray(delta, dtype=np.float64), t.shape))
+    tff = np.ascontiguousarray(np.broadcast_to(np.asarray(tff, dtype=np.float64), (t.size, 4)))
+    if not (np.all(np.isfinite(delta)) and np.all(np.isfinite(tff))):
+        raise ValueError("manoeuvre produced non-finite driver inputs")
+    return delta, tff
+
+
+# ----------------------------------------------------------------------------- closed loops
+class _Base:
+    def __init__(
+        self,
+        vehicle_params: VehicleParams | str | None = None,
+        controller_params: ControllerParams | None = None,
+        sim_config: SimConfig | None = None,
+        tv_enabled: bool = True,
+        controller_vehicle_params: VehicleParams | None = None,
+        parallel: bool = False,
+    ) -> None:
+        if vehicle_params is None or isinstance(vehicle_params, str):
+            vehicle_params = load_params(vehicle_params or "paper")
+        self.vehicle_params = vehicle_params
+        self.controller_params = controller_params or ControllerParams()
+        self.sim_config = sim_config or SimConfig()
+        self.tv_enabled = bool(tv_enabled)
+        self.parallel = bool(parallel)
+        self.p = vehicle_params.as_array()
+        self.c = controller_array(controller_vehicle_params or vehicle_params,
+                                  self.controller_params)
+        self.n_sub = self.sim_config.substeps
+        self.steps_per_agent = self.sim_config.control_steps_per_agent
+        self.dt_control = self.sim_config.dt_control
+        self.dt_physics = self.sim_config.dt_physics
+        self.scenario: ResolvedScenario | None = None
+
+    def _w(self, w: Any) -> tuple[np.ndarray, int]:
+        cp = self.controller_params
+        return validate_w_df(w, cp.w_df_min, cp.w_df_max)
+
+    def _setup(self, scenario: Any, duration: float | None) -> None:
+        self.scenario = resolve_scenario(scenario, duration)
+        dur = float(self.scenario.duration)
+        if not (math.isfinite(dur) and dur > 0):
+            raise ValueError(f"duration must be finite and > 0, got {dur}")
+        self.n_steps = int(round(dur / self.dt_control))
+        self.n_agent_steps = -(-self.n_steps // self.steps_per_agent)
+        self.duration = self.n_steps * self.dt_control
+
+
+class ClosedLoop(_Base):
+    """Single-vehicle in-process closed loop.
+
+    Typical use (Gymnasium env)::
+
+        cl = ClosedLoop()
+        obs = cl.reset(mu=0.5, v0=27.8, scenario="paper")       # obs (9,), SI
+        while not cl.done:
+            res = cl.run_agent_period(w_df)                       # 50 control steps
+        trace, metrics = cl.trace(), cl.metrics()
+
+    or a whole run: ``trace, metrics = cl.run(0.4, 27.8, "paper", w_df=[100] * 4)``.
+    """
+
+    def reset(self, mu: float | None = None, v0: float | None = None, scenario: Any = "paper",
+              duration: float | None = None) -> np.ndarray:
+        """Start an episode: μ (-), v0 (m/s; None → scenario default), scenario, duration (s).
+        Returns the observation at agent step 0."""
+        self._setup(scenario, duration)
+        sc = self.scenario
+        mu = sc.mu if mu is None else mu
+        v0 = sc.v0 if v0 is None else v0
+        if mu is None or v0 is None:
+            raise ValueError("mu and v0 are required for this scenario")
+        self.mu = float(validate_mu(mu))
+        self.v0 = float(v0)
+        self.x = initial_state(self.v0)
+        self.u = np.zeros(4)
+        self.delta_seq, self.tff_seq = sample_driver_inputs(sc.manoeuvre, self.n_steps,
+                                                            self.dt_control)
+        self.buf = np.empty((self.n_steps, N_TRACE))
+        self.k = 0
+        self.agent_step = 0
+        self.terminated = False
+        self.n_clipped = 0
+        return self.observation()
+
+    @property
+    def done(self) -> bool:
+        """Episode over (terminated or time up)."""
+        return self.terminated or self.k >= self.n_steps
+
+    def observation(self) -> np.ndarray:
+        """[e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] at the current control step (SI)."""
+        err = np.empty(3)
+        k = min(self.k, self.n_steps)
+        _errors_nb(self.x, self.delta_seq[k], self.tff_seq[k], self.mu, self.p, self.c, err)
+        return np.concatenate([err, self.x[:6]])
+
+    def _run_to(self, k1: int, w: np.ndarray) -> None:
+        kn, term = _run_steps_nb(
+            self.x, self.u, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, w,
+            self.k, k1, self.n_sub, self.dt_physics, self.dt_control, self.tv_enabled, BETA_MAX,
+            self.buf,
+        )
+        self.k = int(kn)
+        self.terminated = bool(term)
+
+    def run_agent_period(self, w_df: Any = None) -> PeriodResult:
+        """Run one agent period with W_df (4,) (None → manual); returns a `PeriodResult`."""
+        if self.done:
+            raise RuntimeError("episode is over; call reset()")
+        w, n = self._w(self.controller_params.w_df_manual if w_df is None else w_df)
+        self.n_clipped += n
+        k0 = self.k
+        self._run_to(min(k0 + self.steps_per_agent, self.n_steps), w)
+        e = self.buf[k0 : self.k, T_ERR : T_ERR + 3]
+        j = self.agent_step
+        self.agent_step += 1
+        return PeriodResult(
+            observation=self.observation(),
+            mean_sq_error=np.mean(e**2, axis=0),
+            max_abs_error=np.max(np.abs(e), axis=0),
+            terminated=self.terminated,
+            truncated=(not self.terminated) and self.k >= self.n_steps,
+            agent_step=j,
+            t=self.k * self.dt_control,
+            n_steps=self.k - k0,
+            n_clipped=n,
+        )
+
+    def trace(self) -> Trace:
+        """Trace of the control steps run so far (copy)."""
+        return Trace(self.buf[: self.k].copy(), self.x.copy(), self.terminated,
+                     self.k * self.dt_control, self.mu, self.v0, self.tv_enabled, self.n_clipped)
+
+    def metrics(self) -> Metrics:
+        return compute_metrics(self.trace(), self.c)
+
+    def run(self, mu: float | None = None, v0: float | None = None, scenario: Any = "paper",
+            w_df: WdfSpec = None, duration: float | None = None) -> tuple[Trace, Metrics]:
+        """Whole episode. w_df: None (manual), constant (4,), per-agent-step array
+        (n_agent_steps, 4) (the last row is held if shorter), or a callable
+        ``policy(agent_step, observation (9,)) -> w_df (4,)``."""
+        obs = self.reset(mu, v0, scenario, duration)
+        if w_df is None or (not callable(w_df) and np.ndim(w_df) == 1):
+            w, n = self._w(self.controller_params.w_df_manual if w_df is None else w_df)
+            self.n_clipped += n
+            self._run_to(self.n_steps, w)  # fast path: one kernel call
+        else:
+            sched = None if callable(w_df) else np.asarray(w_df, dtype=np.float64)
+            if sched is not None and (sched.ndim != 2 or len(sched) == 0):
+                raise ValueError(f"w_df schedule must have shape (n_agent_steps, 4), "
+                                 f"got {sched.shape}")
+            while not self.done:
+                j = self.agent_step
+                w = w_df(j, obs) if sched is None else sched[min(j, len(sched) - 1)]
+                obs = self.run_agent_period(w).observation
+        tr = self.trace()
+        return tr, compute_metrics(tr, self.c)
+
+
+class BatchClosedLoop(_Base):
+    """N independent vehicles (own μ, v0, W_df), same manoeuvre; equals N single runs.
+
+    ``reset(mu (N,), v0 (N,), scenario) -> obs (N, 9)``; ``run_agent_period(w_df (N, 4) or (4,))``
+    returns a `PeriodResult` with a leading N axis. Vehicles that are done are skipped.
+    """
+
+    def reset(self, mu: Any = None, v0: Any = None, scenario: Any = "paper",
+              duration: float | None = None) -> np.ndarray:
+        """Start N episodes: μ (N,) or scalar, v0 (N,) m/s or scalar. Returns obs (N, 9)."""
+        self._setup(scenario, duration)
+        mu = self.scenario.mu if mu is None else mu
+        v0 = self.scenario.v0 if v0 is None else v0
+        if mu is None or v0 is None:
+            raise ValueError("mu and v0 are required for this scenario")
+        mu_a = np.atleast_1d(validate_mu(mu)).astype(np.float64)
+        v0_a = np.atleast_1d(np.asarray(v0, dtype=np.float64))
+        n = max(mu_a.size, v0_a.size)
+        self.mu = np.ascontiguousarray(np.broadcast_to(mu_a, (n,)))
+        self.v0 = np.ascontiguousarray(np.broadcast_to(v0_a, (n,)))
+        if not np.all(np.isfinite(self.v0)):
+            raise ValueError("v0 must be finite")
+        self.N = n
+        self.X = np.zeros((n, N_STATE))
+        self.X[:, 0] = self.v0
+        self.U = np.zeros((n, 4))
+        d, t = sample_driver_inputs(self.scenario.manoeuvre, self.n_steps, self.dt_control)
+        self.delta_seq = np.ascontiguousarray(np.broadcast_to(d, (n, d.size)))
+        self.tff_seq = np.ascontiguousarray(np.broadcast_to(t, (n, *t.shape)))
+        self.buf = np.empty((n, self.n_steps, N_TRACE))
+        self.k_next = np.zeros(n, dtype=np.int64)
+        self.terminated = np.zeros(n, dtype=np.bool_)
+        self.agent_step = 0
+        self.n_clipped = np.zeros(n, dtype=np.int64)
+        return self.observation()
+
+    @property
+    def done(self) -> bool:
+        """All vehicles done."""
+        return bool(np.all(self.terminated | (self.k_next >= self.n_steps)))
+
+    def observation(self) -> np.ndarray:
+        err = np.empty((self.N, 3))
+        k = np.minimum(self.k_next, self.n_steps)
+        _errors_batch_nb(self.X, self.delta_seq, self.tff_seq, k, self.mu, self.p, self.c, err)
+        return np.concatenate([err, self.X[:, :6]], axis=1)
+
+    def _run_to(self, k1: int, W: np.ndarray) -> None:
+        kern = _run_batch_par_nb if self.parallel else _run_batch_nb
+        kern(self.X, self.U, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, W,
+             self.k_next, self.terminated, k1, self.n_sub, self.dt_physics, self.dt_control,
+             self.tv_enabled, BETA_MAX, self.buf)
+
+    def _weights(self, w_df: Any) -> tuple[np.ndarray, np.ndarray]:
+        w = self.controller_params.w_df_manual if w_df is None else w_df
+        arr = np.asarray(w, dtype=np.float64)
+        if arr.ndim == 1:
+            arr = np.broadcast_to(arr, (self.N, arr.shape[0]))
+        if arr.shape != (self.N, 4):
+            raise ValueError(f"W_df must have shape (4,) or ({self.N}, 4), got {arr.shape}")
+        out = np.empty((self.N, 4))
+        n = np.zeros(self.N, dtype=np.int64)
+        for i in range(self.N):
+            out[i], n[i] = self._w(arr[i])
+        return out, n
+
+    def run_agent_period(self, w_df: Any = None) -> PeriodResult:
+        if self.done:
+            raise RuntimeError("all episodes are over; call reset()")
+        W, n = self._weights(w_df)
+        self.n_clipped += n
+        k0 = self.k_next.copy()
+        k1 = min((self.agent_step + 1) * self.steps_per_agent, self.n_steps)
+        was_done = self.terminated | (k0 >= self.n_steps)
+        self._run_to(k1, W)
+        msq = np.full((self.N, 3), np.nan)
+        mabs = np.full((self.N, 3), np.nan)
+        for i in range(self.N):
+            if self.k_next[i] > k0[i]:
+                e = self.buf[i, k0[i] : self.k_next[i], T_ERR : T_ERR + 3]
+                msq[i] = np.mean(e**2, axis=0)
+                mabs[i] = np.max(np.abs(e), axis=0)
+        j = self.agent_step
+        self.agent_step += 1
+        return PeriodResult(
+            observation=self.observation(),
+            mean_sq_error=msq,
+            max_abs_error=mabs,
+            terminated=self.terminated & ~was_done,
+            truncated=~self.terminated & (self.k_next >= self.n_steps) & ~was_done,
+            agent_step=j,
+            t=self.k_next * self.dt_control,
+            n_steps=self.k_next - k0,
+            n_clipped=n,
+        )
+
+    def traces(self) -> list[Trace]:
+        return [
+            Trace(self.buf[i, : self.k_next[i]].copy(), self.X[i].copy(),
+                  bool(self.terminated[i]), float(self.k_next[i] * self.dt_control),
+                  float(self.mu[i]), float(self.v0[i]), self.tv_enabled, int(self.n_clipped[i]))
+            for i in range(self.N)
+        ]
+
+    def metrics(self) -> list[Metrics]:
+        return [compute_metrics(tr, self.c) for tr in self.traces()]
+
+    def run(self, mu: Any, v0: Any, scenario: Any = "paper", w_df: Any = None,
+            duration: float | None = None) -> tuple[list[Trace], list[Metrics]]:
+        """Whole batch episode. w_df: None, (4,), (N, 4) constant, (n_agent_steps, N, 4)
+        schedule, or ``policy(agent_step, obs (N, 9)) -> (N, 4)``."""
+        obs = self.reset(mu, v0, scenario, duration)
+        arr = None if (w_df is None or callable(w_df)) else np.asarray(w_df, dtype=np.float64)
+        if w_df is None or (arr is not None and arr.ndim <= 2):
+            W, n = self._weights(w_df)
+            self.n_clipped += n
+            self._run_to(self.n_steps, W)
+        else:
+            while not self.done:
+                j = self.agent_step
+                w = w_df(j, obs) if arr is None else arr[min(j, len(arr) - 1)]
+                obs = self.run_agent_period(w).observation
+        trs = self.traces()
+        return trs, [compute_metrics(tr, self.c) for tr in trs]
+
+
+def run_closed_loop(scenario: Any = "paper", mu: float | None = None, v0: float | None = None,
+                    w_df: WdfSpec = None, tv_enabled: bool = True,
+                    duration: float | None = None, **kw: Any) -> tuple[Trace, Metrics]:
+    """Convenience: one run (v0 in m/s). Extra keywords go to `ClosedLoop`."""
+    return ClosedLoop(tv_enabled=tv_enabled, **kw).run(mu, v0, scenario, w_df, duration)
+
+
+def run_batch(scenario: Any, mu: Any, v0: Any, w_df: Any = None, tv_enabled: bool = True,
+              duration: float | None = None, **kw: Any) -> tuple[list[Trace], list[Metrics]]:
+    """Convenience: a batch of runs (v0 in m/s). Extra keywords go to `BatchClosedLoop`."""
+    return BatchClosedLoop(tv_enabled=tv_enabled, **kw).run(mu, v0, scenario, w_df, duration)

@@ -1,0 +1,197 @@
+"""Per-control-step torque-vectoring controller (SPEC §4): CIM → error → allocation → command.
+
+Each control step k:
+
+    F*  = CIM(δ, T_ff, vx, r)                  F = C.G. forces of the measured tyre forces
+    E   = F* − F ;  δF_k = (W_df + JᵀW_E J)⁻¹ JᵀW_E E
+    u_k = clip(u_{k−1} + R_eff δF_k, ±T_max)    (accumulated correction, u_0 = 0)
+    T_cmd,k = clip(T_ff,k + u_k, ±T_max)
+
+Back-calculation anti-windup: on a wheel whose tyre does not deliver its torque
+(|T_act / R_eff| > |f_x| + tol, tol = 1 N), u may not push further in the direction of T_act and
+is pulled back to u_bc = R_eff f_x − T_ff (the value that makes T_cmd = R_eff f_x):
+u_k = min(u_k, u_bc) if T_act > 0, max(u_k, u_bc) if T_act < 0.
+
+Without torque vectoring (``tv_on`` false) the command is the driver's torque, u stays 0, and P is
+that of δF = 0 (½ EᵀW_E E). `controller_step_nb` is the one kernel both the ROS controller node (via
+`TorqueVectoringController`) and the in-process closed loop call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .allocation import allocate_nb, cg_forces_nb
+from .cim import desired_forces_nb
+from .params import (
+    C_AW,
+    C_AWTOL,
+    C_REFF,
+    C_TMAX,
+    C_WEX,
+    ControllerParams,
+    controller_array,
+    validate_w_df,
+)
+
+
+@njit(cache=True)
+def controller_step_nb(
+    delta, tff, vx, r, fx, fy, t_act, w_df, u, c, tv_on, torque, desired, actual, error
+):
+    """One control step for one vehicle; updates the accumulated correction u (4,) in place.
+
+    Inputs: delta (rad), tff (4,) N m, vx (m/s), r (rad/s), fx/fy wheel-frame tyre forces (4,) N,
+    t_act delivered motor torque (4,) N m, w_df (4,) diagonal, c controller array, tv_on bool.
+    Outputs (written): torque T_cmd (4,) N m, desired F* (3,), actual F (3,), error E (3,).
+    Returns the performance index P of the applied δF.
+    """
+    desired_forces_nb(delta, tff, vx, r, c, desired)
+    cg_forces_nb(fx, fy, delta, c, actual)
+    for a in range(3):
+        error[a] = desired[a] - actual[a]
+    tmax = c[C_TMAX]
+    if not tv_on:
+        for i in range(4):
+            u[i] = 0.0
+            torque[i] = min(max(tff[i], -tmax), tmax)
+        return 0.5 * (
+            c[C_WEX] * error[0] ** 2 + c[C_WEX + 1] * error[1] ** 2 + c[C_WEX + 2] * error[2] ** 2
+        )
+    dF = np.empty(4)
+    p = allocate_nb(error, delta, w_df, c, dF)
+    reff = c[C_REFF]
+    aw = c[C_AW] > 0.5
+    tol = c[C_AWTOL]
+    for i in range(4):
+        ui = u[i] + reff * dF[i]
+        if aw:
+            ta = t_act[i]
+            if abs(ta / reff) > abs(fx[i]) + tol:
+                u_bc = reff * fx[i] - tff[i]
+                if ta > 0.0:
+                    if ui > u_bc:
+                        ui = u_bc
+                elif ui < u_bc:
+                    ui = u_bc
+        ui = min(max(ui, -tmax), tmax)
+        u[i] = ui
+        torque[i] = min(max(tff[i] + ui, -tmax), tmax)
+    return p
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """Result of one control step (SI): torque T_cmd (4,) N m, correction u (4,) N m,
+    desired / actual / error C.G. forces (3,) (N, N, N m), performance index P, W_df used (4,)."""
+
+    torque: np.ndarray
+    correction: np.ndarray
+    desired: np.ndarray
+    actual: np.ndarray
+    error: np.ndarray
+    P: float
+    w_df: np.ndarray
+
+
+class TorqueVectoringController:
+    """Stateful single-vehicle controller (holds the accumulated correction u).
+
+    The ROS controller node calls `step` once per DriverInput/VehicleState pair; it runs the same
+    numba kernel as the in-process closed loop, so both give identical commands.
+    """
+
+    def __init__(
+        self,
+        vehicle_params: object | None = None,
+        params: ControllerParams | None = None,
+        tv_enabled: bool = True,
+    ) -> None:
+        if vehicle_params is None:
+            from tv_sim.params import load_params
+
+            vehicle_params = load_params("paper")
+        self.vehicle_params = vehicle_params
+        self.params = params or ControllerParams()
+        self.c = controller_array(vehicle_params, self.params)
+        self.tv_enabled = bool(tv_enabled)
+        self.u = np.zeros(4)
+        self.n_clipped = 0  # W_df entries clipped to the bounds so far
+        self._torque = np.empty(4)
+        self._des = np.empty(3)
+        self._act = np.empty(3)
+        self._err = np.empty(3)
+
+    def reset(self) -> None:
+        """Zero the accumulated correction (u_0 = 0)."""
+        self.u[:] = 0.0
+
+    def step(
+        self,
+        delta: float,
+        tff: np.ndarray,
+        vx: float,
+        r: float,
+        fx: np.ndarray,
+        fy: np.ndarray,
+        t_act: np.ndarray,
+        w_df: np.ndarray | None = None,
+    ) -> ControlOutput:
+        """One control step. w_df None → manual weights; values outside the bounds are clipped
+        (counted in `n_clipped`); non-finite or wrong-length W_df raises ValueError."""
+        if w_df is None:
+            w = self.params.w_df_manual_array
+        else:
+            w, n = validate_w_df(w_df, self.params.w_df_min, self.params.w_df_max)
+            self.n_clipped += n
+        p = controller_step_nb(
+            float(delta),
+            np.ascontiguousarray(tff, dtype=np.float64),
+            float(vx),
+            float(r),
+            np.ascontiguousarray(fx, dtype=np.float64),
+            np.ascontiguousarray(fy, dtype=np.float64),
+            np.ascontiguousarray(t_act, dtype=np.float64),
+            w,
+            self.u,
+            self.c,
+            self.tv_enabled,
+            self._torque,
+            self._des,
+            self._act,
+            self._err,
+        )
+        return ControlOutput(
+            torque=self._torque.copy(),
+            correction=self.u.copy(),
+            desired=self._des.copy(),
+            actual=self._act.copy(),
+            error=self._err.copy(),
+            P=float(p),
+            w_df=w,
+        )
+
+
+def select_w_df(
+    w_df: object | None, age_s: float, params: ControllerParams
+) -> tuple[np.ndarray, str]:
+    """Node-level W_df safety policy (SPEC §2): the received W_df if it is fresh
+    (age ≤ ``params.command_stale_s``), has 4 finite entries and lies in the bounds; otherwise the
+    manual weights. Returns (w_df (4,), reason) with reason ``"ok"``, ``"none"``, ``"stale"``,
+    ``"invalid"`` or ``"out_of_bounds"``."""
+    manual = params.w_df_manual_array
+    if w_df is None:
+        return manual, "none"
+    if not (math.isfinite(age_s) and age_s <= params.command_stale_s):
+        return manual, "stale"
+    try:
+        w, n = validate_w_df(w_df, params.w_df_min, params.w_df_max)
+    except ValueError:
+        return manual, "invalid"
+    if n:
+        return manual, "out_of_bounds"
+    return w, "ok"
