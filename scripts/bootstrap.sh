@@ -20,8 +20,14 @@ py=$root/.venv/bin/python
 deps_hash=$(cat requirements.txt constraints.txt scripts/fix_ros_cmake.py | sha256sum | cut -d' ' -f1)
 if [[ "$(cat .venv/.tv-deps 2>/dev/null)" != "$deps_hash" ]]; then
   log "installing pinned dependencies (first run: several minutes)"
-  "$py" -m pip install -q --upgrade "pip==26.3"
-  "$py" -m pip install -q -r requirements.txt -c constraints.txt
+  # (this machine's pip configuration warns about absent local index folders: filtered out)
+  set +e
+  { "$py" -m pip install -q --upgrade "pip==26.3" \
+      && "$py" -m pip install -q -r requirements.txt -c constraints.txt; } 2>&1 \
+    | grep -v "^WARNING: Location '.*' is ignored"
+  rc=${PIPESTATUS[0]}
+  set -e
+  [[ $rc == 0 ]] || { echo "bootstrap: pip install failed (exit $rc)" >&2; exit 1; }
   "$py" scripts/fix_ros_cmake.py
   echo "$deps_hash" > .venv/.tv-deps
 else

@@ -26,5 +26,5 @@ setup(
     maintainer_email="tv-dev@example.com",
     description=DESCRIPTION,
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["tv_controller = tv_controller.node:main"]},
 )

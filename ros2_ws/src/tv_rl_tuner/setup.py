@@ -26,5 +26,10 @@ setup(
     maintainer_email="tv-dev@example.com",
     description=DESCRIPTION,
     license="Apache-2.0",
-    entry_points={"console_scripts": ["tv = tv_rl_tuner.cli:main"]},
+    entry_points={
+        "console_scripts": [
+            "tv = tv_rl_tuner.cli:main",
+            "tv_tuner = tv_rl_tuner.node:main",
+        ]
+    },
 )

@@ -289,28 +289,45 @@ class Metrics:
         return asdict(self)
 
 
-def compute_metrics(trace: Trace, c: np.ndarray) -> Metrics:
-    """Metrics of a trace; ``c`` is the controller array (for τ_r / I_z in r_d − r)."""
-    e = trace.error
-    if len(trace) == 0:
+def metrics_from_arrays(error: np.ndarray, desired_gz: np.ndarray, P: np.ndarray,  # noqa: N803
+                        beta: np.ndarray, terminated: bool, t_end: float,
+                        c: np.ndarray) -> Metrics:
+    """Metrics of SPEC §7 from per-step arrays, however they were obtained (in-process trace,
+    the ROS graph's topics or a recording).
+
+    error (K, 3) and P (K,) of the K control steps run, desired_gz (K,) Gz* (for r_d − r),
+    beta (≥ K,) sideslip [rad] of every state including the final one, t_end time of the final
+    state [s]; ``c`` is the controller array (τ_r, I_z).
+    """
+    e = np.asarray(error, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(beta, dtype=np.float64)
+    max_beta = math.degrees(float(np.max(np.abs(b)))) if b.size else float("nan")
+    if e.shape[0] == 0:
         nan = float("nan")
-        return Metrics(nan, nan, nan, nan, nan, trace.terminated, trace.t_end, nan, nan, nan, 0)
-    beta_final = math.atan2(trace.x_final[1], trace.x_final[0])
-    max_beta = max(float(np.max(np.abs(trace.beta))), abs(beta_final))
-    yaw_err = trace.desired[:, 2] * c[C_TAUR] / c[C_IZ]  # Gz* = I_z (r_d − r) / τ_r
+        return Metrics(nan, nan, nan, nan, max_beta, bool(terminated), float(t_end), nan, nan,
+                       nan, 0)
+    yaw_err = np.asarray(desired_gz, dtype=np.float64) * c[C_TAUR] / c[C_IZ]  # Gz* = I_z(r_d−r)/τ_r
     return Metrics(
         max_abs_ex=float(np.max(np.abs(e[:, 0]))),
         rms_ex=float(np.sqrt(np.mean(e[:, 0] ** 2))),
         rms_ey=float(np.sqrt(np.mean(e[:, 1] ** 2))),
         rms_emz=float(np.sqrt(np.mean(e[:, 2] ** 2))),
-        max_abs_beta_deg=math.degrees(max_beta),
-        terminated=bool(trace.terminated),
-        t_end=float(trace.t_end),
-        mean_P=float(np.mean(trace.P)),
+        max_abs_beta_deg=max_beta,
+        terminated=bool(terminated),
+        t_end=float(t_end),
+        mean_P=float(np.mean(P)),
         max_abs_ey=float(np.max(np.abs(e[:, 1]))),
         rms_yaw_rate_error=float(np.sqrt(np.mean(yaw_err**2))),
-        n_steps=len(trace),
+        n_steps=int(e.shape[0]),
     )
+
+
+def compute_metrics(trace: Trace, c: np.ndarray) -> Metrics:
+    """Metrics of a trace; ``c`` is the controller array (for τ_r / I_z in r_d − r)."""
+    beta_final = math.atan2(trace.x_final[1], trace.x_final[0])
+    beta = np.append(trace.beta, beta_final)
+    return metrics_from_arrays(trace.error, trace.desired[:, 2], trace.P, beta,
+                               trace.terminated, trace.t_end, c)
 
 
 @dataclass(frozen=True)

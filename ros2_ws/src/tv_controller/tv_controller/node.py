@@ -1,0 +1,245 @@
+"""``tv_controller`` node: CIM + torque-vectoring allocator on every ``/tv/vehicle_state``.
+
+For each VehicleState of step k it pairs the DriverInput of the same step (waiting at most
+``driver_input_wait`` for it, then using the latest one), runs one step of
+:class:`~tv_controller.controller.TorqueVectoringController` (the same numba kernel as the
+in-process closed loop) and publishes ``/tv/wheel_torques`` and ``/tv/cg_forces`` for step k.
+
+W_df comes from ``/tv/w_df``; it falls back to the manual weights (source ``fallback``) when the
+last weights are older than ``w_df_timeout`` (node clock) or invalid (non-finite, wrong length,
+outside [40, 1000]). With ``wait_for_weights`` (lockstep) the step that starts agent period j
+waits for the tuner's weights of period j, so the graph applies new weights at exactly the step
+the in-process loop does. The weights actually applied are published on ``/tv/w_df_applied``
+whenever they or their source change.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from tv_controller.controller import TorqueVectoringController
+from tv_controller.params import load_controller_params, validate_w_df
+from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
+from tv_sim import topics
+from tv_sim.diagnostics import Diagnostics
+from tv_sim.params import load_params
+from tv_sim.ros_params import Param, declare, run_node
+
+W_DF_APPLIED = "/tv/w_df_applied"
+
+PARAMS = [
+    Param("preset", "paper", "controller parameter set name or YAML path (W_E, W_df bounds)"),
+    Param("vehicle", "paper", "vehicle parameter set name or YAML path (geometry, R_eff)"),
+    Param("manual_w_df", [100.0, 100.0, 100.0, 100.0],
+          "fallback W_df diagonal FL, FR, RL, RR, each in [40, 1000]"),
+    Param("w_df_timeout", 1.5, "W_df older than this falls back to manual [s]", 0.0, 3600.0),
+    Param("wait_for_weights", False, "lockstep: wait for the W_df of each agent period"),
+    Param("weights_timeout", 0.5, "wait_for_weights: wall-time limit [s]", 0.001, 60.0),
+    Param("agent_period", 0.5, "tuner period [s]", 0.01, 60.0),
+    Param("control_period", 0.01, "control period [s] (QoS deadline, agent-step boundary)",
+          1e-4, 1.0),
+    Param("driver_input_wait", 0.005, "wait this long for the DriverInput of a state [s] wall",
+          0.0, 1.0),
+]
+
+
+@dataclass
+class Weights:
+    """Last valid W_df received, with its agent step, source and receipt time [s] (node clock)."""
+
+    w_df: np.ndarray
+    step: int
+    source: str
+    received: float
+
+
+class ControllerNode(Node):
+    """Thin adapter: messages → :class:`TorqueVectoringController` → messages."""
+
+    def __init__(self) -> None:
+        super().__init__("tv_controller")
+        cfg = declare(self, PARAMS)
+        self.cfg = cfg
+        cparams = load_controller_params(cfg["preset"])
+        manual, _ = validate_w_df(np.array(cfg["manual_w_df"], dtype=np.float64),
+                                  cparams.w_df_min, cparams.w_df_max)
+        cparams = cparams.replace(w_df_manual=tuple(manual), command_stale_s=cfg["w_df_timeout"])
+        self.params = cparams
+        self.core = TorqueVectoringController(load_params(cfg["vehicle"]), cparams)
+        # compile / load the numba kernel now, not on the first state of a run
+        self.core.step(0.0, np.zeros(4), 20.0, 0.0, np.zeros(4), np.zeros(4), np.zeros(4))
+        self.core.reset()
+        self.manual = cparams.w_df_manual_array
+        self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.weights: Weights | None = None
+        self.applied_source = ""
+        self.applied_w = np.full(4, np.nan)
+        self.inputs: dict[int, DriverInput] = {}
+        self.latest_input: DriverInput | None = None
+        self.pending: VehicleState | None = None
+        self.pending_since = 0.0
+        self.steps = 0
+        self.fallback_steps = 0
+        self.weight_waits_timed_out = 0
+        self.input_substitutions = 0
+        qos = {t: topics.qos_for(t, cfg["control_period"]) for t in topics.TOPIC_TYPES}
+        self.pub_torques = self.create_publisher(WheelTorques, topics.WHEEL_TORQUES,
+                                                 qos[topics.WHEEL_TORQUES])
+        self.pub_forces = self.create_publisher(CgForces, topics.CG_FORCES, qos[topics.CG_FORCES])
+        self.pub_applied = self.create_publisher(ControlWeights, W_DF_APPLIED, qos[topics.W_DF])
+        log = self.get_logger().warning
+        self.in_state = topics.Inbox(topics.VEHICLE_STATE, VehicleState, _validate_state,
+                                     self._on_state, log)
+        self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput, _validate_input,
+                                     self._on_input, log)
+        self.in_w = topics.Inbox(topics.W_DF, ControlWeights, self._validate_weights,
+                                 self._on_weights, log)
+        for inbox in (self.in_state, self.in_input, self.in_w):
+            self.create_subscription(inbox.msg_type, inbox.topic, inbox, qos[inbox.topic],
+                                     raw=True)
+        # runs only while a state waits for its driver input or weights
+        self.pending_timer = self.create_timer(0.001, self._check_pending, clock=self.steady)
+        self.pending_timer.cancel()
+        Diagnostics(self, self._diagnostic_values, self._diagnostic_level)
+
+    # ------------------------------------------------------------------ inputs
+    def _validate_weights(self, msg: ControlWeights) -> None:
+        w = topics.check_array(msg, "w_df", 4)
+        if np.any(w < self.params.w_df_min) or np.any(w > self.params.w_df_max):
+            raise topics.InvalidMessage(
+                f"w_df {w.tolist()} outside [{self.params.w_df_min}, {self.params.w_df_max}]")
+
+    def _on_weights(self, msg: ControlWeights) -> None:
+        self.weights = Weights(np.array(msg.w_df, dtype=np.float64), int(msg.step),
+                               msg.source or "tuner", self._now())
+        self._check_pending()
+
+    def _on_input(self, msg: DriverInput) -> None:
+        self.inputs[msg.step] = msg
+        self.latest_input = msg
+        for old in [s for s in self.inputs if s < msg.step - 100]:
+            del self.inputs[old]
+        if self.pending is not None and self.pending.step == msg.step:
+            self._check_pending()
+
+    def _on_state(self, msg: VehicleState) -> None:
+        if self.pending is not None:  # superseded before it could be answered
+            self._compute(self.pending, self._weights_for(self.pending.step, force=True))
+        self.pending = msg
+        self.pending_since = time.monotonic()
+        self._check_pending()
+        if self.pending is not None:
+            self.pending_timer.reset()
+
+    # ------------------------------------------------------------------ the step
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _weights_for(self, step: int, force: bool) -> tuple[np.ndarray, str] | None:
+        """W_df and source for control step ``step``; None = keep waiting for the tuner."""
+        w = self.weights
+        if self.cfg["wait_for_weights"] and step % self.n_agent == 0 and not force:
+            if w is None or w.step < step // self.n_agent:
+                return None
+        if w is None:
+            return self.manual, "fallback"
+        age = self._now() - w.received
+        if self.cfg["wait_for_weights"] and w.step == step // self.n_agent:
+            age = 0.0  # the weights of this very period: fresh whatever the clock says
+        if not (math.isfinite(age) and age <= self.cfg["w_df_timeout"]):
+            return self.manual, "fallback"
+        return w.w_df, w.source
+
+    def _check_pending(self) -> None:
+        msg = self.pending
+        if msg is None:
+            return
+        waited = time.monotonic() - self.pending_since
+        if msg.step not in self.inputs and waited < self.cfg["driver_input_wait"]:
+            return
+        weights = self._weights_for(msg.step, force=waited >= self.cfg["weights_timeout"])
+        if weights is None:
+            return
+        if self.cfg["wait_for_weights"] and waited >= self.cfg["weights_timeout"] and \
+                msg.step % self.n_agent == 0:
+            self.weight_waits_timed_out += 1
+        self._compute(msg, weights)
+
+    def _compute(self, msg: VehicleState, weights: tuple[np.ndarray, str]) -> None:
+        self.pending = None
+        self.pending_timer.cancel()
+        di = self.inputs.get(msg.step)
+        if di is None:
+            self.input_substitutions += 1
+            di = self.latest_input
+        delta = msg.steering_angle if di is None else di.steering_angle
+        tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
+        w, source = weights
+        out = self.core.step(delta, tff, msg.vx, msg.yaw_rate, np.asarray(msg.tire_fx),
+                             np.asarray(msg.tire_fy), np.asarray(msg.wheel_torque), w)
+        self.steps += 1
+        if source == "fallback":
+            self.fallback_steps += 1
+        cmd = WheelTorques(step=msg.step, torque=out.torque, correction=out.correction)
+        cmd.header = msg.header
+        self.pub_torques.publish(cmd)
+        forces = CgForces(step=msg.step, desired=out.desired, actual=out.actual,
+                          error=out.error, performance_index=out.P, w_df=out.w_df)
+        forces.header = msg.header
+        self.pub_forces.publish(forces)
+        if source != self.applied_source or not np.array_equal(w, self.applied_w):
+            if source == "fallback" and self.applied_source not in ("", "fallback"):
+                self.get_logger().warning("W_df stale or missing: using the manual weights")
+            self.applied_source, self.applied_w = source, np.array(w)
+            applied = ControlWeights(step=msg.step // self.n_agent, w_df=w, source=source)
+            applied.header = msg.header
+            self.pub_applied.publish(applied)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _diagnostic_values(self) -> dict[str, object]:
+        return {"steps": self.steps, "w_df_source": self.applied_source,
+                "w_df": self.applied_w.tolist(), "fallback_steps": self.fallback_steps,
+                "rejected_vehicle_state": self.in_state.rejected,
+                "rejected_driver_input": self.in_input.rejected,
+                "rejected_w_df": self.in_w.rejected,
+                "weight_waits_timed_out": self.weight_waits_timed_out,
+                "driver_input_substitutions": self.input_substitutions}
+
+    def _diagnostic_level(self) -> tuple[int, str]:
+        if self.applied_source == "fallback":
+            return DiagnosticStatus.WARN, "manual fallback weights"
+        return DiagnosticStatus.OK, "ok"
+
+    def shutdown(self) -> None:
+        self.get_logger().info(
+            f"{self.steps} steps, fallback steps {self.fallback_steps}, rejected: state "
+            f"{self.in_state.rejected}, input {self.in_input.rejected}, w_df {self.in_w.rejected}")
+
+
+def _validate_state(msg: VehicleState) -> None:
+    topics.check_scalars(msg, "vx", "vy", "yaw", "yaw_rate", "x", "y", "sideslip",
+                         "steering_angle", "mu")
+    for name in ("tire_fx", "tire_fy", "wheel_torque"):
+        topics.check_array(msg, name, 4)
+
+
+def _validate_input(msg: DriverInput) -> None:
+    topics.check_scalars(msg, "steering_angle")
+    topics.check_array(msg, "drive_torque", 4)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``tv_controller``."""
+    return run_node("tv_controller", ControllerNode, argv=argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,211 @@
+"""``tv_tuner`` node: publishes the control weights W_df on ``/tv/w_df`` every agent period.
+
+Modes: ``manual`` (the paper's diag(100, 100, 100, 100)), ``ga`` (the constant weights of a
+``tv ga`` result), ``policy`` (a trained DDPG actor; only the actor is loaded: no replay buffer,
+critic or optimiser) and ``random`` (uniform in the bounds, seeded: exploration data for offline
+training).
+
+The observation of SPEC.md §5, s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y], is built from
+``/tv/vehicle_state`` and ``/tv/driver_input`` with the controller's own CIM (the node never reads
+the ground-truth μ). Triggers: ``timer`` publishes every ``agent_period`` on the node clock (a
+deployment next to another vehicle stack); ``state`` publishes when a VehicleState starts an
+agent period (step % (agent_period / control_period) == 0), so a lockstep run is deterministic.
+When the state is older than ``state_timeout`` the node publishes the manual weights with source
+``fallback``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.node import Node
+
+from tv_controller.allocation import cg_forces
+from tv_controller.cim import desired_forces
+from tv_controller.params import controller_array, load_controller_params, validate_w_df
+from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
+from tv_rl_tuner.tuners import ConstantTuner, ManualTuner, PolicyTuner, Tuner, load_ga_result
+from tv_sim import topics
+from tv_sim.diagnostics import Diagnostics
+from tv_sim.params import load_params
+from tv_sim.ros_params import Param, declare, run_node
+
+MODES = ("manual", "ga", "policy", "random")
+
+PARAMS = [
+    Param("mode", "manual", "where W_df comes from", choices=MODES),
+    Param("manual_w_df", [100.0, 100.0, 100.0, 100.0], "manual W_df diagonal FL, FR, RL, RR"),
+    Param("ga_path", "", "tv ga result JSON (mode ga)"),
+    Param("policy_path", "", "tv train checkpoint (mode policy); empty: the shipped policy"),
+    Param("seed", 0, "seed of mode random", 0, 2**31 - 1),
+    Param("trigger", "timer", "when to publish", choices=("timer", "state")),
+    Param("agent_period", 0.5, "agent period [s]", 0.01, 60.0),
+    Param("control_period", 0.01, "control period of the incoming state [s]", 1e-4, 1.0),
+    Param("state_timeout", 0.1, "state older than this -> manual weights (fallback) [s]",
+          0.0, 3600.0),
+    Param("preset", "paper", "controller parameter set (CIM of the observation)"),
+    Param("vehicle", "paper", "vehicle parameter set (geometry of the observation)"),
+]
+
+
+SHIPPED_POLICY = Path(__file__).with_name("policies") / "ddpg_default.pt"
+
+
+class RandomTuner(Tuner):
+    """Uniformly random W_df in the bounds each agent period (seeded): exploration data."""
+
+    name = "random"
+
+    def __init__(self, seed: int, bounds: tuple[float, float]) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.low, self.high = bounds
+
+    def batch(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(self.low, self.high, size=(np.asarray(obs).shape[0], 4))
+
+
+def make_tuner(mode: str, manual: np.ndarray, ga_path: Path | None, policy_path: Path | None,
+               seed: int, bounds: tuple[float, float]) -> Tuner:
+    """The tuner core of ``mode``; clear errors for a missing GA result or checkpoint."""
+    if mode == "manual":
+        return ManualTuner(manual)
+    if mode == "ga":
+        if ga_path is None:
+            raise ValueError("mode ga needs ga_path (a 'tv ga' result JSON)")
+        return load_ga_result(ga_path)
+    if mode == "policy":
+        return PolicyTuner.from_checkpoint(policy_path or SHIPPED_POLICY)
+    if mode == "random":
+        return RandomTuner(seed, bounds)
+    return ConstantTuner(manual)  # unreachable: the parameter's choices are checked
+
+
+class TunerNode(Node):
+    """Thin adapter: observation from topics → tuner core → ``/tv/w_df``."""
+
+    def __init__(self) -> None:
+        super().__init__("tv_tuner")
+        cfg = declare(self, PARAMS)
+        self.cfg = cfg
+        cparams = load_controller_params(cfg["preset"])
+        self.c = controller_array(load_params(cfg["vehicle"]), cparams)
+        self.manual, _ = validate_w_df(np.array(cfg["manual_w_df"], dtype=np.float64),
+                                       cparams.w_df_min, cparams.w_df_max)
+        self.tuner = make_tuner(cfg["mode"], manual=self.manual,
+                                ga_path=Path(cfg["ga_path"]) if cfg["ga_path"] else None,
+                                policy_path=Path(cfg["policy_path"]) if cfg["policy_path"]
+                                else None, seed=cfg["seed"],
+                                bounds=(cparams.w_df_min, cparams.w_df_max))
+        self.source = {"manual": "manual", "ga": "ga", "policy": "ddpg",
+                       "random": "random"}[cfg["mode"]]
+        self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
+        self.tuner(self.observation(VehicleState(vx=20.0), None))  # warm up numba and torch
+        self.state: VehicleState | None = None
+        self.state_received = -math.inf
+        self.inputs: dict[int, DriverInput] = {}
+        self.latest_input: DriverInput | None = None
+        self.pending: VehicleState | None = None
+        self.agent_step = 0
+        self.published = 0
+        self.fallbacks = 0
+        qos = topics.qos_for(topics.W_DF)
+        self.pub = self.create_publisher(ControlWeights, topics.W_DF, qos)
+        log = self.get_logger().warning
+        self.in_state = topics.Inbox(topics.VEHICLE_STATE, VehicleState, _validate_state,
+                                     self._on_state, log)
+        self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput, _validate_input,
+                                     self._on_input, log)
+        for inbox in (self.in_state, self.in_input):
+            self.create_subscription(inbox.msg_type, inbox.topic, inbox,
+                                     topics.qos_for(inbox.topic, cfg["control_period"]), raw=True)
+        if cfg["trigger"] == "timer":
+            self.create_timer(cfg["agent_period"], self._on_timer)
+        Diagnostics(self, lambda: {"mode": cfg["mode"], "published": self.published,
+                                   "fallbacks": self.fallbacks,
+                                   "rejected_vehicle_state": self.in_state.rejected,
+                                   "rejected_driver_input": self.in_input.rejected},
+                    lambda: (DiagnosticStatus.OK, "ok"))
+        self.get_logger().info(f"mode {cfg['mode']}, trigger {cfg['trigger']}, "
+                               f"every {cfg['agent_period']} s")
+
+    # ------------------------------------------------------------------ inputs
+    def _on_input(self, msg: DriverInput) -> None:
+        self.inputs[msg.step] = msg
+        self.latest_input = msg
+        for old in [s for s in self.inputs if s < msg.step - 100]:
+            del self.inputs[old]
+        if self.pending is not None and self.pending.step == msg.step:
+            self._publish_for(self.pending, msg)
+
+    def _on_state(self, msg: VehicleState) -> None:
+        self.state = msg
+        self.state_received = self.get_clock().now().nanoseconds * 1e-9
+        if self.cfg["trigger"] == "state" and msg.step % self.n_agent == 0:
+            di = self.inputs.get(msg.step)
+            if di is None:
+                self.pending = msg  # answered when its DriverInput arrives
+            else:
+                self._publish_for(msg, di)
+
+    def _on_timer(self) -> None:
+        age = self.get_clock().now().nanoseconds * 1e-9 - self.state_received
+        fresh = self.state is not None and age <= self.cfg["state_timeout"]
+        if not fresh and not self.tuner.constant:
+            # no current observation: the policy cannot answer, so say so on the topic
+            self._publish(self.manual, "fallback", self.agent_step)
+            self.fallbacks += 1
+            self.agent_step += 1
+            return
+        st = self.state if self.state is not None else VehicleState()
+        di = self.inputs.get(st.step, self.latest_input)
+        self._publish_for(st, di, self.agent_step)
+
+    # ------------------------------------------------------------------ output
+    def observation(self, st: VehicleState, di: DriverInput | None) -> np.ndarray:
+        """s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] (SI) from a state and its driver input."""
+        delta = st.steering_angle if di is None else di.steering_angle
+        tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
+        desired, _ = desired_forces(delta, tff, st.vx, st.yaw_rate, self.c)
+        actual = cg_forces(np.asarray(st.tire_fx), np.asarray(st.tire_fy), delta, self.c)
+        err = desired - actual
+        return np.array([*err, st.vx, st.vy, st.yaw, st.yaw_rate, st.x, st.y])
+
+    def _publish_for(self, st: VehicleState, di: DriverInput | None,
+                     agent_step: int | None = None) -> None:
+        self.pending = None
+        step = agent_step if agent_step is not None else st.step // self.n_agent
+        w = self.tuner(self.observation(st, di))
+        self._publish(w, self.source, step)
+        self.agent_step = step + 1
+
+    def _publish(self, w: np.ndarray, source: str, step: int) -> None:
+        msg = ControlWeights(step=step, w_df=np.asarray(w, dtype=np.float64), source=source)
+        if self.state is not None:
+            msg.header.stamp = self.state.header.stamp
+        else:
+            msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub.publish(msg)
+        self.published += 1
+
+
+def _validate_state(msg: VehicleState) -> None:
+    topics.check_scalars(msg, "vx", "vy", "yaw", "yaw_rate", "x", "y", "steering_angle")
+    for name in ("tire_fx", "tire_fy"):
+        topics.check_array(msg, name, 4)
+
+
+def _validate_input(msg: DriverInput) -> None:
+    topics.check_scalars(msg, "steering_angle")
+    topics.check_array(msg, "drive_torque", 4)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``tv_tuner``."""
+    return run_node("tv_tuner", TunerNode, argv=argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

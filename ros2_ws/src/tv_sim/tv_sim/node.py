@@ -1,0 +1,252 @@
+"""``tv_sim`` node: integrates the plant, plays the manoeuvre, owns ``/clock``.
+
+Every control step k it publishes ``/tv/driver_input`` and ``/tv/vehicle_state`` for sim time
+t_k = k·dt_control (and ``/clock``), then advances the plant over one control period with the
+``/tv/wheel_torques`` command answering step k:
+
+- **lockstep**: it waits (wall clock, ``lockstep_timeout``) for that command, so runs are
+  deterministic and as fast as the graph answers;
+- **realtime**: a wall-clock timer advances every control period; a command that has not
+  arrived by then is a missed deadline (counted) and the last command is held.
+
+A command older than ``command_timeout`` (sim time) is ramped out: the correction fades to zero
+over ``correction_ramp_time`` and only the driver torque remains (:mod:`tv_sim.command_hold`).
+The node exits 0 at the end of the scenario or once |β| > 8°.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from tv_msgs.msg import DriverInput, VehicleState, WheelTorques
+from tv_sim import topics
+from tv_sim.command_hold import CommandHold
+from tv_sim.integrate import advance_nb
+from tv_sim.manoeuvres import SCENARIOS, make_manoeuvre, make_scenario
+from tv_sim.params import SimConfig, load_params
+from tv_sim.ros_params import Param, declare, run_node
+from tv_sim.vehicle import S_TACT, is_terminated_nb, sideslip_nb, tyre_forces_nb
+
+PARAMS = [
+    Param("mode", "lockstep", "timing of the graph", choices=("lockstep", "realtime")),
+    Param("scenario", "paper", "scenario preset (manoeuvre, mu, v0, duration)",
+          choices=tuple(SCENARIOS)),
+    Param("manoeuvre", "", "override the scenario's manoeuvre: paper, step_steer, "
+          "sine_with_dwell, constant, csv (empty: the scenario's)"),
+    Param("manoeuvre_csv", "", "CSV file (t, delta, tff_fl, tff_fr, tff_rl, tff_rr) for "
+          "manoeuvre:=csv"),
+    Param("mu", 0.0, "road friction; 0 = the scenario's [-]", 0.0, 1.5),
+    Param("v0_kmh", 0.0, "initial speed; 0 = the scenario's [km/h]", 0.0, 400.0),
+    Param("duration", 0.0, "simulated time; 0 = the scenario's [s]", 0.0, 3600.0),
+    Param("vehicle", "paper", "vehicle parameter set name or YAML path"),
+    Param("dt_physics", 1e-3, "RK4 physics step [s]", 1e-5, 1e-2),
+    Param("dt_control", 1e-2, "control period: state/command rate [s]", 1e-4, 0.1),
+    Param("command_timeout", 0.05, "hold the last correction this long [s]", 0.0, 10.0),
+    Param("correction_ramp_time", 0.2, "then ramp the correction to zero over [s]", 0.0, 10.0),
+    Param("lockstep_timeout", 0.5, "lockstep: wall time to wait for a command [s]", 0.001, 60.0),
+    Param("min_subscribers", 1, "wait for this many /tv/vehicle_state subscribers", 0, 100),
+    Param("start_timeout", 30.0, "give up waiting for subscribers after [s] (wall)", 0.0, 3600.0),
+    Param("start_delay", 0.3, "settle time after discovery before step 0 [s] (wall)", 0.0, 60.0),
+    Param("publish_clock", True, "publish /clock (sim time)"),
+]
+
+
+class SimNode(Node):
+    """Thin adapter between the plant core and the topics of SPEC.md §2."""
+
+    def __init__(self) -> None:
+        super().__init__("tv_sim")
+        cfg = declare(self, PARAMS)
+        self.cfg = cfg
+        scenario = make_scenario(cfg["scenario"], mu=cfg["mu"] or None,
+                                 v0_kmh=cfg["v0_kmh"] or None, duration=cfg["duration"] or None)
+        if cfg["manoeuvre"]:
+            kwargs = {"path": cfg["manoeuvre_csv"]} if cfg["manoeuvre"] == "csv" else {}
+            self.manoeuvre = make_manoeuvre(cfg["manoeuvre"], **kwargs)
+        else:
+            self.manoeuvre = scenario.manoeuvre
+        self.scenario = scenario
+        self.timing = SimConfig(dt_physics=cfg["dt_physics"], dt_control=cfg["dt_control"])
+        self.n_sub = round(self.timing.dt_control / self.timing.dt_physics)
+        self.n_steps = round(scenario.duration / self.timing.dt_control)
+        vehicle = load_params(cfg["vehicle"])
+        self.p = vehicle.as_array()
+        self.mu = scenario.mu
+        self.x = scenario.initial_state()
+        self.k = 0
+        self.hold = CommandHold(t_max=vehicle.t_max, timeout=cfg["command_timeout"],
+                                ramp_time=cfg["correction_ramp_time"])
+        self.command: np.ndarray | None = None  # torque answering step k
+        self.delta = 0.0
+        self.tff = np.zeros(4)
+        self.fx = np.zeros(4)
+        self.fy = np.zeros(4)
+        self.terminated = False
+        # compile / load the numba kernels before the graph starts
+        x = self.x.copy()
+        tyre_forces_nb(x, 0.0, self.mu, self.p, self.fx, self.fy)
+        advance_nb(x, 0.0, np.zeros(4), self.mu, self.p, self.timing.dt_physics, 1)
+        self.missed_deadlines = 0
+        self.fallback_steps = 0
+        self.controller_present = True
+        qos = {t: topics.qos_for(t, self.timing.dt_control) for t in topics.TOPIC_TYPES}
+        self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE,
+                                               qos[topics.VEHICLE_STATE])
+        self.pub_input = self.create_publisher(DriverInput, topics.DRIVER_INPUT,
+                                               qos[topics.DRIVER_INPUT])
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos[topics.CLOCK])
+        self.inbox = topics.Inbox(topics.WHEEL_TORQUES, WheelTorques, self._validate_cmd,
+                                  self._on_command, self.get_logger().warning)
+        self.create_subscription(WheelTorques, topics.WHEEL_TORQUES, self.inbox,
+                                 qos[topics.WHEEL_TORQUES], raw=True)
+        self.get_logger().info(
+            f"{cfg['mode']} {scenario.name}: mu {self.mu}, v0 {scenario.v0_kmh} km/h, "
+            f"{scenario.duration} s, {self.n_steps} control steps of {self.timing.dt_control} s")
+
+    # ------------------------------------------------------------------ messages in
+    @staticmethod
+    def _validate_cmd(msg: WheelTorques) -> None:
+        topics.check_array(msg, "torque", 4)
+        topics.check_array(msg, "correction", 4)
+
+    def _on_command(self, msg: WheelTorques) -> None:
+        if msg.step != self.k:  # late answer to an earlier step: superseded
+            return
+        self.command = np.array(msg.torque, dtype=np.float64)
+        self.hold.receive(self.t, np.array(msg.correction, dtype=np.float64))
+
+    # ------------------------------------------------------------------ the step
+    @property
+    def t(self) -> float:
+        """Sim time of the current step [s]."""
+        return self.k * self.timing.dt_control
+
+    def publish_step(self) -> None:
+        """Sample the driver and the tyres at t_k and publish input, state and clock."""
+        self.delta, tff = self.manoeuvre(self.t)
+        self.tff = np.ascontiguousarray(tff, dtype=np.float64)
+        tyre_forces_nb(self.x, self.delta, self.mu, self.p, self.fx, self.fy)
+        self.terminated = bool(is_terminated_nb(self.x))
+        self.command = None
+        if self.cfg["publish_clock"]:
+            clock = Clock()
+            topics.seconds_to_stamp(self.t, clock.clock)
+            self.pub_clock.publish(clock)
+        di = DriverInput(step=self.k, steering_angle=self.delta, drive_torque=self.tff)
+        topics.seconds_to_stamp(self.t, di.header.stamp)
+        di.header.frame_id = "base_link"
+        self.pub_input.publish(di)
+        x = self.x
+        st = VehicleState(
+            step=self.k, vx=x[0], vy=x[1], yaw=x[2], yaw_rate=x[3], x=x[4], y=x[5],
+            sideslip=float(sideslip_nb(x)), steering_angle=self.delta, tire_fx=self.fx.copy(),
+            tire_fy=self.fy.copy(), wheel_torque=x[S_TACT:S_TACT + 4].copy(), mu=self.mu,
+            terminated=self.terminated)
+        st.header.stamp = di.header.stamp
+        st.header.frame_id = "base_link"
+        self.pub_state.publish(st)
+
+    def advance(self) -> None:
+        """Advance the plant one control period with the command for step k (or the fallback)."""
+        if self.command is not None:
+            t_cmd = self.command
+        else:
+            t_cmd = self.hold.held_torque(self.t, self.tff)
+            self.fallback_steps += 1
+        advance_nb(self.x, self.delta, np.ascontiguousarray(t_cmd), self.mu, self.p,
+                   self.timing.dt_physics, self.n_sub)
+        self.k += 1
+
+    @property
+    def finished(self) -> bool:
+        return self.terminated or self.k >= self.n_steps
+
+    # ------------------------------------------------------------------ loops
+    def wait_for_graph(self, executor: object) -> bool:
+        """Wait until ``min_subscribers`` subscribe to the state; False on timeout or stop."""
+        deadline = time.monotonic() + self.cfg["start_timeout"]
+        need = self.cfg["min_subscribers"]
+        while self.pub_state.get_subscription_count() < need:
+            if time.monotonic() > deadline or self.stop_requested():
+                self.get_logger().error(
+                    f"only {self.pub_state.get_subscription_count()} of {need} subscribers "
+                    f"on {topics.VEHICLE_STATE} after {self.cfg['start_timeout']} s")
+                return False
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + self.cfg["start_delay"]
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        return True
+
+    def run_lockstep(self, executor: object) -> None:
+        """Publish, wait for the answer (or time out), advance; until the scenario ends."""
+        while not self.stop_requested():
+            self.publish_step()
+            if self.finished:
+                return
+            # without a controller, keep going (at most 10 ms wall per step) but keep listening
+            wait = self.cfg["lockstep_timeout"] if self.controller_present else \
+                min(self.cfg["lockstep_timeout"], 0.01)
+            deadline = time.monotonic() + wait
+            while self.command is None and not self.stop_requested():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    break
+                executor.spin_once(timeout_sec=remaining)
+            executor.spin_once(timeout_sec=0.0)  # a command that just arrived
+            if self.command is None:
+                if self.controller_present:
+                    self.get_logger().warning(f"no command for step {self.k}: holding, then "
+                                              "ramping the correction out")
+                self.controller_present = False
+                self.missed_deadlines += 1
+            elif not self.controller_present:
+                self.get_logger().info(f"commands are back at step {self.k}")
+                self.controller_present = True
+            self.advance()
+
+    def run_realtime(self, executor: object) -> None:
+        """Advance on a wall-clock grid of dt_control; a missing command is a missed deadline."""
+        period = self.timing.dt_control
+        self.publish_step()
+        next_tick = time.monotonic() + period
+        while not self.stop_requested() and not self.finished:
+            while not self.stop_requested():
+                remaining = next_tick - time.monotonic()
+                if remaining <= 0.0:
+                    break
+                executor.spin_once(timeout_sec=remaining)
+            if self.command is None:
+                self.missed_deadlines += 1
+            self.advance()
+            self.publish_step()
+            next_tick += period
+            if next_tick < time.monotonic() - period:  # fell far behind: re-anchor the grid
+                next_tick = time.monotonic() + period
+
+    def spin(self, executor: object) -> int:
+        if not self.wait_for_graph(executor):
+            return 1
+        t0 = time.monotonic()
+        (self.run_lockstep if self.cfg["mode"] == "lockstep" else self.run_realtime)(executor)
+        wall = time.monotonic() - t0
+        rate = self.t / wall if wall > 0 else math.inf
+        self.get_logger().info(
+            f"done at step {self.k} (t = {self.t:.2f} s, terminated: {self.terminated}) in "
+            f"{wall:.2f} s wall ({rate:.1f}x real time); missed deadlines {self.missed_deadlines}"
+            f", fallback steps {self.fallback_steps}, rejected commands {self.inbox.rejected}")
+        return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``tv_sim``."""
+    return run_node("tv_sim", SimNode, lambda node, ex: node.spin(ex), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
