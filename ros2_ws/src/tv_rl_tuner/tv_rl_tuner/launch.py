@@ -158,7 +158,12 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
 
 
 class Monitor:
-    """In-process node that records, per control step, what the graph publishes."""
+    """In-process node that records, per control step, what the graph publishes.
+
+    It subscribes to ``/tv/vehicle_state`` only once the controller's and the tuner's
+    publishers have matched its other subscriptions: the sim starts on its subscriber count, so
+    no C.G. force or command of the first steps can be missed.
+    """
 
     def __init__(self) -> None:
         import rclpy
@@ -176,12 +181,20 @@ class Monitor:
         self.weights: list[ControlWeights] = []
         self._lock = threading.Lock()
         sub = self.node.create_subscription
-        sub(VehicleState, topics.VEHICLE_STATE, lambda m: self._put(self.states, m), deep)
-        sub(CgForces, topics.CG_FORCES, lambda m: self._put(self.forces, m), deep)
-        sub(WheelTorques, topics.WHEEL_TORQUES, lambda m: self._put(self.torques, m), deep)
         wq = topics.qos_for(topics.W_DF)
         wq.depth = 100
-        sub(ControlWeights, topics.W_DF, self.weights.append, wq)
+        self._upstream = [
+            sub(CgForces, topics.CG_FORCES, lambda m: self._put(self.forces, m), deep),
+            sub(WheelTorques, topics.WHEEL_TORQUES, lambda m: self._put(self.torques, m), deep),
+            sub(ControlWeights, topics.W_DF, self.weights.append, wq),
+        ]
+
+        def subscribe_state_when_matched() -> None:
+            if all(s.get_publisher_count() > 0 for s in self._upstream):
+                sub(VehicleState, topics.VEHICLE_STATE, lambda m: self._put(self.states, m), deep)
+                self._gate.cancel()
+
+        self._gate = self.node.create_timer(0.02, subscribe_state_when_matched)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -323,6 +336,7 @@ def main(args: argparse.Namespace) -> int:
             if code not in (0, None) and child.name != "sim" and not failed and not reason:
                 failed.append(f"{child.name} exited with code {code} on shutdown")
         wall = time.monotonic() - t0
+        exit_codes = {child.name: child.poll() for child in children}
         data = monitor.arrays()
         monitor.close()
     for message in failed:
@@ -337,9 +351,10 @@ def main(args: argparse.Namespace) -> int:
         np.savez(args.trace, **data)
     if data["state_step"].size == 0:
         print("tv launch: no state was received", file=sys.stderr)
-        return 1
+        return 1 if failed or not reason else 0
     summary = summarise(data, args, wall)
     summary["completed"] = not failed and not reason
+    summary["exit_codes"] = exit_codes
     if reason:
         summary["stopped"] = reason[0]
     print_summary(summary)

@@ -102,7 +102,9 @@ class TunerNode(Node):
         self.source = {"manual": "manual", "ga": "ga", "policy": "ddpg",
                        "random": "random"}[cfg["mode"]]
         self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
-        self.tuner(self.observation(VehicleState(vx=20.0), None))  # warm up numba and torch
+        obs = self.observation(VehicleState(vx=20.0), None)  # compiles the CIM kernels now
+        if cfg["mode"] == "policy":
+            self.tuner(obs)  # and the actor (a random tuner must not draw here: determinism)
         self.state: VehicleState | None = None
         self.state_received = -math.inf
         self.inputs: dict[int, DriverInput] = {}

@@ -26,7 +26,7 @@ class Param:
     low: float | int | None = None
     high: float | int | None = None
     choices: tuple[str, ...] = ()
-    read_only: bool = False
+    read_only: bool = True  # the nodes read their parameters once, at start-up
 
 
 def descriptor(spec: Param) -> ParameterDescriptor:

@@ -1,0 +1,58 @@
+"""A lockstep run of the ROS graph (separate processes) equals the in-process closed loop.
+
+The proof that the nodes add nothing and lose nothing: every state and every C.G. error of a 15 s
+run agrees to 1e-9 relative (in practice bit for bit), with constant weights and with weights
+that change every agent period (the random tuner, seeded), which also checks that the graph
+applies new weights at exactly the control step the in-process loop does.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_rl_tuner.node import RandomTuner
+
+
+def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
+    trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
+    cmd = [sys.executable, "-m", "tv_rl_tuner.cli", "launch", "--mode", "lockstep",
+           "--scenario", "paper", "--mu", "0.4", "--v0", "100", "--trace", str(trace),
+           "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs"), *extra]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return dict(np.load(trace)), json.loads(summary.read_text())
+
+
+def _assert_same(graph: dict, schedule: np.ndarray) -> None:
+    trace, metrics = ClosedLoop().run(mu=0.4, v0=100 / 3.6, scenario="paper", w_df=schedule)
+    states = np.vstack([trace.state[:, :6], trace.x_final[None, :6]])
+    assert graph["state"].shape == states.shape, "the graph lost or added steps"
+    np.testing.assert_array_equal(graph["state_step"], np.arange(states.shape[0]))
+    np.testing.assert_allclose(graph["state"], states, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(graph["error"], trace.error, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(graph["w_df"], trace.w_df, rtol=0, atol=0)
+    return metrics
+
+
+@pytest.mark.parametrize("weights", ["manual", "random"])
+def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> None:
+    seed = 7
+    graph, summary = _launch(tmp_path, "--weights", weights, "--seed", str(seed))
+    if weights == "manual":
+        schedule = np.full((30, 4), 100.0)
+    else:  # the tuner draws once per agent period, from step 0
+        tuner = RandomTuner(seed, (40.0, 1000.0))
+        schedule = np.array([tuner(np.zeros(9)) for _ in range(30)])
+        assert np.ptp(schedule) > 100.0
+    metrics = _assert_same(graph, schedule)
+    assert summary["completed"] and summary["lost_states"] == 0
+    for key in ("max_abs_ex", "rms_ex", "rms_ey", "rms_emz", "max_abs_beta_deg", "mean_P"):
+        assert summary[key] == pytest.approx(getattr(metrics, key), rel=1e-9), key
+    assert summary["terminated"] == metrics.terminated
