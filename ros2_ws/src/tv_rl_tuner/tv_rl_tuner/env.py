@@ -1,0 +1,329 @@
+"""Gymnasium environment of the W_df tuning MDP (SPEC §5, paper §IV).
+
+One `step` is one agent period (Ts = 0.5 s = 50 control steps of the in-process closed loop,
+`tv_controller.closed_loop`) with the chosen W_df diagonal held.
+
+* **Action** — ``Box(40, 1000, (4,), float64)``: the four diagonal entries of W_df (FL, FR, RL,
+  RR) in W_df units. The DDPG agent maps its tanh output onto these bounds itself
+  (`tv_rl_tuner.scaling.action_to_weights`); out-of-bound actions are clipped by the controller
+  (counted in ``info["n_clipped"]``).
+* **Observation** — ``Box(-inf, inf, (9,), float64)``: the raw ``[e_x, e_y, e_Mz, vx, vy, ψ, r,
+  X, Y]`` in SI units (N, N, N m, m/s, m/s, rad, rad/s, m, m) at the agent step; the agent scales
+  it (`tv_rl_tuner.scaling.scale_observation`). Both spaces are float64, as the plant.
+* **Reward** — paper units, `reward`: ``r = −0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²) + 6 M + N`` with
+  ē² the mean over the period's control steps of the squared force error, M = 0 if the episode
+  terminated in the period else 1, N = 1 if max |e_x| and max |e_y| over the period are both
+  < 200 N (strictly).
+* **Termination** when |β| > 8° (or a non-finite state); **truncation** after the episode's
+  duration (15 s = 30 agent steps).
+* **Conditions** — per episode μ ~ U[0.4, 0.6] and v0 ~ U[80, 130] km/h from ``self.np_random``
+  (seeded by ``reset(seed=…)``), manoeuvre ``paper``. ``reset(options={"mu": …, "v0_kmh": …,
+  "scenario": …})`` fixes any of them; both draws are made on every reset anyway so that the
+  random stream does not depend on the options.
+
+`BatchTorqueVectoringEnv` steps N such episodes at once on `BatchClosedLoop` (same numbers as N
+single environments with the same conditions; no auto-reset, see its docstring).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from numpy.typing import ArrayLike, NDArray
+
+from tv_controller.closed_loop import N_OBS, BatchClosedLoop, ClosedLoop
+from tv_controller.params import ControllerParams
+from tv_sim.params import SimConfig, VehicleParams
+
+#: Reward weights of the squared errors (e_x, e_y, e_Mz) and the overall factor (paper §IV).
+ERROR_WEIGHTS = (10.0, 5.0, 5.0)
+COST_FACTOR = 0.01
+#: Bonus for a period without termination (M) and for small errors (N), and N's threshold.
+SURVIVAL_BONUS = 6.0
+ACCURACY_BONUS = 1.0
+ACCURACY_THRESHOLD_N = 200.0
+
+#: Training distribution (SPEC §5).
+MU_RANGE = (0.4, 0.6)
+V0_KMH_RANGE = (80.0, 130.0)
+TRAIN_SCENARIO = "paper"
+EPISODE_DURATION_S = 15.0
+
+DTYPE = np.float64
+
+
+# ----------------------------------------------------------------------------- reward
+def period_cost(mean_sq_error: ArrayLike) -> NDArray[np.float64] | float:
+    """``0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²)`` of mean squared errors (..., 3) in N², N², (N m)²."""
+    msq = np.asarray(mean_sq_error, dtype=np.float64)
+    wx, wy, wz = ERROR_WEIGHTS  # elementwise (not a dot product): same rounding for any shape
+    cost = COST_FACTOR * (wx * msq[..., 0] + wy * msq[..., 1] + wz * msq[..., 2])
+    return float(cost) if cost.ndim == 0 else cost
+
+
+@dataclass(frozen=True)
+class RewardTerms:
+    """The parts of one period's reward: ``reward = −cost + 6 M + N`` (paper units)."""
+
+    reward: float
+    cost: float
+    M: int  # noqa: N815 - the paper's symbol
+    N: int  # noqa: N815
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {"reward": self.reward, "cost": self.cost, "M": self.M, "N": self.N}
+
+
+def reward_terms(mean_sq_error: ArrayLike, max_abs_error: ArrayLike,
+                 terminated: bool) -> RewardTerms:
+    """Reward of one agent period and its terms (see the module docstring)."""
+    mabs = np.asarray(max_abs_error, dtype=np.float64)
+    cost = float(period_cost(mean_sq_error))
+    m = 0 if terminated else 1
+    n = int(bool(mabs[0] < ACCURACY_THRESHOLD_N and mabs[1] < ACCURACY_THRESHOLD_N))
+    return RewardTerms(-cost + SURVIVAL_BONUS * m + ACCURACY_BONUS * n, cost, m, n)
+
+
+def reward(mean_sq_error: ArrayLike, max_abs_error: ArrayLike, terminated: bool) -> float:
+    """``r = −0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²) + 6 M + N`` of one agent period (paper units).
+
+    mean_sq_error: (ē_x², ē_y², ē_Mz²); max_abs_error: (max|e_x|, max|e_y|, max|e_Mz|) over the
+    period; terminated: the episode terminated (|β| > 8°) in this period (M = 0).
+    """
+    return reward_terms(mean_sq_error, max_abs_error, terminated).reward
+
+
+def batch_reward_terms(mean_sq_error: NDArray, max_abs_error: NDArray, terminated: NDArray,
+                       active: NDArray) -> dict[str, NDArray]:
+    """Vectorised `reward_terms` for N environments; inactive rows get zeros."""
+    msq = np.where(active[:, None], mean_sq_error, 0.0)
+    mabs = np.where(active[:, None], max_abs_error, np.inf)
+    cost = period_cost(msq)
+    m = np.where(active & ~terminated, 1, 0)
+    n = np.where(active & (mabs[:, 0] < ACCURACY_THRESHOLD_N)
+                 & (mabs[:, 1] < ACCURACY_THRESHOLD_N), 1, 0)
+    rew = np.where(active, -cost + SURVIVAL_BONUS * m + ACCURACY_BONUS * n, 0.0)
+    return {"reward": rew, "cost": np.where(active, cost, 0.0), "M": m, "N": n}
+
+
+# ----------------------------------------------------------------------------- helpers
+def _observation_space() -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, shape=(N_OBS,), dtype=DTYPE)
+
+
+def _action_space(cp: ControllerParams) -> spaces.Box:
+    return spaces.Box(cp.w_df_min, cp.w_df_max, shape=(4,), dtype=DTYPE)
+
+
+def _check_range(name: str, rng: tuple[float, float]) -> tuple[float, float]:
+    lo, hi = float(rng[0]), float(rng[1])
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+        raise ValueError(f"{name} must be a finite (low, high) with low <= high, got {rng!r}")
+    return lo, hi
+
+
+_OPTION_KEYS = {"mu", "v0_kmh", "scenario"}
+
+
+def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
+    options = dict(options or {})
+    unknown = set(options) - _OPTION_KEYS
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {sorted(unknown)}; known: {sorted(_OPTION_KEYS)}")
+    return options
+
+
+class _Common:
+    """Shared construction of the single and batched environments."""
+
+    def _init_common(self, vehicle_params, controller_params, sim_config, scenario, mu_range,
+                     v0_kmh_range, duration) -> None:
+        self.controller_params = controller_params or ControllerParams()
+        self.sim_config = sim_config or SimConfig()
+        self.vehicle_params = vehicle_params
+        self.scenario = scenario
+        self.mu_range = _check_range("mu_range", mu_range)
+        self.v0_kmh_range = _check_range("v0_kmh_range", v0_kmh_range)
+        self.duration = float(duration)
+        steps = self.duration / self.sim_config.dt_agent
+        self.max_episode_steps = int(np.ceil(steps - 1e-9))
+
+    def _draw(self, rng: np.random.Generator, n: int | None) -> tuple[Any, Any]:
+        mu = rng.uniform(*self.mu_range, size=n)
+        v0 = rng.uniform(*self.v0_kmh_range, size=n)
+        return mu, v0
+
+
+# ----------------------------------------------------------------------------- single env
+class TorqueVectoringEnv(_Common, gym.Env):
+    """Single-vehicle W_df tuning environment (see the module docstring).
+
+    Args:
+        vehicle_params: plant parameters (None → ``paper``), or a parameter-set name.
+        controller_params: controller parameters (W_df bounds, manual W_df, …).
+        sim_config: time steps (dt_agent = 0.5 s).
+        scenario: default manoeuvre/scenario name (``paper``).
+        mu_range, v0_kmh_range: training distribution of μ (-) and v0 (km/h).
+        duration: episode length, s (15 s = 30 agent steps).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        vehicle_params: VehicleParams | str | None = None,
+        controller_params: ControllerParams | None = None,
+        sim_config: SimConfig | None = None,
+        scenario: str = TRAIN_SCENARIO,
+        mu_range: tuple[float, float] = MU_RANGE,
+        v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
+        duration: float = EPISODE_DURATION_S,
+    ) -> None:
+        super().__init__()
+        self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
+                          v0_kmh_range, duration)
+        self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
+        self.observation_space = _observation_space()
+        self.action_space = _action_space(self.controller_params)
+        self.mu: float | None = None
+        self.v0_kmh: float | None = None
+        self.episode_scenario: str | None = None
+        self._over = True
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[NDArray[np.float64], dict]:
+        super().reset(seed=seed)
+        options = _check_options(options)
+        mu, v0 = self._draw(self.np_random, None)
+        self.mu = float(options.get("mu", mu))
+        self.v0_kmh = float(options.get("v0_kmh", v0))
+        self.episode_scenario = options.get("scenario", self.scenario)
+        obs = self.loop.reset(self.mu, self.v0_kmh / 3.6, self.episode_scenario, self.duration)
+        self._over = False
+        return obs.astype(DTYPE), self._info_base()
+
+    def step(self, action: ArrayLike) -> tuple[NDArray[np.float64], float, bool, bool, dict]:
+        if self._over:
+            raise RuntimeError("episode is over; call reset()")
+        res = self.loop.run_agent_period(np.asarray(action, dtype=np.float64))
+        terms = reward_terms(res.mean_sq_error, res.max_abs_error, res.terminated)
+        terminated, truncated = bool(res.terminated), bool(res.truncated)
+        self._over = terminated or truncated or self.loop.done
+        info = self._info_base()
+        info.update(
+            agent_step=int(res.agent_step),
+            t=float(res.t),
+            mean_sq_error=np.asarray(res.mean_sq_error),
+            max_abs_error=np.asarray(res.max_abs_error),
+            n_clipped=int(res.n_clipped),
+            **terms.as_dict(),
+        )
+        return res.observation.astype(DTYPE), terms.reward, terminated, truncated, info
+
+    def _info_base(self) -> dict[str, Any]:
+        return {"mu": self.mu, "v0_kmh": self.v0_kmh, "scenario": self.episode_scenario}
+
+
+# ----------------------------------------------------------------------------- batch env
+class BatchTorqueVectoringEnv(_Common):
+    """N episodes stepped at once on `BatchClosedLoop`; equals N `TorqueVectoringEnv`.
+
+    ``reset(seed, options) -> (obs (N, 9), info)``; ``step(actions (N, 4)) -> (obs (N, 9),
+    rewards (N,), terminated (N,), truncated (N,), info)``. Options as for the single env, with
+    ``mu``/``v0_kmh`` scalars or (N,) arrays and one ``scenario`` for all N (one manoeuvre).
+
+    All episodes start together and there is **no auto-reset**: once an episode has
+    terminated or been truncated, its row keeps its final observation, gets reward 0 and
+    ``terminated = truncated = False`` (``info["active"]`` is False for it). ``done`` is True
+    when every episode is over; call ``reset`` then. Since all episodes truncate at the same agent
+    step this costs nothing but the terminated rows' idle time.
+
+    The conditions of a seeded reset are drawn as ``uniform(μ range, size=N)`` then
+    ``uniform(v0 range, size=N)`` from ``self.np_random``, so they differ from N single
+    environments' draws; pass them through options to compare.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        vehicle_params: VehicleParams | str | None = None,
+        controller_params: ControllerParams | None = None,
+        sim_config: SimConfig | None = None,
+        scenario: str = TRAIN_SCENARIO,
+        mu_range: tuple[float, float] = MU_RANGE,
+        v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
+        duration: float = EPISODE_DURATION_S,
+        parallel: bool = False,
+    ) -> None:
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = int(num_envs)
+        self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
+                          v0_kmh_range, duration)
+        self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
+                                    parallel=parallel)
+        self.single_observation_space = _observation_space()
+        self.single_action_space = _action_space(self.controller_params)
+        n = self.num_envs
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n, N_OBS), dtype=DTYPE)
+        lo, hi = self.controller_params.w_df_min, self.controller_params.w_df_max
+        self.action_space = spaces.Box(lo, hi, shape=(n, 4), dtype=DTYPE)
+        self.np_random, _ = seeding.np_random(None)
+        self.active = np.zeros(n, dtype=bool)
+        self.mu = np.full(n, np.nan)
+        self.v0_kmh = np.full(n, np.nan)
+        self.episode_scenario: str | None = None
+
+    @property
+    def done(self) -> bool:
+        """Every episode has terminated or been truncated."""
+        return not bool(np.any(self.active))
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[NDArray[np.float64], dict]:
+        if seed is not None:
+            self.np_random, _ = seeding.np_random(seed)
+        options = _check_options(options)
+        n = self.num_envs
+        mu, v0 = self._draw(self.np_random, n)
+        self.mu = np.broadcast_to(np.asarray(options.get("mu", mu), dtype=np.float64), (n,)).copy()
+        self.v0_kmh = np.broadcast_to(
+            np.asarray(options.get("v0_kmh", v0), dtype=np.float64), (n,)).copy()
+        self.episode_scenario = options.get("scenario", self.scenario)
+        obs = self.loop.reset(self.mu, self.v0_kmh / 3.6, self.episode_scenario, self.duration)
+        self.active = np.ones(n, dtype=bool)
+        return obs.astype(DTYPE), self._info_base()
+
+    def step(self, actions: ArrayLike):
+        if self.done:
+            raise RuntimeError("all episodes are over; call reset()")
+        w = np.asarray(actions, dtype=np.float64)
+        if w.shape != (self.num_envs, 4):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {w.shape}")
+        active = self.active.copy()
+        res = self.loop.run_agent_period(w)
+        terminated = np.asarray(res.terminated, dtype=bool) & active
+        truncated = np.asarray(res.truncated, dtype=bool) & active
+        terms = batch_reward_terms(res.mean_sq_error, res.max_abs_error, terminated, active)
+        self.active = active & ~terminated & ~truncated
+        info = self._info_base()
+        info.update(
+            active=active,
+            agent_step=int(res.agent_step),
+            t=np.asarray(res.t, dtype=np.float64),
+            mean_sq_error=res.mean_sq_error,
+            max_abs_error=res.max_abs_error,
+            n_clipped=np.asarray(res.n_clipped),
+            **terms,
+        )
+        return res.observation.astype(DTYPE), terms["reward"], terminated, truncated, info
+
+    def _info_base(self) -> dict[str, Any]:
+        return {"mu": self.mu.copy(), "v0_kmh": self.v0_kmh.copy(),
+                "scenario": self.episode_scenario}

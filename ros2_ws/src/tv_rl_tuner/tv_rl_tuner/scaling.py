@@ -1,0 +1,73 @@
+"""Fixed affine scalings between physical units and the networks' units (SPEC §5).
+
+All constants live here so the training code, the checkpoint and the deployed tuner agree.
+
+* Actions: the actor's tanh output ``a ∈ [-1, 1]^4`` maps affinely onto the four diagonal
+  entries of W_df in ``[W_MIN, W_MAX]^4 = [40, 1000]^4`` (dimensionless weights):
+  ``W = mid + half · a`` with ``mid = (W_MIN + W_MAX)/2`` and ``half = (W_MAX − W_MIN)/2``,
+  so ``a = ±1`` gives exactly 40 / 1000.
+* Observations: ``s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y]`` in SI units is fed to the
+  networks as ``(s − OBS_OFFSET) / OBS_SCALE`` (forces and moment / 1e3, speeds / 30,
+  angles and rates unscaled, positions / 500).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+ACTION_DIM = 4
+W_MIN = 40.0
+W_MAX = 1000.0
+
+OBS_NAMES = ("e_x", "e_y", "e_Mz", "vx", "vy", "psi", "r", "X", "Y")
+OBS_UNITS = ("N", "N", "N*m", "m/s", "m/s", "rad", "rad/s", "m", "m")
+OBS_SCALE = (1e3, 1e3, 1e3, 30.0, 30.0, 1.0, 1.0, 500.0, 500.0)
+OBS_OFFSET = (0.0,) * 9
+OBS_DIM = len(OBS_NAMES)
+
+
+def action_to_weights(
+    action: ArrayLike, low: float = W_MIN, high: float = W_MAX
+) -> NDArray[np.float64]:
+    """Map normalised actions in [-1, 1] to W_df entries in [low, high] (vectorised)."""
+    mid, half = 0.5 * (low + high), 0.5 * (high - low)
+    return mid + half * np.asarray(action, dtype=np.float64)
+
+
+def weights_to_action(
+    weights: ArrayLike, low: float = W_MIN, high: float = W_MAX
+) -> NDArray[np.float64]:
+    """Map W_df entries in [low, high] to normalised actions in [-1, 1] (inverse affine)."""
+    mid, half = 0.5 * (low + high), 0.5 * (high - low)
+    return (np.asarray(weights, dtype=np.float64) - mid) / half
+
+
+def clip_weights(
+    weights: ArrayLike, low: float = W_MIN, high: float = W_MAX
+) -> NDArray[np.float64]:
+    """Clip W_df entries to the action bounds [low, high]."""
+    return np.clip(np.asarray(weights, dtype=np.float64), low, high)
+
+
+def scale_observation(
+    obs: ArrayLike,
+    scale: ArrayLike = OBS_SCALE,
+    offset: ArrayLike = OBS_OFFSET,
+) -> NDArray[np.float32]:
+    """Physical observation(s) (..., 9) in SI units → network input ``(s − offset) / scale``."""
+    obs = np.asarray(obs, dtype=np.float64)
+    return ((obs - np.asarray(offset)) / np.asarray(scale)).astype(np.float32)
+
+
+def scaling_description() -> dict[str, object]:
+    """Plain-python record of both scalings, e.g. for a checkpoint's ``extra``."""
+    return {
+        "obs_names": list(OBS_NAMES),
+        "obs_units": list(OBS_UNITS),
+        "obs_scale": list(OBS_SCALE),
+        "obs_offset": list(OBS_OFFSET),
+        "action": "W_df diagonal = mid + half * tanh_output",
+        "action_low": W_MIN,
+        "action_high": W_MAX,
+    }

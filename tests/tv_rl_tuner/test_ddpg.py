@@ -1,0 +1,259 @@
+"""DDPG core: TD target, soft update, wiring, determinism and a learning test."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from tv_rl_tuner.ddpg import (
+    DDPGAgent,
+    DDPGConfig,
+    Transition,
+    bootstrapped_target,
+    soft_update,
+    td_target,
+)
+from tv_rl_tuner.networks import Actor, Critic
+from tv_rl_tuner.replay import Batch, ReplayBuffer
+from tv_rl_tuner.scaling import OBS_SCALE, W_MAX, W_MIN, weights_to_action
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def synthetic_obs(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+    shape = (9,) if n is None else (n, 9)
+    return rng.standard_normal(shape) * np.array(OBS_SCALE)
+
+
+# --- TD target -------------------------------------------------------------------------------
+
+
+def known_critic() -> Critic:
+    """Q(s, a) = relu(s_0) + 0.5 for obs_dim 2, action_dim 1, hidden 3."""
+    critic = Critic(obs_dim=2, action_dim=1, hidden=3)
+    first, second, out = critic.net[0], critic.net[2], critic.net[4]
+    with torch.no_grad():
+        for layer in (first, second, out):
+            layer.weight.zero_()
+            layer.bias.zero_()
+        first.weight[0, 0] = 1.0
+        second.weight.copy_(torch.eye(3))
+        out.weight[0, 0] = 1.0
+        out.bias.fill_(0.5)
+    return critic
+
+
+def test_td_target_terminated_is_reward_truncated_bootstraps():
+    col = lambda *v: torch.tensor(v, dtype=torch.float32).unsqueeze(1)  # noqa: E731
+    batch = Batch(
+        obs=torch.zeros(4, 2),
+        action=torch.zeros(4, 1),
+        reward=col(1.0, -2.0, 3.0, 4.0),
+        next_obs=torch.tensor([[2.0, 9.0], [3.0, 9.0], [-1.0, 9.0], [5.0, 0.0]]),
+        terminated=col(1.0, 0.0, 0.0, 1.0),
+        truncated=col(0.0, 1.0, 0.0, 1.0),
+    )
+    y = bootstrapped_target(batch, Actor(2, 1, hidden=3), known_critic(), gamma=0.9)
+    # Q'(s') = relu(s'_0) + 0.5 = 2.5, 3.5, 0.5, 5.5
+    expected = col(1.0, -2.0 + 0.9 * 3.5, 3.0 + 0.9 * 0.5, 4.0)
+    torch.testing.assert_close(y, expected)
+    assert not y.requires_grad
+
+
+def test_td_target_formula():
+    r, term, q = torch.tensor([1.0, 1.0]), torch.tensor([0.0, 1.0]), torch.tensor([10.0, 10.0])
+    torch.testing.assert_close(td_target(r, term, q, 0.99), torch.tensor([10.9, 1.0]))
+
+
+def test_agent_critic_loss_uses_terminated_column():
+    """The agent's critic loss equals 0.5·mean(Q − y)² with y built from the terminated flags."""
+    cfg = DDPGConfig(seed=1, batch_size=32, learning_starts=10_000, buffer_size=1000)
+    agent = DDPGAgent(cfg)
+    rng = np.random.default_rng(0)
+    for i in range(64):
+        obs = synthetic_obs(rng)
+        term, trunc = i % 2 == 0, i % 2 == 1
+        agent.observe(Transition(obs, agent.act(obs, True), rng.normal(), 5 * obs, term, trunc))
+    twin = copy.deepcopy(agent)
+    batch = twin.buffer.sample(cfg.batch_size)  # the batch agent.update() will draw
+    assert batch.terminated.sum() > 0 and batch.truncated.sum() > 0
+    torch.testing.assert_close(batch.terminated + batch.truncated, torch.ones(32, 1))
+    with torch.no_grad():
+        next_q = twin.critic_target(batch.next_obs, twin.actor_target(batch.next_obs))
+        y = batch.reward + cfg.gamma * (1 - batch.terminated) * next_q
+        expected = 0.5 * (twin.critic(batch.obs, batch.action) - y).square().mean()
+    assert agent.update().critic == pytest.approx(expected.item(), rel=1e-5)
+
+
+# --- soft update -----------------------------------------------------------------------------
+
+
+def test_soft_update_is_tau_mix():
+    gen = torch.Generator().manual_seed(0)
+    target = [torch.randn(5, 3, generator=gen), torch.randn(7, generator=gen)]
+    online = [torch.randn(5, 3, generator=gen), torch.randn(7, generator=gen)]
+    expected = [(1 - 0.01) * t + 0.01 * o for t, o in zip(target, online, strict=True)]
+    soft_update(target, online, 0.01)
+    for got, want in zip(target, expected, strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_agent_update_soft_updates_targets_after_the_steps():
+    agent = filled_agent(seed=0, n=80)
+    old = [p.clone() for p in agent.critic_target.parameters()]
+    agent.update()
+    tau = agent.config.tau
+    for t, o, p in zip(
+        agent.critic_target.parameters(), old, agent.critic.parameters(), strict=True
+    ):
+        torch.testing.assert_close(t, (1 - tau) * o + tau * p, rtol=1e-6, atol=1e-7)
+
+
+# --- agent wiring ----------------------------------------------------------------------------
+
+
+def filled_agent(seed: int, n: int, **cfg) -> DDPGAgent:
+    agent = DDPGAgent(DDPGConfig(seed=seed, buffer_size=10_000, learning_starts=10**9, **cfg))
+    rng = np.random.default_rng(123)
+    for _ in range(n):
+        obs = synthetic_obs(rng)
+        agent.observe(Transition(obs, agent.act(obs, True), rng.normal(), obs, False, False))
+    return agent
+
+
+def test_first_update_once_batch_size_transitions_exist():
+    agent = DDPGAgent(DDPGConfig(buffer_size=1000))
+    rng = np.random.default_rng(0)
+    results = []
+    for _ in range(75):
+        obs = synthetic_obs(rng)
+        results.append(agent.observe(Transition(obs, agent.act(obs, True), 0.0, obs, 0, 0)))
+    assert all(r is None for r in results[:69]) and all(r is not None for r in results[69:])
+    assert agent.updates == 6 and agent.agent_steps == 75
+
+
+def test_vectorised_observe_does_one_update_per_transition():
+    agent = DDPGAgent(DDPGConfig(buffer_size=1000, num_envs=8, learning_starts=16))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        obs = synthetic_obs(rng, 8)
+        act = agent.act(obs, explore=True)
+        assert act.shape == (8, 4)
+        agent.observe(Transition(obs, act, np.zeros(8), obs, np.zeros(8), np.zeros(8)))
+    assert len(agent.buffer) == 24 and agent.updates == 16
+
+
+def test_explore_adds_clipped_noise_and_greedy_is_deterministic():
+    agent = DDPGAgent(DDPGConfig(buffer_size=10, noise_sigma=5000.0))
+    obs = synthetic_obs(np.random.default_rng(0))
+    greedy = agent.act(obs, explore=False)
+    assert greedy.shape == (4,)
+    np.testing.assert_array_equal(greedy, agent.act(obs, explore=False))
+    noisy = np.stack([agent.act(obs, explore=True) for _ in range(50)])
+    assert noisy.min() == W_MIN and noisy.max() == W_MAX
+    assert agent.noise.sigma == pytest.approx(5000.0 * (1 - 1e-3) ** 50)
+
+
+def test_replay_ring_buffer_overwrites_oldest():
+    buf = ReplayBuffer(capacity=5, obs_dim=1, action_dim=1, rng=0)
+    for i in range(7):
+        buf.add([i], [0.0], float(i), [i + 1], False, i == 6)
+    assert len(buf) == 5
+    batch = buf.sample(200)
+    assert set(batch.reward.flatten().tolist()) == {2.0, 3.0, 4.0, 5.0, 6.0}
+    torch.testing.assert_close(batch.next_obs, batch.obs + 1)
+    torch.testing.assert_close(batch.truncated, (batch.reward == 6.0).float())
+
+
+# --- determinism -----------------------------------------------------------------------------
+
+
+def run_updates(seed: int, steps: int = 269) -> tuple[list, dict]:
+    """``steps`` agent steps on synthetic transitions → 200 gradient steps' losses and weights."""
+    agent = DDPGAgent(DDPGConfig(seed=seed, buffer_size=1000))
+    rng = np.random.default_rng(99)  # the same data stream for every seed
+    losses = []
+    for k in range(steps):
+        obs = synthetic_obs(rng)
+        out = agent.observe(
+            Transition(obs, agent.act(obs, True), rng.normal(), obs, False, k % 30 == 29)
+        )
+        if out is not None:
+            losses.append(out)
+    assert agent.updates == 200
+    return losses, {**agent.actor.state_dict(), **agent.critic_target.state_dict()}
+
+
+def test_same_seed_identical_and_different_seed_differs():
+    losses_a, params_a = run_updates(seed=3)
+    losses_b, params_b = run_updates(seed=3)
+    losses_c, params_c = run_updates(seed=4)
+    assert losses_a == losses_b
+    assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
+    assert losses_a != losses_c
+    assert not all(torch.equal(params_a[k], params_c[k]) for k in params_a)
+
+
+# --- learning --------------------------------------------------------------------------------
+
+BANDIT_M = np.array([[0.6, -0.3], [-0.4, 0.5], [0.3, 0.4]])
+
+
+def bandit_target(obs: np.ndarray) -> np.ndarray:
+    """Optimal normalised action of the one-step contextual bandit."""
+    return np.clip(obs @ BANDIT_M, -0.8, 0.8)
+
+
+def bandit_reward(obs: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """−‖a − target(s)‖² with a the normalised applied action."""
+    return -np.sum((weights_to_action(weights) - bandit_target(obs)) ** 2, axis=-1)
+
+
+def bandit_agent(seed: int) -> DDPGAgent:
+    cfg = DDPGConfig(
+        obs_dim=3,
+        action_dim=2,
+        obs_scale=(1.0, 1.0, 1.0),
+        obs_offset=(0.0, 0.0, 0.0),
+        actor_lr=1e-3,
+        noise_sigma=150.0,
+        noise_sigma_decay=0.0,
+        num_envs=16,
+        buffer_size=10_000,
+        seed=seed,
+    )
+    return DDPGAgent(cfg)
+
+
+def train_bandit(agent: DDPGAgent, steps: int) -> None:
+    """Episodes of length 1 (terminated) for 16 parallel bandits; 16 updates per step."""
+    rng = np.random.default_rng(agent.config.seed + 1000)
+    for _ in range(steps):
+        agent.reset_noise()
+        obs = rng.uniform(-1, 1, size=(16, 3))
+        act = agent.act(obs, explore=True)
+        ones = np.ones(16)
+        agent.observe(Transition(obs, act, bandit_reward(obs, act), obs, ones, 0 * ones))
+
+
+def greedy_score(agent: DDPGAgent) -> float:
+    obs = np.random.default_rng(5).uniform(-1, 1, size=(2000, 3))
+    return float(bandit_reward(obs, agent.policy(obs)).mean())
+
+
+def test_learns_one_step_contextual_bandit():
+    threshold = -0.02  # trained: about -0.005; untrained about -0.35; flipped actor sign -2.4
+    agent = bandit_agent(seed=0)
+    obs = np.random.default_rng(6).uniform(-1, 1, size=(2000, 3))
+    random_w = np.random.default_rng(7).uniform(W_MIN, W_MAX, size=(2000, 2))
+    assert bandit_reward(obs, random_w).mean() < 10 * threshold
+    assert greedy_score(agent) < 3 * threshold  # untrained actor
+    train_bandit(agent, steps=60)  # 960 transitions, ~900 gradient steps
+    assert greedy_score(agent) > threshold

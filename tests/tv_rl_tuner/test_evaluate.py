@@ -1,0 +1,171 @@
+"""Evaluation (SPEC §7): tuners, `tv eval --grid tiny`, tables, JSON and figures."""
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_rl_tuner import eval_cli
+from tv_rl_tuner.checkpoint import save_checkpoint
+from tv_rl_tuner.ddpg import DDPGAgent, DDPGConfig
+from tv_rl_tuner.evaluate import ROW_KEYS, evaluate, format_tables, make_grid, run_tuner
+from tv_rl_tuner.plots import moving_average, plot_reward_curve
+from tv_rl_tuner.tuners import (
+    ConstantTuner,
+    GAResultError,
+    ManualTuner,
+    PolicyTuner,
+    load_ga_result,
+)
+
+GA_W = [300.0, 900.0, 150.0, 600.0]
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    agent = DDPGAgent(DDPGConfig(buffer_size=100, seed=0))  # randomly initialised actor
+    return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "ddpg.pt", agent, {"seed": 0})
+
+
+@pytest.fixture()
+def ga_json(tmp_path):
+    path = tmp_path / "ga.json"
+    path.write_text(json.dumps({"best_w_df": GA_W, "best_cost": 1.0}))
+    return path
+
+
+def _parse(argv):
+    parser = argparse.ArgumentParser()
+    eval_cli.add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def test_tv_eval_tiny_grid_writes_json_tables_and_pngs(tmp_path, checkpoint, ga_json, capsys):
+    out, figs = tmp_path / "eval.json", tmp_path / "figs"
+    args = _parse(
+        [
+            "--policy",
+            str(checkpoint),
+            "--ga",
+            str(ga_json),
+            "--json",
+            str(out),
+            "--plots",
+            str(figs),
+            "--grid",
+            "tiny",
+        ]
+    )
+    assert eval_cli.main(args) == 0
+    rows = json.loads(out.read_text())["conditions"]
+    # tiny grid: (0.4, 100) [μ table], (0.4, 80) [v0 table], OOD — × DDPG, GA, manual
+    assert len(rows) == 9
+    for row in rows:
+        assert tuple(row) == ROW_KEYS
+        assert isinstance(row["terminated"], bool) and row["tuner"] in ("DDPG", "GA", "manual")
+        assert all(row[k] is not None for k in ROW_KEYS)
+    conds = {(r["mu"], r["v0_kmh"], r["scenario"]) for r in rows}
+    assert conds == {(0.4, 100.0, "paper"), (0.4, 80.0, "paper"), (0.3, 80.0, "ood")}
+    pngs = sorted(figs.glob("*.png"))
+    names = {p.name for p in pngs}
+    for case in ("mu0.4_v100", "ood"):
+        for kind in ("wdf", "torques", "forces", "ex", "P"):
+            assert f"{case}_{kind}.png" in names
+    assert all(p.stat().st_size > 1000 for p in pngs)
+    text = capsys.readouterr().out
+    for label in (
+        "| DDPG |",
+        "| GA |",
+        "| manual |",
+        "| DDPG/manual |",
+        "| GA/manual |",
+        "| μ | 0.4 |",
+        "| v0 km/h | 80 |",
+    ):
+        assert label in text
+    # the GA row is the GA result's constant W_df
+    ga_row = next(r for r in rows if r["tuner"] == "GA" and r["v0_kmh"] == 80.0)
+    _, ref = ClosedLoop().run(0.4, 80.0 / 3.6, "paper", w_df=GA_W)
+    assert ga_row["max_abs_ex"] == ref.max_abs_ex and ga_row["mean_P"] == ref.mean_P
+
+
+def test_tv_eval_without_policy_and_bad_inputs(tmp_path, ga_json, capsys):
+    out = tmp_path / "eval.json"
+    assert (
+        eval_cli.main(
+            _parse(["--no-policy", "--ga", str(ga_json), "--json", str(out), "--grid", "tiny"])
+        )
+        == 0
+    )
+    assert {r["tuner"] for r in json.loads(out.read_text())["conditions"]} == {"GA", "manual"}
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    assert eval_cli.main(_parse(["--policy", str(bad), "--grid", "tiny"])) == 2
+    assert eval_cli.main(_parse(["--no-policy", "--ga", str(tmp_path / "nope.json")])) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_tables_ratios_match_rows(ga_json):
+    ev = evaluate([load_ga_result(ga_json), ManualTuner()], make_grid("tiny"))
+    text = format_tables(ev)
+    g = ev.grid
+    ga, man = ev.get(g.v0_conditions()[0], "GA"), ev.get(g.v0_conditions()[0], "manual")
+    ratio = ga.metrics.max_abs_ex / man.metrics.max_abs_ex
+    assert f"| GA/manual | {ratio:.2f} |" in text
+    assert f"| manual | {man.metrics.max_abs_ex:.0f}" in text
+    assert "DDPG" not in text
+    assert "† terminated" in text and "yes" in text  # the OOD runs terminate
+
+
+def test_policy_tuner_deterministic_bounded_and_applied_per_agent_step(checkpoint):
+    tuner = PolicyTuner.from_checkpoint(checkpoint)
+    obs = np.random.default_rng(0).normal(size=(5, 9)) * [500, 500, 500, 30, 1, 0.1, 0.1, 300, 5]
+    w1, w2 = tuner.batch(obs), tuner.batch(obs)
+    np.testing.assert_array_equal(w1, w2)
+    assert w1.shape == (5, 4) and np.all((w1 >= 40) & (w1 <= 1000))
+    np.testing.assert_allclose(tuner(obs[0]), w1[0], rtol=1e-6)  # float32 BLAS: batch-size rounding
+    loop = ClosedLoop()
+    cond = make_grid("tiny").base()
+    trace, _ = run_tuner(loop, tuner, cond)
+    obs0 = ClosedLoop().reset(cond.mu, cond.v0_kmh / 3.6, "paper")
+    np.testing.assert_allclose(trace.w_df[0], tuner(obs0))
+    per = loop.steps_per_agent
+    assert np.all(trace.w_df[:per] == trace.w_df[0])  # held over the agent period
+    assert not np.allclose(trace.w_df[per:], trace.w_df[0])  # and changes with the observation
+
+
+def test_constant_and_manual_tuners():
+    assert ManualTuner()(np.zeros(9)).tolist() == [100.0] * 4
+    c = ConstantTuner(GA_W)
+    assert c.constant and c.batch(np.zeros((3, 9))).shape == (3, 4)
+    with pytest.raises(ValueError):
+        ConstantTuner([1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        ("{not json", "not valid JSON"),
+        ('{"best_cost": 1}', "lacks the key 'best_w_df'"),
+        ('{"best_w_df": [1, 2, 3]}', "4 finite numbers"),
+        ('{"best_w_df": [100, 100, 100, 5000]}', "outside"),
+    ],
+)
+def test_load_ga_result_errors(tmp_path, content, match):
+    path = tmp_path / "ga.json"
+    path.write_text(content)
+    with pytest.raises(GAResultError, match=match):
+        load_ga_result(path)
+
+
+def test_reward_curve_png(tmp_path):
+    csv = tmp_path / "returns.csv"
+    ret = -1e6 + 1e4 * np.arange(40)
+    csv.write_text(
+        "episode,return,sigma\n" + "".join(f"{i + 1},{r},{30.0}\n" for i, r in enumerate(ret))
+    )
+    png = plot_reward_curve(csv, tmp_path / "curve.png", window=5)
+    assert png.stat().st_size > 1000
+    np.testing.assert_allclose(moving_average(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1, 2, 4, 6])
