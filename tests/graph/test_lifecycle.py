@@ -40,11 +40,11 @@ def _start_launch(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen, dict[i
     deadline = time.monotonic() + 60
     sim_log = tmp_path / "logs" / "sim.log"
     while time.monotonic() < deadline:  # running once the sim reports its scenario
-        if sim_log.exists() and "realtime paper" in sim_log.read_text():
+        if sim_log.exists() and "graph ready: running" in sim_log.read_text():
             break
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.1)
-    time.sleep(1.5)
+    time.sleep(1.0)
     kids = _children(proc.pid)
     assert sorted(kids.values()) == ["tv_controller", "tv_sim", "tv_tuner"]
     return proc, kids

@@ -204,9 +204,9 @@ class Monitor:
             store[msg.step] = msg
 
     def _spin(self) -> None:
-        import rclpy
+        from tv_sim.ros_params import make_executor
 
-        executor = rclpy.executors.SingleThreadedExecutor(context=self.node.context)
+        executor = make_executor()
         executor.add_node(self.node)
         while not self._stop.is_set():
             executor.spin_once(timeout_sec=0.05)
@@ -349,10 +349,13 @@ def main(args: argparse.Namespace) -> int:
             print(f"--- {child.name} ({child.log_path})\n{child.tail(200)}", file=sys.stderr)
     if args.trace is not None:
         np.savez(args.trace, **data)
-    if data["state_step"].size == 0:
+    if data["state_step"].size:
+        summary = summarise(data, args, wall)
+    else:
         print("tv launch: no state was received", file=sys.stderr)
-        return 1 if failed or not reason else 0
-    summary = summarise(data, args, wall)
+        summary = {"mode": args.mode, "scenario": args.scenario, "weights": args.weights,
+                   "control_steps": 0, "wall_s": round(wall, 3)}
+        failed = failed or ([] if reason else ["no state was received"])
     summary["completed"] = not failed and not reason
     summary["exit_codes"] = exit_codes
     if reason:

@@ -16,10 +16,12 @@ The node exits 0 at the end of the scenario or once |β| > 8°.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -53,6 +55,11 @@ PARAMS = [
     Param("start_timeout", 30.0, "give up waiting for subscribers after [s] (wall)", 0.0, 3600.0),
     Param("start_delay", 0.3, "settle time after discovery before step 0 [s] (wall)", 0.0, 60.0),
     Param("publish_clock", True, "publish /clock (sim time)"),
+    Param("wait_for_acks", True, "lockstep: each state reaches every reliable subscriber before "
+          "the next is published (no subscriber can fall behind and lose samples)"),
+    Param("linger", 0.5, "keep the node alive this long after the last step [s] (wall)",
+          0.0, 60.0),
+    Param("stats_path", "", "write timing statistics (latency, missed deadlines) as JSON here"),
 ]
 
 
@@ -94,6 +101,9 @@ class SimNode(Node):
         self.missed_deadlines = 0
         self.fallback_steps = 0
         self.controller_present = True
+        self._published_at = 0.0  # wall time of the last VehicleState publish [s]
+        self.latencies: list[float] = []  # state publish -> command receipt [s] (wall)
+        self._ack_timeout = Duration(seconds=cfg["lockstep_timeout"])
         qos = {t: topics.qos_for(t, self.timing.dt_control) for t in topics.TOPIC_TYPES}
         self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE,
                                                qos[topics.VEHICLE_STATE])
@@ -119,6 +129,7 @@ class SimNode(Node):
             return
         self.command = np.array(msg.torque, dtype=np.float64)
         self.hold.receive(self.t, np.array(msg.correction, dtype=np.float64))
+        self.latencies.append(time.monotonic() - self._published_at)
 
     # ------------------------------------------------------------------ the step
     @property
@@ -149,6 +160,7 @@ class SimNode(Node):
             terminated=self.terminated)
         st.header.stamp = di.header.stamp
         st.header.frame_id = "base_link"
+        self._published_at = time.monotonic()
         self.pub_state.publish(st)
 
     def advance(self) -> None:
@@ -232,15 +244,33 @@ class SimNode(Node):
     def spin(self, executor: object) -> int:
         if not self.wait_for_graph(executor):
             return 1
+        self.get_logger().info("graph ready: running")
         t0 = time.monotonic()
         (self.run_lockstep if self.cfg["mode"] == "lockstep" else self.run_realtime)(executor)
         wall = time.monotonic() - t0
+        end = time.monotonic() + self.cfg["linger"]  # let the last messages be delivered
+        while time.monotonic() < end and not self.stop_requested():
+            executor.spin_once(timeout_sec=0.02)
         rate = self.t / wall if wall > 0 else math.inf
         self.get_logger().info(
             f"done at step {self.k} (t = {self.t:.2f} s, terminated: {self.terminated}) in "
             f"{wall:.2f} s wall ({rate:.1f}x real time); missed deadlines {self.missed_deadlines}"
             f", fallback steps {self.fallback_steps}, rejected commands {self.inbox.rejected}")
+        if self.cfg["stats_path"]:
+            self.write_stats(wall)
         return 0
+
+    def write_stats(self, wall: float) -> None:
+        """Timing statistics of the run as JSON (``stats_path``), for ``tv bench graph``."""
+        lat = np.array(self.latencies) * 1e3
+        pct = (lambda q: float(np.percentile(lat, q))) if lat.size else (lambda q: float("nan"))
+        stats = {"mode": self.cfg["mode"], "steps": self.k, "sim_time_s": self.t,
+                 "wall_s": wall, "x_real_time": self.t / wall if wall > 0 else None,
+                 "missed_deadlines": self.missed_deadlines, "fallback_steps": self.fallback_steps,
+                 "commands": int(lat.size), "latency_ms_p50": pct(50), "latency_ms_p99": pct(99),
+                 "latency_ms_max": float(lat.max()) if lat.size else float("nan")}
+        with open(self.cfg["stats_path"], "w") as f:
+            json.dump(stats, f, indent=2)
 
 
 def main(argv: list[str] | None = None) -> int:

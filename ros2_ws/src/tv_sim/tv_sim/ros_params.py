@@ -8,6 +8,7 @@ file, ``-p name:=value`` or ``ros2 param set``) is refused by rclpy with the ran
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -56,6 +57,18 @@ def declare(node: object, specs: list[Param]) -> dict[str, object]:
     return values
 
 
+def make_executor() -> object:
+    """rclpy's C++ EventsExecutor (several times less overhead per callback than the Python
+    SingleThreadedExecutor); ``TV_EXECUTOR=single`` selects the latter."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    if os.environ.get("TV_EXECUTOR", "events") == "single":
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
 def run_node(name: str, make: Callable[[], object],
              spin: Callable[[object, object], int] | None = None,
              argv: list[str] | None = None) -> int:
@@ -72,7 +85,7 @@ def run_node(name: str, make: Callable[[], object],
         InvalidParameterValueException,
         ParameterException,
     )
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=argv if argv is not None else sys.argv,
@@ -93,7 +106,7 @@ def run_node(name: str, make: Callable[[], object],
         rclpy.try_shutdown()
         return 2
     node.stop_requested = lambda: stop["requested"]
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     code = 0
     try:
