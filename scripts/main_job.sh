@@ -1,16 +1,24 @@
 #!/usr/bin/env bash
-# The README's main job. Expects `source scripts/env.sh` (the Makefile does it).
+# The README's main job: the ROS 2 node graph (sim, controller, tuner as separate processes, and
+# the MCAP recorder) on the default scenario -- lockstep, paper manoeuvre, mu 0.4, 100 km/h --
+# with the shipped DDPG policy; prints the run's summary. Expects `source scripts/env.sh`.
 set -euo pipefail
 out=${1:-runs/main}
 mkdir -p "$out"
-if python -c 'import tv_rl_tuner.launch' 2>/dev/null; then
-  exec tv launch --mode lockstep --scenario paper --mu 0.4 --v0 100 --weights policy \
-    --record "$out/run.mcap" --summary-json "$out/summary.json"
+args=(--mode lockstep --scenario paper --mu 0.4 --v0 100 --summary-json "$out/summary.json"
+      --log-dir "$out/logs")
+policy=$(python -c 'import tv_rl_tuner.node as n; print(n.SHIPPED_POLICY)')
+if [[ -f "$policy" ]]; then
+  args+=(--weights policy)
+else
+  echo "main job: no shipped DDPG policy yet ($policy): using the manual weights" >&2
+  args+=(--weights manual)
 fi
-echo "main job: the ROS node graph (tv launch) has not landed yet (issue 5)."
-if python -c 'import tv_controller.run_cli' 2>/dev/null; then
-  echo "Running the default scenario in-process instead (paper manoeuvre, mu 0.4, 100 km/h, manual W_df):"
-  exec tv run --scenario paper --mu 0.4 --v0 100 --weights 100,100,100,100 --json "$out/summary.json"
+if command -v tv_recorder >/dev/null; then
+  args+=(--record "$out/run.mcap")
+else
+  echo "main job: the MCAP recorder has not landed yet: not recording" >&2
 fi
-echo "main job: nothing to run yet: the workspace is built and 'tv --help' works."
-tv --help
+echo "+ tv launch ${args[*]}" >&2
+tv launch "${args[@]}"
+echo "summary: $out/summary.json"
