@@ -30,6 +30,8 @@ setup(
         "console_scripts": [
             "tv = tv_rl_tuner.cli:main",
             "tv_tuner = tv_rl_tuner.node:main",
+            "tv_recorder = tv_rl_tuner.bag.recorder_node:main",
+            "tv_player = tv_rl_tuner.bag.player_node:main",
         ]
     },
 )
