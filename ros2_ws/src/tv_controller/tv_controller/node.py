@@ -82,8 +82,7 @@ class ControllerNode(Node):
         self.weights: Weights | None = None
         self.applied_source = ""
         self.applied_w = np.full(4, np.nan)
-        self.inputs: dict[int, DriverInput] = {}
-        self.latest_input: DriverInput | None = None
+        self.inputs = topics.DriverInputs()
         self.pending: VehicleState | None = None
         self.pending_since = 0.0
         self.steps = 0
@@ -96,10 +95,10 @@ class ControllerNode(Node):
         self.pub_forces = self.create_publisher(CgForces, topics.CG_FORCES, qos[topics.CG_FORCES])
         self.pub_applied = self.create_publisher(ControlWeights, W_DF_APPLIED, qos[topics.W_DF])
         log = self.get_logger().warning
-        self.in_state = topics.Inbox(topics.VEHICLE_STATE, VehicleState, _validate_state,
-                                     self._on_state, log)
-        self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput, _validate_input,
-                                     self._on_input, log)
+        self.in_state = topics.Inbox(topics.VEHICLE_STATE, VehicleState,
+                                     topics.validate_vehicle_state, self._on_state, log)
+        self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput,
+                                     topics.validate_driver_input, self._on_input, log)
         self.in_w = topics.Inbox(topics.W_DF, ControlWeights, self._validate_weights,
                                  self._on_weights, log)
         for inbox in (self.in_state, self.in_input, self.in_w):
@@ -123,10 +122,7 @@ class ControllerNode(Node):
         self._check_pending()
 
     def _on_input(self, msg: DriverInput) -> None:
-        self.inputs[msg.step] = msg
-        self.latest_input = msg
-        for old in [s for s in self.inputs if s < msg.step - 100]:
-            del self.inputs[old]
+        self.inputs.add(msg)
         if self.pending is not None and self.pending.step == msg.step:
             self._check_pending()
 
@@ -163,7 +159,7 @@ class ControllerNode(Node):
         if msg is None:
             return
         waited = time.monotonic() - self.pending_since
-        if msg.step not in self.inputs and waited < self.cfg["driver_input_wait"]:
+        if self.inputs.get(msg.step) is None and waited < self.cfg["driver_input_wait"]:
             return
         weights = self._weights_for(msg.step, force=waited >= self.cfg["weights_timeout"])
         if weights is None:
@@ -179,7 +175,7 @@ class ControllerNode(Node):
         di = self.inputs.get(msg.step)
         if di is None:
             self.input_substitutions += 1
-            di = self.latest_input
+            di = self.inputs.latest
         delta = msg.steering_angle if di is None else di.steering_angle
         tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
         w, source = weights
@@ -222,18 +218,6 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"{self.steps} steps, fallback steps {self.fallback_steps}, rejected: state "
             f"{self.in_state.rejected}, input {self.in_input.rejected}, w_df {self.in_w.rejected}")
-
-
-def _validate_state(msg: VehicleState) -> None:
-    topics.check_scalars(msg, "vx", "vy", "yaw", "yaw_rate", "x", "y", "sideslip",
-                         "steering_angle", "mu")
-    for name in ("tire_fx", "tire_fy", "wheel_torque"):
-        topics.check_array(msg, name, 4)
-
-
-def _validate_input(msg: DriverInput) -> None:
-    topics.check_scalars(msg, "steering_angle")
-    topics.check_array(msg, "drive_torque", 4)
 
 
 def main(argv: list[str] | None = None) -> int:

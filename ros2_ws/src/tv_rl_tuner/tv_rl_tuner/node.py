@@ -107,8 +107,7 @@ class TunerNode(Node):
             self.tuner(obs)  # and the actor (a random tuner must not draw here: determinism)
         self.state: VehicleState | None = None
         self.state_received = -math.inf
-        self.inputs: dict[int, DriverInput] = {}
-        self.latest_input: DriverInput | None = None
+        self.inputs = topics.DriverInputs()
         self.pending: VehicleState | None = None
         self.agent_step = 0
         self.published = 0
@@ -116,10 +115,10 @@ class TunerNode(Node):
         qos = topics.qos_for(topics.W_DF)
         self.pub = self.create_publisher(ControlWeights, topics.W_DF, qos)
         log = self.get_logger().warning
-        self.in_state = topics.Inbox(topics.VEHICLE_STATE, VehicleState, _validate_state,
-                                     self._on_state, log)
-        self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput, _validate_input,
-                                     self._on_input, log)
+        self.in_state = topics.Inbox(topics.VEHICLE_STATE, VehicleState,
+                                     topics.validate_vehicle_state, self._on_state, log)
+        self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput,
+                                     topics.validate_driver_input, self._on_input, log)
         for inbox in (self.in_state, self.in_input):
             self.create_subscription(inbox.msg_type, inbox.topic, inbox,
                                      topics.qos_for(inbox.topic, cfg["control_period"]), raw=True)
@@ -135,10 +134,7 @@ class TunerNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_input(self, msg: DriverInput) -> None:
-        self.inputs[msg.step] = msg
-        self.latest_input = msg
-        for old in [s for s in self.inputs if s < msg.step - 100]:
-            del self.inputs[old]
+        self.inputs.add(msg)
         if self.pending is not None and self.pending.step == msg.step:
             self._publish_for(self.pending, msg)
 
@@ -162,7 +158,7 @@ class TunerNode(Node):
             self.agent_step += 1
             return
         st = self.state if self.state is not None else VehicleState()
-        di = self.inputs.get(st.step, self.latest_input)
+        di = self.inputs.get(st.step) or self.inputs.latest
         self._publish_for(st, di, self.agent_step)
 
     # ------------------------------------------------------------------ output
@@ -191,17 +187,6 @@ class TunerNode(Node):
             msg.header.stamp = self.get_clock().now().to_msg()
         self.pub.publish(msg)
         self.published += 1
-
-
-def _validate_state(msg: VehicleState) -> None:
-    topics.check_scalars(msg, "vx", "vy", "yaw", "yaw_rate", "x", "y", "steering_angle")
-    for name in ("tire_fx", "tire_fy"):
-        topics.check_array(msg, name, 4)
-
-
-def _validate_input(msg: DriverInput) -> None:
-    topics.check_scalars(msg, "steering_angle")
-    topics.check_array(msg, "drive_torque", 4)
 
 
 def main(argv: list[str] | None = None) -> int:

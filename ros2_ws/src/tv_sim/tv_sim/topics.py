@@ -130,3 +130,37 @@ def seconds_to_stamp(t: float, stamp: object) -> None:
     """Write ``t`` [s] (non-negative) into a ``builtin_interfaces/Time`` in place."""
     ns = round(t * 1e9)
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+
+
+def validate_vehicle_state(msg: object) -> None:
+    """Contract check of a ``tv_msgs/VehicleState``: every float finite, arrays of 4."""
+    check_scalars(msg, "vx", "vy", "yaw", "yaw_rate", "x", "y", "sideslip", "steering_angle",
+                  "mu")
+    for name in ("tire_fx", "tire_fy", "wheel_torque"):
+        check_array(msg, name, 4)
+
+
+def validate_driver_input(msg: object) -> None:
+    """Contract check of a ``tv_msgs/DriverInput``."""
+    check_scalars(msg, "steering_angle")
+    check_array(msg, "drive_torque", 4)
+
+
+@dataclass
+class DriverInputs:
+    """The recent DriverInputs by ``step``, to pair each VehicleState with the input of its step."""
+
+    keep: int = 100
+    by_step: dict[int, object] = field(default_factory=dict)
+    latest: object | None = None
+
+    def add(self, msg: object) -> None:
+        self.by_step[msg.step] = msg
+        self.latest = msg
+        if len(self.by_step) > 2 * self.keep:
+            for old in [s for s in self.by_step if s < msg.step - self.keep]:
+                del self.by_step[old]
+
+    def get(self, step: int) -> object | None:
+        """The input of ``step``, or None."""
+        return self.by_step.get(step)
