@@ -1,0 +1,244 @@
+"""tv train: determinism, output files and checkpoints, offline training, Ctrl-C; tv bench train."""
+
+import argparse
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from tv_rl_tuner import bench_train, train_cli
+from tv_rl_tuner import train as train_mod
+from tv_rl_tuner.checkpoint import CheckpointError, load_actor, load_checkpoint
+from tv_rl_tuner.cli import main as tv_main
+from tv_rl_tuner.env import TorqueVectoringEnv
+from tv_rl_tuner.train import (
+    CSV_COLUMNS,
+    default_config,
+    evaluate_returns,
+    train,
+    train_offline,
+    write_outputs,
+)
+from tv_rl_tuner.tuners import PolicyTuner
+
+SHORT = {"duration": 1.5}  # 3 agent steps per episode
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def small_config(**kw):
+    """Paper networks, but learning starts after 4 transitions with batches of 8."""
+    return default_config(batch_size=8, learning_starts=4, buffer_size=1000, **kw)
+
+
+def actor_params(agent):
+    return torch.cat([p.detach().flatten() for p in agent.actor.parameters()])
+
+
+# --- determinism -----------------------------------------------------------------------------
+
+
+def test_same_seed_same_returns_different_seed_different():
+    a = train(small_config(), 8, seed=3, env_kwargs=SHORT)
+    b = train(small_config(), 8, seed=3, env_kwargs=SHORT)
+    c = train(small_config(), 8, seed=4, env_kwargs=SHORT)
+    assert a.agent.updates > 10  # learning happened
+    assert a.returns == b.returns
+    assert [r.mu for r in a.records] == [r.mu for r in b.records]
+    assert torch.equal(actor_params(a.agent), actor_params(b.agent))
+    assert a.returns != c.returns
+    assert [r.mu for r in a.records] != [r.mu for r in c.records]
+    # the conditions come from the training distribution
+    assert all(0.4 <= r.mu <= 0.6 and 80 <= r.v0_kmh <= 130 for r in a.records)
+    assert all(r.steps == 3 and not r.terminated for r in a.records)
+
+
+def test_sigma_decays_per_agent_step():
+    res = train(small_config(), 4, seed=0, env_kwargs=SHORT)
+    steps = np.cumsum([r.steps for r in res.records])
+    np.testing.assert_allclose([r.sigma for r in res.records], 30.0 * (1 - 1e-3) ** steps)
+
+
+# --- tv train output -------------------------------------------------------------------------
+
+
+def run_tv_train(out, *extra):
+    return tv_main(["train", "--episodes", "3", "--seed", "5", "--out", str(out), "--quiet",
+                    "--duration", "1.5", *extra])
+
+
+def test_tv_train_writes_loadable_outputs(tmp_path):
+    out = tmp_path / "run"
+    assert run_tv_train(out) == 0
+    for name in ("checkpoint.pt", "policy.pt", "returns.csv", "reward_curve.png", "config.json"):
+        assert (out / name).is_file(), name
+    assert not list(out.glob("*.tmp*"))
+    # CSV: one row per episode, documented columns
+    with open(out / "returns.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0].keys()) == CSV_COLUMNS
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3]
+    assert all(int(r["steps"]) == 3 for r in rows)
+    # full checkpoint: agent + extra
+    ck = load_checkpoint(out / "checkpoint.pt")
+    for key in ("git_revision", "seed", "episodes", "threads", "scaling", "timing"):
+        assert key in ck.extra, key
+    assert ck.extra["seed"] == 5 and ck.extra["episodes"] == 3 and ck.extra["threads"] == 1
+    assert ck.agent.config.seed == 5
+    assert ck.agent.agent_steps == 9
+    returns = [float(r["return"]) for r in rows]
+    assert ck.extra["final_return"] == pytest.approx(returns[-1])
+    # evaluation (PolicyTuner) and tuner node (load_actor) paths, from both files
+    obs = np.array([50.0, -2000.0, 300.0, 27.0, 0.1, 0.05, 0.1, 100.0, 2.0])
+    w_ck = PolicyTuner.from_checkpoint(out / "checkpoint.pt")(obs)
+    w_pol = PolicyTuner.from_checkpoint(out / "policy.pt")(obs)
+    np.testing.assert_array_equal(w_ck, w_pol)
+    np.testing.assert_allclose(load_actor(out / "policy.pt")(obs), w_pol, rtol=1e-12)
+    assert np.all((w_pol >= 40.0) & (w_pol <= 1000.0))
+    assert (out / "policy.pt").stat().st_size < 300_000
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["ddpg"]["reward_scale"] == default_config().reward_scale
+    # a corrupted or truncated checkpoint gives a clear CheckpointError
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes((out / "policy.pt").read_bytes()[:1000])
+    with pytest.raises(CheckpointError):
+        PolicyTuner.from_checkpoint(bad)
+    with pytest.raises(CheckpointError):
+        load_actor(bad)
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError):
+        load_checkpoint(bad)
+
+
+def test_tv_train_init_warm_start(tmp_path):
+    assert run_tv_train(tmp_path / "a") == 0
+    assert run_tv_train(tmp_path / "b", "--init", str(tmp_path / "a" / "checkpoint.pt")) == 0
+    ck = load_checkpoint(tmp_path / "b" / "checkpoint.pt")
+    assert ck.agent.agent_steps == 18  # continued from the first run's 9 steps
+    assert run_tv_train(tmp_path / "c", "--init", str(tmp_path / "missing.pt")) == 2
+
+
+# --- offline ---------------------------------------------------------------------------------
+
+
+def random_weights_dataset(episodes=8, duration=3.0, seed=0):
+    """Transitions of the env driven by uniformly random W_df (the bag dataset format)."""
+    env = TorqueVectoringEnv(duration=duration)
+    rng = np.random.default_rng(seed)
+    rows = {k: [] for k in train_mod.DATASET_KEYS}
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed if i == 0 else None)
+        done = False
+        while not done:
+            w = rng.uniform(40.0, 1000.0, 4)
+            nxt, r, term, trunc, _ = env.step(w)
+            for k, v in zip(train_mod.DATASET_KEYS, (obs, w, r, nxt, term, trunc), strict=True):
+                rows[k].append(v)
+            obs, done = nxt, term or trunc
+    return {k: np.asarray(v) for k, v in rows.items()}
+
+
+def test_offline_training_reduces_td_loss(tmp_path):
+    data = random_weights_dataset()
+    assert data["obs"].shape == (48, 9) and data["truncated"].sum() == 8
+    res = train_offline(data, 300, small_config(), seed=0)
+    assert res.transitions == 48 and res.updates == 300
+    assert res.td_loss_after < 0.5 * res.td_loss_before
+    # the CLI: dataset file → checkpoint, TD loss printed, warm start from a checkpoint
+    path = tmp_path / "data.npz"
+    np.savez(path, **data)
+    out = tmp_path / "off"
+    assert tv_main(["train", "--offline", str(path), "--updates", "50", "--out", str(out)]) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["td_loss_after"] < cfg["td_loss_before"]
+    assert cfg["transitions"] == 48 and cfg["updates"] == 50
+    ck = load_checkpoint(out / "checkpoint.pt")
+    assert ck.agent.updates == 50
+    out2 = tmp_path / "off2"
+    assert tv_main(["train", "--offline", str(path), "--updates", "10", "--out", str(out2),
+                    "--init", str(out / "checkpoint.pt")]) == 0
+    assert load_checkpoint(out2 / "checkpoint.pt").agent.updates == 60
+    # a dataset without the required arrays is refused
+    np.savez(tmp_path / "bad.npz", obs=data["obs"])
+    assert tv_main(["train", "--offline", str(tmp_path / "bad.npz"), "--out", str(out2)]) == 2
+
+
+# --- Ctrl-C ----------------------------------------------------------------------------------
+
+
+def interrupt_after(n):
+    def on_episode(record, result):
+        if record.episode >= n:
+            raise KeyboardInterrupt
+
+    return on_episode
+
+
+def test_interrupt_keeps_completed_episodes_and_files_load(tmp_path):
+    res = train(small_config(), 10, seed=1, env_kwargs=SHORT, on_episode=interrupt_after(4))
+    assert res.interrupted and len(res.records) == 4
+    paths = write_outputs(tmp_path, res)
+    with open(paths["returns"], newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 4
+    ck = load_checkpoint(paths["checkpoint"])
+    assert ck.extra["interrupted"] is True and ck.extra["episodes"] == 4
+    assert ck.extra["episodes_requested"] == 10
+    PolicyTuner.from_checkpoint(paths["policy"])
+
+
+def test_tv_train_ctrl_c_saves_and_exits_130(tmp_path, monkeypatch, capsys):
+    original = train_mod.train
+
+    def interrupted_train(*args, on_episode=None, **kw):
+        def cb(record, result):
+            on_episode(record, result)
+            interrupt_after(2)(record, result)
+
+        return original(*args, on_episode=cb, **kw)
+
+    monkeypatch.setattr(train_mod, "train", interrupted_train)
+    out = tmp_path / "run"
+    args = argparse.ArgumentParser()
+    train_cli.add_arguments(args)
+    ns = args.parse_args(["--episodes", "5", "--out", str(out), "--duration", "1.5", "--quiet"])
+    assert train_cli.main(ns) == 130
+    assert "interrupted after 2 of 5 episodes" in capsys.readouterr().err
+    assert load_checkpoint(out / "checkpoint.pt").extra["episodes"] == 2
+    load_actor(out / "policy.pt")
+
+
+# --- evaluation and bench --------------------------------------------------------------------
+
+
+def test_evaluate_returns_fixed_conditions():
+    conds = [(0.5, 100.0), (0.45, 90.0)]
+    env = TorqueVectoringEnv(duration=4.0)
+    a = evaluate_returns(lambda _o: np.full(4, 100.0), conds, env)
+    b = evaluate_returns(lambda _o: np.full(4, 100.0), conds, env)
+    assert a == b and len(a) == 2 and a[0] != a[1]
+
+
+def test_bench_train_json_smoke(tmp_path, capsys):
+    skip = bench_train.sb3_version() is None
+    argv = ["bench", "train", "--episodes", "3", "--eval-episodes", "2", "--json",
+            str(tmp_path / "b.json")] + (["--skip-sb3"] if skip else [])
+    assert tv_main(argv) == 0
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert json.loads(capsys.readouterr().out) == data
+    ours = data["ours"]
+    for key in ("wall_s", "sim_s", "learn_s", "eval_mean", "eval_returns", "agent_steps"):
+        assert key in ours, key
+    assert ours["episodes"] == 3 and len(ours["eval_returns"]) == 2
+    assert "wall_le_120s" in data["targets_met"]
+    if not skip:
+        assert data["sb3"]["episodes"] == 3 and len(data["sb3"]["eval_returns"]) == 2
+        assert data["sb3"]["agent_steps"] == ours["agent_steps"] == 90
+        assert "speedup_vs_sb3" in data
