@@ -179,3 +179,19 @@ def test_dataset_equals_in_process_transitions(recorded, tmp_path: Path) -> None
         assert bool(d["truncated"][j]) == bool(res.truncated)
         obs = res.observation
     assert cl.done and d["truncated"][-1]
+
+
+def test_offline_training_from_a_recording_gives_an_evaluable_policy(recorded,
+                                                                     tmp_path: Path) -> None:
+    """recording → tv bag dataset → tv train --offline → tv eval: the whole offline path."""
+    data, out = tmp_path / "data.npz", tmp_path / "ddpg-offline"
+    _tv("bag", "dataset", str(recorded.bag), "--out", str(data))
+    res = _tv("train", "--offline", str(data), "--updates", "300", "--seed", "1",
+              "--out", str(out), "--quiet")
+    before, after = (float(v) for v in
+                     res.stdout.split("critic TD loss")[1].split("→")[0:2])
+    assert after < before, res.stdout
+    report = tmp_path / "eval.json"
+    _tv("eval", "--policy", str(out / "policy.pt"), "--grid", "tiny", "--json", str(report))
+    rows = json.loads(report.read_text())["conditions"]
+    assert {r["tuner"] for r in rows} >= {"DDPG", "manual"}
