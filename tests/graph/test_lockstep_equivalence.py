@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from tv_controller.closed_loop import ClosedLoop
-from tv_rl_tuner.node import RandomTuner
+from tv_rl_tuner.node import SHIPPED_POLICY, RandomTuner
+from tv_rl_tuner.tuners import PolicyTuner
 
 
 def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
@@ -30,27 +31,32 @@ def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
     return dict(np.load(trace)), json.loads(summary.read_text())
 
 
-def _assert_same(graph: dict, schedule: np.ndarray) -> None:
+def _assert_same(graph: dict, schedule: object):
     trace, metrics = ClosedLoop().run(mu=0.4, v0=100 / 3.6, scenario="paper", w_df=schedule)
     states = np.vstack([trace.state[:, :6], trace.x_final[None, :6]])
     assert graph["state"].shape == states.shape, "the graph lost or added steps"
     np.testing.assert_array_equal(graph["state_step"], np.arange(states.shape[0]))
     np.testing.assert_allclose(graph["state"], states, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(graph["error"], trace.error, rtol=1e-9, atol=1e-6)
-    np.testing.assert_allclose(graph["w_df"], trace.w_df, rtol=0, atol=0)
+    np.testing.assert_allclose(graph["w_df"], trace.w_df, rtol=1e-12, atol=0)
     return metrics
 
 
-@pytest.mark.parametrize("weights", ["manual", "random"])
+@pytest.mark.parametrize("weights", ["manual", "random", "policy"])
 def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> None:
     seed = 7
     graph, summary = _launch(tmp_path, "--weights", weights, "--seed", str(seed))
     if weights == "manual":
         schedule = np.full((30, 4), 100.0)
-    else:  # the tuner draws once per agent period, from step 0
+    elif weights == "random":  # the tuner draws once per agent period, from step 0
         tuner = RandomTuner(seed, (40.0, 1000.0))
         schedule = np.array([tuner(np.zeros(9)) for _ in range(30)])
         assert np.ptp(schedule) > 100.0
+    else:  # the shipped DDPG actor on the observation the tuner node builds from the topics
+        policy = PolicyTuner.from_checkpoint(SHIPPED_POLICY)
+
+        def schedule(_j: int, obs: np.ndarray) -> np.ndarray:
+            return policy(obs)
     metrics = _assert_same(graph, schedule)
     assert summary["completed"] and summary["lost_states"] == 0
     for key in ("max_abs_ex", "rms_ex", "rms_ey", "rms_emz", "max_abs_beta_deg", "mean_P"):

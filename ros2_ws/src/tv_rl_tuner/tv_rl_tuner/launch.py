@@ -276,12 +276,16 @@ def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float
             "wall_s": round(wall, 3), **m.to_dict()}
 
 
+UNITS = {"wall_s": "s", "max_abs_ex": "N", "rms_ex": "N", "rms_ey": "N", "rms_emz": "N m",
+         "max_abs_beta_deg": "deg", "t_end": "s", "max_abs_ey": "N", "rms_yaw_rate_error": "rad/s"}
+
+
 def print_summary(summary: dict) -> None:
-    """Human-readable metrics table."""
+    """Human-readable metrics table (SI; β in degrees)."""
     print("\nrun summary")
     for key, value in summary.items():
         text = f"{value:.4g}" if isinstance(value, float) else str(value)
-        print(f"  {key:<20} {text}")
+        print(f"  {key:<20} {text} {UNITS.get(key, '')}".rstrip())
 
 
 def main(args: argparse.Namespace) -> int:
