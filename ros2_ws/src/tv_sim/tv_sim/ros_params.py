@@ -57,12 +57,17 @@ def declare(node: object, specs: list[Param]) -> dict[str, object]:
     return values
 
 
-def make_executor() -> object:
-    """rclpy's C++ EventsExecutor (several times less overhead per callback than the Python
-    SingleThreadedExecutor); ``TV_EXECUTOR=single`` selects the latter."""
+def make_executor(kind: str | None = None) -> object:
+    """An executor: ``events`` is rclpy's C++ EventsExecutor (about half the per-callback
+    overhead of the Python SingleThreadedExecutor: twice the lockstep rate), ``single`` the
+    latter. Default: ``$TV_EXECUTOR`` or ``events``.
+
+    rclpy 7.1's EventsExecutor fails on ``raw=True`` subscriptions with a two-argument callback
+    (message info), so nodes that need the receive timestamps ask for ``single``.
+    """
     from rclpy.executors import SingleThreadedExecutor
 
-    if os.environ.get("TV_EXECUTOR", "events") == "single":
+    if (kind or os.environ.get("TV_EXECUTOR", "events")) == "single":
         return SingleThreadedExecutor()
     from rclpy.experimental import EventsExecutor
 
@@ -71,13 +76,13 @@ def make_executor() -> object:
 
 def run_node(name: str, make: Callable[[], object],
              spin: Callable[[object, object], int] | None = None,
-             argv: list[str] | None = None) -> int:
+             argv: list[str] | None = None, executor: str | None = None) -> int:
     """Init rclpy, build the node with ``make()``, spin it until SIGINT/SIGTERM; exit code.
 
-    ``spin(node, executor)`` replaces the default loop (it should return when
-    ``node.stop_requested()`` turns true). The node's own ``shutdown()`` (if any) runs before
-    the context goes down, so a node can publish a last message or close a file. Bad parameters
-    give a one-line error and exit code 2.
+    ``executor`` is a :func:`make_executor` kind. ``spin(node, executor)`` replaces the default
+    loop (it should return when ``node.stop_requested()`` turns true). The node's own
+    ``shutdown()`` (if any) runs before the context goes down, so a node can publish a last
+    message or close a file. Bad parameters give a one-line error and exit code 2.
     """
     import rclpy
     from rclpy.exceptions import (
@@ -106,7 +111,7 @@ def run_node(name: str, make: Callable[[], object],
         rclpy.try_shutdown()
         return 2
     node.stop_requested = lambda: stop["requested"]
-    executor = make_executor()
+    executor = make_executor(executor)
     executor.add_node(node)
     code = 0
     try:

@@ -224,12 +224,6 @@ class PlayerNode(Node):
             yield cid, stamp, data
 
     def spin(self, executor: object) -> int:
-        import rclpy.executors
-
-        if not isinstance(executor, rclpy.executors.SingleThreadedExecutor):
-            executor.remove_node(self)  # as the recorder: the Python executor, spun by hand
-            executor = rclpy.executors.SingleThreadedExecutor()
-            executor.add_node(self)
         if not self.wait_for_subscribers(executor):
             return 1
         while self.play_once(executor) and self.cfg["loop"]:
@@ -243,7 +237,8 @@ class PlayerNode(Node):
 
 def main(argv: list[str] | None = None) -> int:
     """Console script ``tv_player``."""
-    return run_node("tv_player", PlayerNode, lambda node, ex: node.spin(ex), argv)
+    return run_node("tv_player", PlayerNode, lambda node, ex: node.spin(ex), argv,
+                    executor="single")  # as the recorder: spun by hand, message by message
 
 
 if __name__ == "__main__":

@@ -325,17 +325,12 @@ class RecorderNode(Node):
 def spin(node: RecorderNode, executor: object) -> int:
     """Spin until SIGINT/SIGTERM: wait on the executor, then drain the subscriptions directly.
 
-    rclpy 7.1's ``EventsExecutor`` (``run_node``'s default) fails on a ``raw=True`` subscription
-    with a two-argument callback (``SystemError: null argument to internal routine``), so the
-    recorder moves its node to a ``SingleThreadedExecutor``, which delivers the message info.
+    Runs on the Python ``SingleThreadedExecutor`` (see ``main``): rclpy 7.1's ``EventsExecutor``
+    fails on a ``raw=True`` subscription with a two-argument callback (``SystemError: null
+    argument to internal routine``), and the recorder needs the message info's timestamps.
     """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
-    if not isinstance(executor, SingleThreadedExecutor):
-        executor.remove_node(node)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
     while rclpy.ok() and not node.stop_requested():
         executor.spin_once(timeout_sec=0.05)
         node.drain()
@@ -345,7 +340,7 @@ def spin(node: RecorderNode, executor: object) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Console script ``tv_recorder``."""
-    return run_node("tv_recorder", RecorderNode, spin, argv=argv)
+    return run_node("tv_recorder", RecorderNode, spin, argv=argv, executor="single")
 
 
 if __name__ == "__main__":
