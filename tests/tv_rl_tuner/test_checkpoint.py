@@ -52,6 +52,25 @@ def test_round_trip_gives_identical_actions_and_state(trained):
     assert torch.equal(step_a, step_b)
 
 
+def test_loaded_agent_keeps_training_like_the_original(trained):
+    """The fast update path uses the loaded optimiser state (param groups replaced on load)."""
+    import copy
+
+    agent, path = trained
+    original = copy.deepcopy(agent)
+    loaded = load_checkpoint(path).agent
+    loaded.buffer = copy.deepcopy(original.buffer)  # same replay contents and sampler state
+    for _ in range(5):
+        assert loaded.update() == original.update()
+    for key in ("actor", "critic", "actor_target", "critic_target"):
+        a, b = getattr(original, key).state_dict(), getattr(loaded, key).state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a)
+    state_a = original.actor_optim.state_dict()["state"]
+    state_b = loaded.actor_optim.state_dict()["state"]
+    assert all(torch.equal(state_a[i]["exp_avg"], state_b[i]["exp_avg"]) for i in state_a)
+    assert float(state_b[0]["step"]) == agent.updates + 5
+
+
 def test_file_is_weights_only_loadable(trained):
     raw = torch.load(trained[1], weights_only=True)
     assert raw["format_version"] == FORMAT_VERSION

@@ -7,14 +7,24 @@ import pytest
 import torch
 
 from tv_rl_tuner.ddpg import (
+    AdamKernel,
     DDPGAgent,
     DDPGConfig,
     Transition,
     bootstrapped_target,
+    make_adam,
+    mean_item,
     soft_update,
     td_target,
 )
-from tv_rl_tuner.networks import Actor, Critic
+from tv_rl_tuner.networks import (
+    Actor,
+    Critic,
+    linear_layers,
+    mlp_forward,
+    mlp_input_grad,
+    mlp_param_grads,
+)
 from tv_rl_tuner.replay import Batch, ReplayBuffer
 from tv_rl_tuner.scaling import OBS_SCALE, W_MAX, W_MIN, weights_to_action
 
@@ -199,6 +209,120 @@ def test_same_seed_identical_and_different_seed_differs():
     assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
     assert losses_a != losses_c
     assert not all(torch.equal(params_a[k], params_c[k]) for k in params_a)
+
+
+# --- hand-written update vs the autograd / torch.optim formulation ---------------------------
+
+
+def test_hand_written_mlp_gradients_match_autograd():
+    torch.manual_seed(0)
+    critic = Critic(obs_dim=9, action_dim=4, hidden=100)
+    x = torch.randn(70, 13, requires_grad=True)
+    upstream = torch.randn(70, 1)
+    (critic.net(x) * upstream).sum().backward()
+    layers = linear_layers(critic.net)
+    with torch.no_grad():
+        activations = mlp_forward(layers, x.detach())
+        grads = mlp_param_grads(layers, activations, upstream)
+        grad_x = mlp_input_grad(layers, activations, upstream)
+        assert torch.equal(activations[-1], critic.net(x))  # the forward is nn.Linear's
+    for got, p in zip(grads, critic.parameters(), strict=True):
+        torch.testing.assert_close(got, p.grad)
+    torch.testing.assert_close(grad_x, x.grad)
+
+
+def test_adam_kernel_equals_fused_adam_step():
+    torch.manual_seed(0)
+    ref, fast = Critic(3, 2, hidden=8), Critic(3, 2, hidden=8)
+    fast.load_state_dict(ref.state_dict())
+    ref_optim, fast_optim = make_adam(ref, 1e-2, 0.1), make_adam(fast, 1e-2, 0.1)
+    kernel = AdamKernel(fast_optim, list(fast.parameters()))
+    for _ in range(5):
+        grads = [torch.randn_like(p) for p in ref.parameters()]
+        for p, g in zip(ref.parameters(), grads, strict=True):
+            p.grad = g.clone()
+        ref_optim.step()
+        kernel.step(grads)
+    for a, b in zip(ref.parameters(), fast.parameters(), strict=True):
+        assert torch.equal(a, b)
+    ref_state, fast_state = ref_optim.state_dict(), fast_optim.state_dict()
+    assert ref_state["param_groups"] == fast_state["param_groups"]
+    for i, state in ref_state["state"].items():
+        assert all(torch.equal(v, fast_state["state"][i][k]) for k, v in state.items())
+
+
+def test_adam_kernel_refuses_unsupported_variants():
+    critic = Critic(3, 2, hidden=8)
+    optim = torch.optim.Adam(critic.parameters(), amsgrad=True, fused=True)
+    kernel = AdamKernel(optim, list(critic.parameters()))
+    with pytest.raises(ValueError, match="plain Adam"):
+        kernel.step([torch.zeros_like(p) for p in critic.parameters()])
+
+
+def autograd_update(agent: DDPGAgent) -> tuple[float, float]:
+    """The update written with autograd and ``Optimizer.step`` (the reference semantics)."""
+    c = agent.config
+    batch = agent.buffer.sample(c.batch_size)
+    y = bootstrapped_target(batch, agent.actor_target, agent.critic_target, c.gamma)
+    critic_loss = 0.5 * (agent.critic(batch.obs, batch.action) - y).square().mean()
+    agent.critic_optim.zero_grad()
+    critic_loss.backward()
+    agent.critic_optim.step()
+    actor_loss = -agent.critic(batch.obs, agent.actor(batch.obs)).mean()
+    agent.actor_optim.zero_grad()
+    actor_loss.backward(inputs=list(agent.actor.parameters()))
+    agent.actor_optim.step()
+    soft_update(
+        [*agent.actor_target.parameters(), *agent.critic_target.parameters()],
+        [*agent.actor.parameters(), *agent.critic.parameters()],
+        c.tau,
+    )
+    return critic_loss.item(), actor_loss.item()
+
+
+def test_update_matches_autograd_reference():
+    agent = filled_agent(seed=5, n=300)
+    reference = copy.deepcopy(agent)
+    for _ in range(30):
+        fast_losses = agent.update()
+        ref_losses = autograd_update(reference)
+        assert fast_losses == pytest.approx(ref_losses, rel=1e-5)
+    for key in ("actor", "critic", "actor_target", "critic_target"):
+        got, want = getattr(agent, key).state_dict(), getattr(reference, key).state_dict()
+        for name in want:
+            torch.testing.assert_close(got[name], want[name], rtol=1e-5, atol=1e-7)
+
+
+def test_deep_copied_agent_updates_its_own_networks():
+    agent = filled_agent(seed=6, n=100)
+    twin = copy.deepcopy(agent)
+    before = twin.critic.net[0].weight.detach().clone()
+    for _ in range(5):
+        assert twin.update() == agent.update()  # a shared tensor would be stepped twice
+    assert not torch.equal(twin.critic.net[0].weight, before)
+    for key in ("actor", "critic", "actor_target", "critic_target"):
+        a, b = getattr(agent, key).state_dict(), getattr(twin, key).state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_mean_item_is_torch_mean():
+    gen = torch.Generator().manual_seed(0)
+    for n in (1, 7, 70, 1000):
+        for _ in range(50):
+            x = torch.randn(n, 1, generator=gen) * 1e3
+            assert mean_item(x) == x.mean().item()
+
+
+def test_policy_accepts_1d_and_batched_observations():
+    agent = DDPGAgent(DDPGConfig(buffer_size=10))
+    obs = synthetic_obs(np.random.default_rng(0), 5)
+    with torch.no_grad():
+        expected = agent.actor(torch.from_numpy(
+            ((obs - np.array(agent.config.obs_offset)) / np.array(OBS_SCALE)).astype(np.float32)
+        )).numpy()
+    np.testing.assert_allclose(agent.policy.normalised(obs), expected, rtol=1e-6, atol=1e-7)
+    assert agent.policy.normalised(obs[0]).shape == (4,)
+    np.testing.assert_allclose(agent.policy.normalised(obs[0]), expected[0], rtol=1e-6, atol=1e-6)
 
 
 # --- learning --------------------------------------------------------------------------------

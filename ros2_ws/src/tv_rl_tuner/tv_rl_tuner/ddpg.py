@@ -17,12 +17,20 @@ after ~1500 of them in our measurements; the agent therefore enables flush-to-ze
 (``torch.set_flush_denormal(True)``, a per-thread CPU flag that also affects numpy in that
 thread) at construction unless ``DDPGConfig.flush_denormal`` is False. Same ``seed`` and same
 thread count give bit-identical results.
+
+The gradient step does not use autograd or ``Optimizer.step``: at batch 70 and 100 hidden units
+their Python/bookkeeping overhead (~170 µs per ``Adam.step``, ~10 µs per autograd op) dominated
+the arithmetic. It computes the same losses' gradients by hand (:mod:`tv_rl_tuner.networks`) and
+applies the same fused Adam kernel to the optimisers' own state (:class:`AdamKernel`), so
+``actor_optim``/``critic_optim`` state dicts and checkpoints are unchanged. The results may
+differ from the autograd formulation by float32 rounding (order of the backward products); on
+our machine they were bit-identical (2000 updates; the 650-episode paper training).
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -31,7 +39,7 @@ import torch
 from numpy.typing import ArrayLike, NDArray
 from torch import nn
 
-from .networks import Actor, Critic
+from .networks import Actor, Critic, linear_layers, mlp_forward, mlp_input_grad, mlp_param_grads
 from .noise import OUNoise
 from .replay import Batch, ReplayBuffer
 from .scaling import (
@@ -116,6 +124,15 @@ def configure_torch(num_threads: int = 1, flush_denormal: bool = True) -> None:
     torch.set_flush_denormal(flush_denormal)
 
 
+def mean_item(x: torch.Tensor) -> float:
+    """``x.mean().item()`` of a float32 tensor, bit for bit, one torch op cheaper.
+
+    ATen's CPU mean is ``sum().div_(n)`` in float32; the float64 quotient of the float32 sum,
+    rounded to float32, is that same correctly rounded float32 quotient.
+    """
+    return float(np.float32(x.sum().item() / x.numel()))
+
+
 def td_target(
     reward: torch.Tensor, terminated: torch.Tensor, next_q: torch.Tensor, gamma: float
 ) -> torch.Tensor:
@@ -149,18 +166,83 @@ def make_adam(module: nn.Module, lr: float, weight_decay: float) -> torch.optim.
     return torch.optim.Adam(groups, lr=lr, fused=True)  # fused: ~4x less overhead on CPU
 
 
+class AdamKernel:
+    """``optim.step()`` of a fused ``torch.optim.Adam`` for explicit gradients, minus its overhead.
+
+    :meth:`step` runs what ``Adam(fused=True).step()`` runs for every param group (step counters
+    += 1, then ``torch._fused_adam_`` with the group's lr, betas, eps and weight_decay, read from
+    ``optim.param_groups`` at each call) on the optimiser's own ``optim.state`` tensors, created
+    lazily as Adam creates them. ``optim.state_dict()``/``load_state_dict()`` therefore work as
+    before. Gradients are passed in ``params`` order instead of being read from ``p.grad``.
+    """
+
+    def __init__(self, optim: torch.optim.Adam, params: Sequence[torch.Tensor]) -> None:
+        self.optim = optim
+        self._one = torch.ones((), dtype=torch.float32)  # step += 1 (a tensor: ~4x faster on CPU)
+        position = {id(p): i for i, p in enumerate(params)}
+        # Param groups are replaced by load_state_dict, their params lists (and order) are not.
+        self._index = [[position[id(p)] for p in g["params"]] for g in optim.param_groups]
+
+    def step(self, grads: Sequence[torch.Tensor]) -> None:
+        """One Adam step with ``grads[i]`` the gradient of ``params[i]``."""
+        groups = self.optim.param_groups
+        states = [[self._state(p) for p in group["params"]] for group in groups]
+        steps = [[s["step"] for s in group_states] for group_states in states]
+        all_steps = [step for group_steps in steps for step in group_steps]
+        torch._foreach_add_(all_steps, [self._one] * len(all_steps))
+        for group, index, group_states, group_steps in zip(
+            groups, self._index, states, steps, strict=True
+        ):
+            _check_plain_fused_adam(group)
+            beta1, beta2 = group["betas"]
+            torch._fused_adam_(
+                group["params"],
+                [grads[i] for i in index],
+                [s["exp_avg"] for s in group_states],
+                [s["exp_avg_sq"] for s in group_states],
+                [],
+                group_steps,
+                amsgrad=False,
+                lr=group["lr"],
+                beta1=beta1,
+                beta2=beta2,
+                weight_decay=group["weight_decay"],
+                eps=group["eps"],
+                maximize=False,
+            )
+
+    def _state(self, p: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Adam's state of ``p``, initialised as ``Adam._init_group`` does for fused Adam."""
+        state = self.optim.state[p]
+        if not state:
+            state["step"] = torch.zeros((), dtype=torch.float32, device=p.device)
+            state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+            state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        return state
+
+
+def _check_plain_fused_adam(group: dict[str, Any]) -> None:
+    """Refuse Adam variants :class:`AdamKernel` does not implement (as :func:`make_adam` builds)."""
+    unsupported = ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
+    if not group["fused"] or any(group.get(flag, False) for flag in unsupported):
+        raise ValueError("AdamKernel supports only plain Adam(fused=True) param groups")
+
+
 class ActorPolicy:
     """Greedy deployment policy: SI observation(s) → W_df entries, from an actor and its config."""
 
     def __init__(self, actor: Actor, config: DDPGConfig) -> None:
         self.actor, self.config = actor, config
+        self._layers = linear_layers(actor.net)  # = actor(x) without nn.Module call overhead
+        self._obs_scale = np.asarray(config.obs_scale, dtype=np.float64)
+        self._obs_offset = np.asarray(config.obs_offset, dtype=np.float64)
 
     def normalised(self, obs: ArrayLike) -> NDArray[np.float64]:
         """Actor output in [-1, 1] for SI observation(s) of shape (obs_dim,) or (N, obs_dim)."""
-        c = self.config
-        x = torch.from_numpy(scale_observation(obs, c.obs_scale, c.obs_offset))
-        with torch.no_grad():
-            return self.actor(x).numpy().astype(np.float64)
+        x = torch.from_numpy(scale_observation(obs, self._obs_scale, self._obs_offset))
+        with torch.no_grad():  # = Actor.forward on the rows of x
+            action = mlp_forward(self._layers, x.reshape(-1, x.shape[-1]))[-1].tanh_()
+        return action.reshape(*x.shape[:-1], -1).numpy().astype(np.float64)
 
     def __call__(self, obs: ArrayLike) -> NDArray[np.float64]:
         """W_df entries in [action_low, action_high], same leading shape as ``obs``."""
@@ -213,7 +295,13 @@ class DDPGAgent:
         self.updates = 0  # gradient steps taken
         self._target_params = [*self.actor_target.parameters(), *self.critic_target.parameters()]
         self._online_params = [*self.actor.parameters(), *self.critic.parameters()]
-        self._actor_params = list(self.actor.parameters())
+        # Live (weight, bias) lists for the hand-written passes; load_state_dict copies in place.
+        self._actor_layers = linear_layers(self.actor.net)
+        self._critic_layers = linear_layers(self.critic.net)
+        self._actor_target_layers = linear_layers(self.actor_target.net)
+        self._critic_target_layers = linear_layers(self.critic_target.net)
+        self._actor_adam = AdamKernel(self.actor_optim, list(self.actor.parameters()))
+        self._critic_adam = AdamKernel(self.critic_optim, list(self.critic.parameters()))
 
     def state_dict(self) -> dict[str, Any]:
         """Networks, targets and optimisers (torch state dicts) plus a ``progress`` dict."""
@@ -282,25 +370,40 @@ class DDPGAgent:
     def update(self) -> Losses:
         """One gradient step on a sampled mini-batch: critic, actor, then soft target update."""
         batch = self.buffer.sample(self.config.batch_size)
-        critic_loss = self._critic_step(batch)
-        actor_loss = self._actor_step(batch.obs)
-        soft_update(self._target_params, self._online_params, self.config.tau)
+        with torch.no_grad():
+            critic_loss = self._critic_step(batch)
+            actor_loss = self._actor_step(batch.obs)
+            soft_update(self._target_params, self._online_params, self.config.tau)
         self.updates += 1
         return Losses(critic_loss, actor_loss)
 
+    def _target(self, batch: Batch) -> torch.Tensor:
+        """TD target (B, 1) from the target networks (= :func:`bootstrapped_target`)."""
+        next_action = mlp_forward(self._actor_target_layers, batch.next_obs)[-1].tanh_()
+        next_x = torch.cat((batch.next_obs, next_action), dim=1)
+        next_q = mlp_forward(self._critic_target_layers, next_x)[-1]
+        return td_target(batch.reward, batch.terminated, next_q, self.config.gamma)
+
     def _critic_step(self, batch: Batch) -> float:
         """Adam step on the critic loss ``0.5 · mean (Q(s, a) − y)²``."""
-        y = bootstrapped_target(batch, self.actor_target, self.critic_target, self.config.gamma)
-        loss = 0.5 * (self.critic(batch.obs, batch.action) - y).square().mean()
-        self.critic_optim.zero_grad()
-        loss.backward()
-        self.critic_optim.step()
-        return loss.item()
+        y = self._target(batch)
+        activations = mlp_forward(self._critic_layers, torch.cat((batch.obs, batch.action), 1))
+        error = activations[-1] - y
+        # d loss / d Q = (Q − y) / B
+        self._critic_adam.step(
+            mlp_param_grads(self._critic_layers, activations, error * (1.0 / len(error)))
+        )
+        return 0.5 * mean_item(error.square())
 
     def _actor_step(self, obs: torch.Tensor) -> float:
-        """Adam step on ``−mean Q(s, μ(s))``; gradients flow to the actor parameters only."""
-        loss = -self.critic(obs, self.actor(obs)).mean()
-        self.actor_optim.zero_grad()
-        loss.backward(inputs=self._actor_params)
-        self.actor_optim.step()
-        return loss.item()
+        """Adam step on ``−mean Q(s, μ(s))`` (the updated critic); only the actor is changed."""
+        actor_activations = mlp_forward(self._actor_layers, obs)
+        action = actor_activations[-1].tanh()
+        critic_activations = mlp_forward(self._critic_layers, torch.cat((obs, action), 1))
+        q = critic_activations[-1]
+        grad_q = torch.full_like(q, -1.0 / len(q))  # d loss / d Q
+        grad_action = mlp_input_grad(self._critic_layers, critic_activations, grad_q)
+        grad_action = grad_action[:, obs.shape[1] :]
+        grad_pre_tanh = torch.ops.aten.tanh_backward(grad_action, action)  # · (1 − μ²)
+        self._actor_adam.step(mlp_param_grads(self._actor_layers, actor_activations, grad_pre_tanh))
+        return -mean_item(q)
