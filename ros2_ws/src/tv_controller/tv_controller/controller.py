@@ -140,11 +140,17 @@ class TorqueVectoringController:
         fy: np.ndarray,
         t_act: np.ndarray,
         w_df: np.ndarray | None = None,
+        checked: bool = False,
     ) -> ControlOutput:
         """One control step. w_df None → manual weights; values outside the bounds are clipped
-        (counted in `n_clipped`); non-finite or wrong-length W_df raises ValueError."""
+        (counted in `n_clipped`); non-finite or wrong-length W_df raises ValueError.
+
+        ``checked=True`` skips that check: the caller guarantees a float64 (4,) array inside the
+        bounds (the ROS node validates weights once, on receipt, not 100 times a second)."""
         if w_df is None:
             w = self.params.w_df_manual_array
+        elif checked:
+            w = w_df
         else:
             w, n = validate_w_df(w_df, self.params.w_df_min, self.params.w_df_max)
             self.n_clipped += n

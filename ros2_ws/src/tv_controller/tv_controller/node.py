@@ -117,7 +117,7 @@ class ControllerNode(Node):
                 f"w_df {w.tolist()} outside [{self.params.w_df_min}, {self.params.w_df_max}]")
 
     def _on_weights(self, msg: ControlWeights) -> None:
-        self.weights = Weights(np.array(msg.w_df, dtype=np.float64), int(msg.step),
+        self.weights = Weights(np.array(msg.w_df, dtype=np.float64).reshape(4), int(msg.step),
                                msg.source or "tuner", self._now())
         self._check_pending()
 
@@ -179,8 +179,9 @@ class ControllerNode(Node):
         delta = msg.steering_angle if di is None else di.steering_angle
         tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
         w, source = weights
-        out = self.core.step(delta, tff, msg.vx, msg.yaw_rate, np.asarray(msg.tire_fx),
-                             np.asarray(msg.tire_fy), np.asarray(msg.wheel_torque), w)
+        # w: the manual weights (validated at start-up) or weights validated on receipt
+        out = self.core.step(delta, tff, msg.vx, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
+                             msg.wheel_torque, w, checked=True)
         self.steps += 1
         if source == "fallback":
             self.fallback_steps += 1

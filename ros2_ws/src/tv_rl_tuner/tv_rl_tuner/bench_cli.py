@@ -21,13 +21,14 @@ MODULES = {
     "record": "tv_rl_tuner.bag.bench",
 }
 SCRIPTS = {"plant": "bench_plant.py", "controller": "bench_controller.py"}
+PASS_THROUGH = True  # `tv bench plant --json X`: the script parses its own options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="bench", required=True, metavar="BENCH")
     for name, script in SCRIPTS.items():
-        p = sub.add_parser(name, help=f"scripts/{script}", add_help=False)
-        p.add_argument("rest", nargs=argparse.REMAINDER)
+        sub.add_parser(name, help=f"scripts/{script} (its options: tv bench {name} --help)",
+                       add_help=False)
     for name, module in MODULES.items():
         p = sub.add_parser(name, help=f"{module}")
         try:
@@ -37,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.bench not in SCRIPTS and args.rest:
+        print(f"tv bench {args.bench}: unrecognized arguments: {' '.join(args.rest)}",
+              file=sys.stderr)
+        return 2
     if args.bench in SCRIPTS:
         root = Path(os.environ.get("TV_ROOT", Path.cwd()))
         script = root / "scripts" / SCRIPTS[args.bench]

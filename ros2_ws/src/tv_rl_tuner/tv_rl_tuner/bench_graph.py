@@ -1,9 +1,11 @@
 """``tv bench graph``: timing of the ROS 2 node graph, printed as JSON.
 
-Realtime mode at 100 Hz for ``--realtime-s`` seconds: latency from the sim's ``/tv/vehicle_state``
-publish to its receipt of the answering ``/tv/wheel_torques`` (p50, p99, max), missed control
-deadlines, the tuner's period jitter (as seen by a subscriber of ``/tv/w_df``) and the CPU share
-of each node. Lockstep mode: wall time of one 15 s run and its speed-up over real time.
+A bare Python 100 Hz sleep loop first measures how late this machine wakes a timer (the floor
+under any realtime figure). Then realtime mode at 100 Hz for ``--realtime-s`` seconds: latency
+from the sim's ``/tv/vehicle_state`` publish to its receipt of the answering
+``/tv/wheel_torques`` (p50, p99, max), missed control deadlines, the tuner's period jitter (as
+seen by a subscriber of ``/tv/w_df``) and the CPU share of each node. Lockstep mode: wall time
+of one 15 s run and its speed-up over real time.
 """
 
 from __future__ import annotations
@@ -117,6 +119,22 @@ def run_graph(mode: str, duration: float, workdir: Path) -> dict:
     return stats
 
 
+def timer_baseline(seconds: float, period: float = 0.01) -> dict:
+    """How late a bare Python loop wakes on a ``period`` grid on this machine (no ROS at all):
+    the floor under the graph's missed deadlines and tail latency (a VM's scheduling jitter)."""
+    late = []
+    t_next = time.monotonic() + period
+    for _ in range(round(seconds / period)):
+        while (remaining := t_next - time.monotonic()) > 0:
+            time.sleep(remaining)
+        late.append(time.monotonic() - t_next)
+        t_next += period
+    ms = np.array(late) * 1e3
+    return {"ticks": int(ms.size), "late_ms_p50": float(np.median(ms)),
+            "late_ms_p99": float(np.percentile(ms, 99)), "late_ms_max": float(ms.max()),
+            "share_later_than_5ms": float(np.mean(ms > 5.0))}
+
+
 def main(args: argparse.Namespace) -> int:
     workdir = Path(tempfile.mkdtemp(prefix="tv-bench-graph-"))
     env_note = {"ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID"), "cpus": os.cpu_count()}
@@ -126,9 +144,11 @@ def main(args: argparse.Namespace) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"tv bench graph: realtime {args.realtime_s} s, then lockstep {args.lockstep_s} s "
           f"(logs in {workdir})", file=sys.stderr)
+    baseline = timer_baseline(min(args.realtime_s, 20.0))
     realtime = run_graph("realtime", args.realtime_s, workdir)
     lockstep = run_graph("lockstep", args.lockstep_s, workdir)
     result = {
+        "python_100hz_timer_baseline": baseline,
         "realtime": realtime,
         "lockstep": lockstep,
         "targets": {"latency_ms_p50": 1.0, "latency_ms_p99": 3.0, "missed_deadline_share": 0.001,

@@ -59,7 +59,10 @@ def main(argv: list[str] | None = None) -> int:
         raise
     parser = argparse.ArgumentParser(prog=f"tv {top.command}", description=help_text)
     module.add_arguments(parser)
-    args = parser.parse_args(top.args)
+    if getattr(module, "PASS_THROUGH", False):  # unknown options go on to a script
+        args, args.rest = parser.parse_known_args(top.args)
+    else:
+        args = parser.parse_args(top.args)
     try:
         return int(module.main(args) or 0)
     except KeyboardInterrupt:

@@ -103,6 +103,7 @@ class SimNode(Node):
         self.controller_present = True
         self._published_at = 0.0  # wall time of the last VehicleState publish [s]
         self.latencies: list[float] = []  # state publish -> command receipt [s] (wall)
+        self.missed_steps: list[int] = []  # realtime: steps whose command came too late
         self._ack_timeout = Duration(seconds=cfg["lockstep_timeout"])
         qos = {t: topics.qos_for(t, self.timing.dt_control) for t in topics.TOPIC_TYPES}
         self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE,
@@ -235,6 +236,7 @@ class SimNode(Node):
                 executor.spin_once(timeout_sec=remaining)
             if self.command is None:
                 self.missed_deadlines += 1
+                self.missed_steps.append(self.k)
             self.advance()
             self.publish_step()
             next_tick += period
@@ -268,7 +270,8 @@ class SimNode(Node):
                  "wall_s": wall, "x_real_time": self.t / wall if wall > 0 else None,
                  "missed_deadlines": self.missed_deadlines, "fallback_steps": self.fallback_steps,
                  "commands": int(lat.size), "latency_ms_p50": pct(50), "latency_ms_p99": pct(99),
-                 "latency_ms_max": float(lat.max()) if lat.size else float("nan")}
+                 "latency_ms_max": float(lat.max()) if lat.size else float("nan"),
+                 "missed_steps": self.missed_steps[:1000]}
         with open(self.cfg["stats_path"], "w") as f:
             json.dump(stats, f, indent=2)
 

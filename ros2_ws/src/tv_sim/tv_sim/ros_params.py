@@ -8,6 +8,7 @@ file, ``-p name:=value`` or ``ros2 param set``) is refused by rclpy with the ran
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -111,6 +112,8 @@ def run_node(name: str, make: Callable[[], object],
         rclpy.try_shutdown()
         return 2
     node.stop_requested = lambda: stop["requested"]
+    gc.collect()
+    gc.freeze()  # start-up objects (modules, numba, torch) are never scanned again: fewer pauses
     executor = make_executor(executor)
     executor.add_node(node)
     code = 0
