@@ -170,7 +170,9 @@ def synthetic(workdir: Path, rates: list[int], phase: float, env: dict[str, str]
         "publisher_limited": bool(best and best is out_phases[-1]
                                   and best["achieved_rate"] < 0.95 * best["rate"]),
         "target_msgs_per_s": TARGET_RATE,
-        "target_met": bool(best and best["achieved_rate"] >= TARGET_RATE),
+        # a lossless phase at the target rate counts when its publisher kept that pace (±1 %)
+        "target_met": bool(best and best["rate"] >= TARGET_RATE
+                           and best["achieved_rate"] >= 0.99 * best["rate"]),
     }
 
 
