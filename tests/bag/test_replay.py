@@ -77,7 +77,8 @@ def test_replay_into_fresh_controller_reproduces_torques(recorded, tmp_path) -> 
         play = subprocess.run(
             [sys.executable, "-m", "tv_rl_tuner.cli", "bag", "play", str(recorded.bag),
              "--rate", "0.5", "--topics", topics.VEHICLE_STATE, topics.DRIVER_INPUT, topics.W_DF,
-             "--wait-subscribers", "1"], capture_output=True, text=True, timeout=60)
+             "--wait-subscribers", "1", "--answer-topic", topics.WHEEL_TORQUES],
+            capture_output=True, text=True, timeout=60)
         assert play.returncode == 0, play.stdout + play.stderr
         deadline = time.monotonic() + 5
         while len(collector.torques) < len(recorded_torques) and time.monotonic() < deadline:

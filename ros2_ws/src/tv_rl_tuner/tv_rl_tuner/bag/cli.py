@@ -2,7 +2,7 @@
 
     tv bag info RUN.mcap [--json]
     tv bag play RUN.mcap [--rate R] [--topics T …] [--loop] [--clock/--no-clock]
-                [--timing stamp|log_time] [--wait-subscribers N]
+                [--timing stamp|log_time] [--wait-subscribers N] [--answer-topic TOPIC]
     tv bag eval RUN.mcap … [--json PATH]
     tv bag dataset RUN.mcap … --out data.npz
     tv bag recover RUN.mcap [-o OUT.mcap]
@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
                    help="wait for N subscribers on --wait-topic before starting")
     p.add_argument("--wait-topic", default="/tv/vehicle_state")
+    p.add_argument("--answer-topic", default="", metavar="TOPIC",
+                   help="lockstep replay: after each --wait-topic message wait for the answer "
+                        "with the same step on TOPIC (e.g. /tv/wheel_torques)")
     p.add_argument("--start-delay", type=float, default=0.5, metavar="S")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    help="further ROS arguments for the player node")
@@ -73,7 +76,8 @@ def play_argv(args: argparse.Namespace) -> list[str]:
             "-p", f"clock:={'true' if args.clock else 'false'}",
             "-p", f"min_subscribers:={int(args.wait_subscribers)}",
             "-p", f"wait_topic:={args.wait_topic}",
-            "-p", f"start_delay:={float(args.start_delay)}"]
+            "-p", f"start_delay:={float(args.start_delay)}",
+            "-p", f"answer_topic:={args.answer_topic}"]
     if args.topics:
         argv += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
     return argv + list(args.ros_args or [])

@@ -21,6 +21,11 @@ gets a ``/clock`` carrying each message's log time just before it. So a node wit
 
 ``min_subscribers`` waits until ``wait_topic`` has that many subscribers (then ``start_delay``)
 before the first message, so a node started next to the player misses nothing.
+
+``answer_topic`` turns the replay into lockstep: after the ``wait_topic`` message of step k
+the player waits (at most ``answer_timeout``) for a message with ``step >= k`` on the answer
+topic, e.g. the controller's ``/tv/wheel_torques``, so a depth-1 subscriber under test is never
+overrun, however slowly it or the machine runs (timing then follows the answers, not the clock).
 """
 
 from __future__ import annotations
@@ -58,6 +63,11 @@ PARAMS = [
     Param("max_lateness", 0.002, "a message later than this [s] wall shifts the time base "
           "instead of being followed by a burst (keeps the recorded spacing)", 0.0, 60.0),
     Param("drain_time", 0.5, "keep spinning after the last message [s] wall", 0.0, 60.0),
+    Param("answer_topic", "", "lockstep replay: after each message on wait_topic (step k), wait "
+          "until a message with step >= k arrives here (e.g. /tv/wheel_torques), so a node under "
+          "test cannot be overrun whatever the machine's scheduling; empty: timed replay"),
+    Param("answer_timeout", 1.0, "lockstep replay: wall time to wait for each answer [s]",
+          0.001, 60.0),
 ]
 
 
@@ -150,12 +160,48 @@ class PlayerNode(Node):
                                                          topics.qos_for(topics.CLOCK))
         self.sent: Counter[str] = Counter()
         self.shifts = 0
+        self.unanswered = 0
         if cfg["timing"] == "stamp" and not self.stamped:
             self.get_logger().warning("a played type has no leading header stamp: timing by "
                                       "log_time")
         self.by_stamp = cfg["timing"] == "stamp" and self.stamped
+        self.answered = -1  # highest step seen on answer_topic
+        self.state_type = None
+        if cfg["answer_topic"]:
+            self._subscribe_answers(summary)
         self.get_logger().info(f"playing {sorted(t for t, _ in self.channels.values())} from "
                                f"{self.path} at rate {cfg['rate']}")
+
+    def _subscribe_answers(self, summary: object) -> None:
+        """Subscribe to ``answer_topic`` with its recorded type; remember the played state type."""
+        types = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()
+                 if ch.schema_id in summary.schemas}
+        topic, wait_topic = self.cfg["answer_topic"], self.cfg["wait_topic"]
+        if topic not in types or wait_topic not in types:
+            raise ValueError(f"answer_topic {topic!r} and wait_topic {wait_topic!r} must both be "
+                             f"in the recording ({sorted(types)})")
+        self.state_type = sch.python_type(types[wait_topic])
+
+        def on_answer(msg: object) -> None:
+            self.answered = max(self.answered, int(msg.step))
+
+        self.create_subscription(sch.python_type(types[topic]), topic, on_answer,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+
+    def _await_answer(self, executor: object, data: bytes) -> bool:
+        """Lockstep replay: wait for the answer to the state ``data`` (the step's other messages
+        are out by then: a W_df the answer depends on must not be held back); False on stop."""
+        from rclpy.serialization import deserialize_message
+
+        step = int(deserialize_message(data, self.state_type).step)
+        deadline = time.monotonic() + self.cfg["answer_timeout"]
+        while self.answered < step and not self.stop_requested():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self.unanswered += 1
+                break
+            executor.spin_once(timeout_sec=remaining)
+        return not self.stop_requested()
 
     def _wait(self, executor: object, until: float) -> bool:
         """Sleep until the monotonic time ``until`` (serving the node's services in between);
@@ -187,6 +233,7 @@ class PlayerNode(Node):
         t0 = time.monotonic()
         first = None
         last = None
+        pending = None  # lockstep replay: (state CDR, its time) awaiting the answer
         clock_msg = Clock()
         for cid, t, data in self._messages():
             entry = self.channels.get(cid)
@@ -206,8 +253,17 @@ class PlayerNode(Node):
                     self.synthetic_clock.publish(clock_msg)
                 last = lt
                 topic, pub = entry
+                if pending is not None and lt > pending[1]:  # the step's messages are all out
+                    if not self._await_answer(executor, pending[0]):
+                        return False
+                    pending = None
+                    t0 = time.monotonic() - (lt - first) * 1e-9 / rate  # time follows answers
                 pub.publish(data)
                 self.sent[topic] += 1
+                if self.state_type is not None and topic == self.cfg["wait_topic"]:
+                    pending = (data, lt)
+        if pending is not None:
+            return self._await_answer(executor, pending[0])
         return True
 
     def _messages(self):
@@ -231,7 +287,8 @@ class PlayerNode(Node):
         self._wait(executor, time.monotonic() + self.cfg["drain_time"])
         self.get_logger().info("published " + ", ".join(
             f"{t} {n}" for t, n in sorted(self.sent.items())) + f"; fell behind {self.shifts} "
-            f"times (> {self.cfg['max_lateness']} s)")
+            f"times (> {self.cfg['max_lateness']} s)" + (
+                f"; unanswered steps {self.unanswered}" if self.state_type is not None else ""))
         return 0
 
 
