@@ -137,11 +137,10 @@ def timer_baseline(seconds: float, period: float = 0.01) -> dict:
 
 def main(args: argparse.Namespace) -> int:
     workdir = Path(tempfile.mkdtemp(prefix="tv-bench-graph-"))
-    env_note = {"ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID"), "cpus": os.cpu_count()}
-    if "ROS_DOMAIN_ID" not in os.environ:
-        os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
-        env_note["ROS_DOMAIN_ID"] = os.environ["ROS_DOMAIN_ID"]
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from tv_rl_tuner.launch import graph_environment
+
+    os.environ.update(graph_environment())  # LOCALHOST, a fresh domain unless one is set
+    env_note = {"ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"], "cpus": os.cpu_count()}
     print(f"tv bench graph: realtime {args.realtime_s} s, then lockstep {args.lockstep_s} s "
           f"(logs in {workdir})", file=sys.stderr)
     baseline = timer_baseline(min(args.realtime_s, 20.0))
