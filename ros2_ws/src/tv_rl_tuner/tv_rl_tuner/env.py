@@ -13,7 +13,10 @@ One `step` is one agent period (Ts = 0.5 s = 50 control steps of the in-process 
 * **Reward** — paper units, `reward`: ``r = −0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²) + 6 M + N`` with
   ē² the mean over the period's control steps of the squared force error, M = 0 if the episode
   terminated in the period else 1, N = 1 if max |e_x| and max |e_y| over the period are both
-  < 200 N (strictly).
+  < 200 N (strictly). The error weights (10, 5, 5) are the paper's and the default; every reward
+  function and both environments take other ``weights`` / ``reward_weights`` (w_x, w_y, w_Mz) for
+  the experiment beyond the paper (docs/beyond_paper.md): ``−0.01 (w_x ē_x² + w_y ē_y² +
+  w_Mz ē_Mz²) + 6 M + N``; M, N and the factor 0.01 never change.
 * **Termination** when |β| > 8° (or a non-finite state); **truncation** after the episode's
   duration (15 s = 30 agent steps).
 * **Conditions** — per episode μ ~ U[0.4, 0.6] and v0 ~ U[80, 130] km/h from ``self.np_random``
@@ -41,6 +44,7 @@ from tv_controller.params import ControllerParams
 from tv_sim.params import SimConfig, VehicleParams
 
 #: Reward weights of the squared errors (e_x, e_y, e_Mz) and the overall factor (paper §IV).
+#: The default of every ``weights`` / ``reward_weights`` argument.
 ERROR_WEIGHTS = (10.0, 5.0, 5.0)
 COST_FACTOR = 0.01
 #: Bonus for a period without termination (M) and for small errors (N), and N's threshold.
@@ -58,10 +62,57 @@ DTYPE = np.float64
 
 
 # ----------------------------------------------------------------------------- reward
-def period_cost(mean_sq_error: ArrayLike) -> NDArray[np.float64] | float:
-    """``0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²)`` of mean squared errors (..., 3) in N², N², (N m)²."""
+ErrorWeights = tuple[float, float, float]
+
+
+def check_error_weights(weights: ArrayLike) -> ErrorWeights:
+    """``weights`` as a (w_x, w_y, w_Mz) tuple of floats; raises ValueError unless they are three
+    finite, non-negative numbers, not all zero."""
+    if weights is ERROR_WEIGHTS:
+        return ERROR_WEIGHTS
+    try:
+        w = np.asarray(weights, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"error weights must be 3 numbers (w_x, w_y, w_Mz), got {weights!r}"
+                         ) from exc
+    if w.shape != (3,):
+        raise ValueError(f"error weights must be 3 numbers (w_x, w_y, w_Mz), got {weights!r}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"error weights must be finite and >= 0, got {weights!r}")
+    if not np.any(w > 0):
+        raise ValueError(f"error weights must not all be zero, got {weights!r}")
+    return (float(w[0]), float(w[1]), float(w[2]))
+
+
+def parse_error_weights(text: str) -> ErrorWeights:
+    """``"WX,WY,WMZ"`` (e.g. ``"10,0,5"``) → validated weights; raises ValueError."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f"expected three comma-separated numbers WX,WY,WMZ, got {text!r}")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError as exc:
+        raise ValueError(f"expected three comma-separated numbers WX,WY,WMZ, got {text!r}"
+                         ) from exc
+    return check_error_weights(values)
+
+
+def error_weights_arg(text: str) -> ErrorWeights:
+    """argparse ``type=`` for ``--reward-weights`` / ``--cost-weights`` (clear error text)."""
+    import argparse
+
+    try:
+        return parse_error_weights(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def period_cost(mean_sq_error: ArrayLike,
+                weights: ArrayLike = ERROR_WEIGHTS) -> NDArray[np.float64] | float:
+    """``0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²)`` of mean squared errors (..., 3) in N², N², (N m)²;
+    other error ``weights`` (w_x, w_y, w_Mz) replace (10, 5, 5)."""
     msq = np.asarray(mean_sq_error, dtype=np.float64)
-    wx, wy, wz = ERROR_WEIGHTS  # elementwise (not a dot product): same rounding for any shape
+    wx, wy, wz = check_error_weights(weights)  # elementwise (not a dot product): same rounding
     cost = COST_FACTOR * (wx * msq[..., 0] + wy * msq[..., 1] + wz * msq[..., 2])
     return float(cost) if cost.ndim == 0 else cost
 
@@ -79,31 +130,33 @@ class RewardTerms:
         return {"reward": self.reward, "cost": self.cost, "M": self.M, "N": self.N}
 
 
-def reward_terms(mean_sq_error: ArrayLike, max_abs_error: ArrayLike,
-                 terminated: bool) -> RewardTerms:
+def reward_terms(mean_sq_error: ArrayLike, max_abs_error: ArrayLike, terminated: bool,
+                 weights: ArrayLike = ERROR_WEIGHTS) -> RewardTerms:
     """Reward of one agent period and its terms (see the module docstring)."""
     mabs = np.asarray(max_abs_error, dtype=np.float64)
-    cost = float(period_cost(mean_sq_error))
+    cost = float(period_cost(mean_sq_error, weights))
     m = 0 if terminated else 1
     n = int(bool(mabs[0] < ACCURACY_THRESHOLD_N and mabs[1] < ACCURACY_THRESHOLD_N))
     return RewardTerms(-cost + SURVIVAL_BONUS * m + ACCURACY_BONUS * n, cost, m, n)
 
 
-def reward(mean_sq_error: ArrayLike, max_abs_error: ArrayLike, terminated: bool) -> float:
+def reward(mean_sq_error: ArrayLike, max_abs_error: ArrayLike, terminated: bool,
+           weights: ArrayLike = ERROR_WEIGHTS) -> float:
     """``r = −0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²) + 6 M + N`` of one agent period (paper units).
 
     mean_sq_error: (ē_x², ē_y², ē_Mz²); max_abs_error: (max|e_x|, max|e_y|, max|e_Mz|) over the
-    period; terminated: the episode terminated (|β| > 8°) in this period (M = 0).
+    period; terminated: the episode terminated (|β| > 8°) in this period (M = 0); weights: the
+    error weights (w_x, w_y, w_Mz) replacing (10, 5, 5) (beyond the paper).
     """
-    return reward_terms(mean_sq_error, max_abs_error, terminated).reward
+    return reward_terms(mean_sq_error, max_abs_error, terminated, weights).reward
 
 
 def batch_reward_terms(mean_sq_error: NDArray, max_abs_error: NDArray, terminated: NDArray,
-                       active: NDArray) -> dict[str, NDArray]:
+                       active: NDArray, weights: ArrayLike = ERROR_WEIGHTS) -> dict[str, NDArray]:
     """Vectorised `reward_terms` for N environments; inactive rows get zeros."""
     msq = np.where(active[:, None], mean_sq_error, 0.0)
     mabs = np.where(active[:, None], max_abs_error, np.inf)
-    cost = period_cost(msq)
+    cost = period_cost(msq, weights)
     m = np.where(active & ~terminated, 1, 0)
     n = np.where(active & (mabs[:, 0] < ACCURACY_THRESHOLD_N)
                  & (mabs[:, 1] < ACCURACY_THRESHOLD_N), 1, 0)
@@ -143,7 +196,8 @@ class _Common:
     """Shared construction of the single and batched environments."""
 
     def _init_common(self, vehicle_params, controller_params, sim_config, scenario, mu_range,
-                     v0_kmh_range, duration) -> None:
+                     v0_kmh_range, duration, reward_weights=ERROR_WEIGHTS) -> None:
+        self.reward_weights = check_error_weights(reward_weights)
         self.controller_params = controller_params or ControllerParams()
         self.sim_config = sim_config or SimConfig()
         self.vehicle_params = vehicle_params
@@ -171,6 +225,8 @@ class TorqueVectoringEnv(_Common, gym.Env):
         scenario: default manoeuvre/scenario name (``paper``).
         mu_range, v0_kmh_range: training distribution of μ (-) and v0 (km/h).
         duration: episode length, s (15 s = 30 agent steps).
+        reward_weights: error weights (w_x, w_y, w_Mz) of the reward; default (10, 5, 5) = the
+            paper's (other values: docs/beyond_paper.md).
     """
 
     metadata = {"render_modes": []}
@@ -184,10 +240,11 @@ class TorqueVectoringEnv(_Common, gym.Env):
         mu_range: tuple[float, float] = MU_RANGE,
         v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
         duration: float = EPISODE_DURATION_S,
+        reward_weights: ArrayLike = ERROR_WEIGHTS,
     ) -> None:
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration)
+                          v0_kmh_range, duration, reward_weights)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
         self.observation_space = _observation_space()
         self.action_space = _action_space(self.controller_params)
@@ -212,7 +269,8 @@ class TorqueVectoringEnv(_Common, gym.Env):
         if self._over:
             raise RuntimeError("episode is over; call reset()")
         res = self.loop.run_agent_period(np.asarray(action, dtype=np.float64))
-        terms = reward_terms(res.mean_sq_error, res.max_abs_error, res.terminated)
+        terms = reward_terms(res.mean_sq_error, res.max_abs_error, res.terminated,
+                             self.reward_weights)
         terminated, truncated = bool(res.terminated), bool(res.truncated)
         self._over = terminated or truncated or self.loop.done
         info = self._info_base()
@@ -246,7 +304,8 @@ class BatchTorqueVectoringEnv(_Common):
 
     The conditions of a seeded reset are drawn as ``uniform(μ range, size=N)`` then
     ``uniform(v0 range, size=N)`` from ``self.np_random``, so they differ from N single
-    environments' draws; pass them through options to compare.
+    environments' draws; pass them through options to compare. ``reward_weights`` as for
+    `TorqueVectoringEnv`.
     """
 
     def __init__(
@@ -260,12 +319,13 @@ class BatchTorqueVectoringEnv(_Common):
         v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
         duration: float = EPISODE_DURATION_S,
         parallel: bool = False,
+        reward_weights: ArrayLike = ERROR_WEIGHTS,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration)
+                          v0_kmh_range, duration, reward_weights)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
         self.single_observation_space = _observation_space()
@@ -310,7 +370,8 @@ class BatchTorqueVectoringEnv(_Common):
         res = self.loop.run_agent_period(w)
         terminated = np.asarray(res.terminated, dtype=bool) & active
         truncated = np.asarray(res.truncated, dtype=bool) & active
-        terms = batch_reward_terms(res.mean_sq_error, res.max_abs_error, terminated, active)
+        terms = batch_reward_terms(res.mean_sq_error, res.max_abs_error, terminated, active,
+                                   self.reward_weights)
         self.active = active & ~terminated & ~truncated
         info = self._info_base()
         info.update(

@@ -11,6 +11,8 @@ the squared error over each 0.5 s agent period) summed over the episode, plus, f
 that terminated (|β| > 8°), a large penalty P_term (default 1e9, orders of magnitude above any
 surviving episode's cost) that grows with the number of agent periods n_lost the episode
 did not reach, so that surviving longer still ranks better among terminated episodes.
+``GAConfig.cost_weights`` (``tv ga --cost-weights WX,WY,WMZ``) replaces the paper's error weights
+(10, 5, 5) for the experiment beyond the paper (docs/beyond_paper.md).
 
 The GA is **pygad** (maintained library; real-valued genes, ``gene_space`` = [40, 1000] per gene,
 steady-state parent selection, uniform crossover, per-gene replacement mutation, elitism). Its
@@ -40,7 +42,15 @@ from tv_controller.closed_loop import T_ERR, BatchClosedLoop
 from tv_controller.params import ControllerParams
 from tv_sim.params import SimConfig
 
-from .env import EPISODE_DURATION_S, MU_RANGE, TRAIN_SCENARIO, V0_KMH_RANGE, period_cost
+from .env import (
+    EPISODE_DURATION_S,
+    ERROR_WEIGHTS,
+    MU_RANGE,
+    TRAIN_SCENARIO,
+    V0_KMH_RANGE,
+    check_error_weights,
+    period_cost,
+)
 from .scaling import W_MAX, W_MIN
 
 TERMINATION_PENALTY = 1e9
@@ -65,8 +75,10 @@ class GAConfig:
     scenario: str = TRAIN_SCENARIO
     duration: float = EPISODE_DURATION_S
     parallel: bool = True  # numba threads over the batch's vehicles
+    cost_weights: tuple[float, float, float] = ERROR_WEIGHTS  # (w_x, w_y, w_Mz); paper: 10, 5, 5
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "cost_weights", check_error_weights(self.cost_weights))
         for name in ("generations", "population", "parents_mating", "conditions"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"GA {name} must be >= 1, got {getattr(self, name)}")
@@ -108,7 +120,8 @@ class EpisodeCost:
     def __init__(self, conditions: list[Condition], termination_penalty: float =
                  TERMINATION_PENALTY, duration: float = EPISODE_DURATION_S,
                  parallel: bool = False, controller_params: ControllerParams | None = None,
-                 sim_config: SimConfig | None = None) -> None:
+                 sim_config: SimConfig | None = None,
+                 weights: ArrayLike = ERROR_WEIGHTS) -> None:
         if not conditions:
             raise ValueError("at least one condition is required")
         scenarios = {c.scenario for c in conditions}
@@ -117,6 +130,7 @@ class EpisodeCost:
         self.conditions = list(conditions)
         self.scenario = scenarios.pop()
         self.termination_penalty = float(termination_penalty)
+        self.weights = check_error_weights(weights)
         self.duration = float(duration)
         self.loop = BatchClosedLoop(controller_params=controller_params, sim_config=sim_config,
                                     parallel=parallel)
@@ -141,7 +155,7 @@ class EpisodeCost:
             starts = np.arange(0, k, per)
             counts = np.minimum(starts + per, k) - starts
             msq = np.add.reduceat(e2, starts, axis=0) / counts[:, None]
-            cost = float(np.sum(period_cost(msq)))
+            cost = float(np.sum(period_cost(msq, self.weights)))
             if loop.terminated[i]:
                 lost = n_periods - len(starts)
                 cost += self.termination_penalty * (1.0 + lost / n_periods)
@@ -172,6 +186,7 @@ class GAResult:
     def to_json(self) -> dict[str, Any]:
         import pygad
 
+        wx, wy, wz = self.config.cost_weights
         return {
             "best_w_df": self.best_w_df,
             "best_cost": self.best_cost,
@@ -179,8 +194,9 @@ class GAResult:
             "manual_w_df": [100.0, 100.0, 100.0, 100.0],
             "manual_cost": self.manual_cost,
             "cost": "mean over conditions of sum over agent periods of "
-                    "0.01 (10 mean(e_x^2) + 5 mean(e_y^2) + 5 mean(e_Mz^2)) "
+                    f"0.01 ({wx:g} mean(e_x^2) + {wy:g} mean(e_y^2) + {wz:g} mean(e_Mz^2)) "
                     "+ termination_penalty (1 + lost_periods / periods) if terminated",
+            "cost_weights": list(self.config.cost_weights),
             "best_condition_costs": self.best_condition_costs,
             "best_terminated": self.best_terminated,
             "library": {"name": "pygad", "version": pygad.__version__},
@@ -204,7 +220,8 @@ def run_ga(config: GAConfig | None = None,
     cfg = config or GAConfig()
     t0 = time.perf_counter()
     conds = conditions or draw_conditions(cfg.conditions, cfg.seed, cfg.scenario)
-    cost = EpisodeCost(conds, cfg.termination_penalty, cfg.duration, cfg.parallel)
+    cost = EpisodeCost(conds, cfg.termination_penalty, cfg.duration, cfg.parallel,
+                       weights=cfg.cost_weights)
 
     def fitness(_ga: Any, solutions: NDArray, _idx: Any) -> NDArray[np.float64]:
         return -cost.mean_cost(solutions)

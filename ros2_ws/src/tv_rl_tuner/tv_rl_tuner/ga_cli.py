@@ -3,6 +3,8 @@
 Example: ``tv ga --seed 0 --out runs/ga-0.json`` (defaults take ~1–2 min on 2 cores).
 Writes a JSON with best_w_df, best_cost, manual_cost, the library name and version, every GA
 setting, the conditions, the per-generation best cost, the seed and the wall time.
+``--cost-weights WX,WY,WMZ`` replaces the paper's error weights (10, 5, 5) of the cost
+(docs/beyond_paper.md); they are recorded as ``cost_weights`` in the JSON.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import json
 import sys
 from pathlib import Path
 
+from .env import ERROR_WEIGHTS, error_weights_arg
 from .ga import TERMINATION_PENALTY, GAConfig, format_cost, run_ga
 
 
@@ -28,6 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--elitism", type=int, default=d.keep_elitism)
     parser.add_argument("--mutation-probability", type=float, default=d.mutation_probability)
     parser.add_argument("--termination-penalty", type=float, default=TERMINATION_PENALTY)
+    parser.add_argument("--cost-weights", type=error_weights_arg, default=ERROR_WEIGHTS,
+                        metavar="WX,WY,WMZ",
+                        help="error weights of the cost (default 10,5,5 = the paper's; beyond "
+                             "the paper: docs/beyond_paper.md)")
     parser.add_argument("--serial", action="store_true",
                         help="one thread (default: numba threads over all cores; same result)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -45,6 +52,7 @@ def main(args: argparse.Namespace) -> int:
             conditions=args.conditions,
             termination_penalty=args.termination_penalty,
             parallel=not args.serial,
+            cost_weights=args.cost_weights,
         )
     except ValueError as exc:
         print(f"tv ga: {exc}", file=sys.stderr)

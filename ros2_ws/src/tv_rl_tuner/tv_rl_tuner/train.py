@@ -148,7 +148,8 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
     """Plain-python description of the training environment."""
     return {"scenario": env.scenario, "mu_range": list(env.mu_range),
             "v0_kmh_range": list(env.v0_kmh_range), "duration_s": env.duration,
-            "max_episode_steps": env.max_episode_steps}
+            "max_episode_steps": env.max_episode_steps,
+            "reward_weights": list(env.reward_weights)}
 
 
 def train(
@@ -373,7 +374,8 @@ def git_dirty() -> bool | None:
 
 
 def checkpoint_extra(result: TrainResult, threads: int, **more: Any) -> dict[str, Any]:
-    """The ``extra`` dict of the checkpoints (plain python only)."""
+    """The ``extra`` dict of the checkpoints (plain python only); ``reward_weights`` are the
+    environment's error weights (w_x, w_y, w_Mz) of the reward, (10, 5, 5) = the paper's."""
     returns = result.returns
     return {
         "git_revision": git_revision(),
@@ -386,6 +388,7 @@ def checkpoint_extra(result: TrainResult, threads: int, **more: Any) -> dict[str
         "agent_steps": result.agent_steps,
         "scaling": scaling_description(),
         "env": result.env_settings,
+        "reward_weights": result.env_settings.get("reward_weights"),
         "timing": result.timing.as_dict(),
         "final_return": returns[-1] if returns else None,
         "mean_return_last_50": float(np.mean(returns[-50:])) if returns else None,

@@ -4,6 +4,7 @@ Examples::
 
     tv train --episodes 650 --seed 0 --out runs/ddpg-0/            # the paper's training
     tv train --offline data.npz --updates 20000 --init runs/ddpg-0/checkpoint.pt --out runs/off/
+    tv train --reward-weights 10,0,5 --out runs/ddpg-ctrl-0/       # beyond the paper (see below)
 
 On-policy output in ``--out``: ``checkpoint.pt`` (actor, critic, targets, optimisers, config,
 git revision, seed, episodes, threads, scalings), ``policy.pt`` (actor only, for ``tv eval``
@@ -13,6 +14,11 @@ Ctrl-C saves what exists and exits with status 130.
 
 ``--offline`` trains from a transition dataset (``tv bag dataset`` format) without the
 simulator and prints the critic TD loss over the dataset before and after.
+
+``--reward-weights WX,WY,WMZ`` replaces the paper's error weights (10, 5, 5) of the reward
+``−0.01 (WX ē_x² + WY ē_y² + WMZ ē_Mz²) + 6 M + N`` (docs/beyond_paper.md); the weights are
+recorded as ``reward_weights`` in the checkpoints' extra and config.json. Offline training takes
+its rewards from the dataset (``tv bag dataset --reward-weights``), so the option is refused there.
 """
 
 from __future__ import annotations
@@ -30,6 +36,12 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
 
     return default_config() if args.reward_scale is None else default_config(
         reward_scale=args.reward_scale)
+
+
+def _weights(text: str):
+    from .env import error_weights_arg
+
+    return error_weights_arg(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,6 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="learner-internal reward scale (default "
                              "train.DEFAULT_REWARD_SCALE = 1e-5; returns are always reported "
                              "in paper units)")
+    parser.add_argument("--reward-weights", type=_weights, default=None, metavar="WX,WY,WMZ",
+                        help="error weights of the reward (default 10,5,5 = the paper's; "
+                             "beyond the paper: docs/beyond_paper.md)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -60,6 +75,10 @@ def main(args: argparse.Namespace) -> int:
 
     if args.threads < 1 or args.episodes < 0 or args.updates < 0:
         print("tv train: --threads must be >= 1, --episodes and --updates >= 0", file=sys.stderr)
+        return 2
+    if args.offline is not None and args.reward_weights is not None:
+        print("tv train: --reward-weights does not apply to --offline (the rewards come from the "
+              "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
     configure_torch(args.threads)
     try:
@@ -81,6 +100,8 @@ def _online(args: argparse.Namespace) -> int:
         agent = load_agent(args.init)
         agent = _reseeded(agent, args.seed)
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
+    if args.reward_weights is not None:
+        env_kwargs["reward_weights"] = args.reward_weights
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True)
 

@@ -4,7 +4,7 @@
     tv bag play RUN.mcap [--rate R] [--topics T …] [--loop] [--clock/--no-clock]
                 [--timing stamp|log_time] [--wait-subscribers N] [--answer-topic TOPIC]
     tv bag eval RUN.mcap … [--json PATH]
-    tv bag dataset RUN.mcap … --out data.npz
+    tv bag dataset RUN.mcap … --out data.npz [--reward-weights WX,WY,WMZ]
     tv bag recover RUN.mcap [-o OUT.mcap]
 """
 
@@ -14,6 +14,12 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+
+def _weights(text: str):
+    from tv_rl_tuner.env import error_weights_arg
+
+    return error_weights_arg(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,6 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("dataset", help="agent-period transitions for offline training")
     p.add_argument("bags", type=Path, nargs="+", metavar="RUN.mcap")
     p.add_argument("--out", type=Path, required=True, metavar="data.npz")
+    p.add_argument("--reward-weights", type=_weights, default=None, metavar="WX,WY,WMZ",
+                   help="error weights of the reward (default 10,5,5 = the paper's; beyond "
+                        "the paper: docs/beyond_paper.md)")
 
     p = sub.add_parser("recover", help="complete a recording left without summary/footer")
     p.add_argument("bag", type=Path, metavar="RUN.mcap")
@@ -120,7 +129,7 @@ def _dataset(args: argparse.Namespace) -> int:
 
     from .dataset import dataset_from_files
 
-    data, errors = dataset_from_files(args.bags)
+    data, errors = dataset_from_files(args.bags, reward_weights=args.reward_weights)
     for line in errors:
         print(f"tv bag dataset: skipped {line}", file=sys.stderr)
     if not data:

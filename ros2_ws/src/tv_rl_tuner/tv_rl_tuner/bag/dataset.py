@@ -9,7 +9,8 @@ For agent period j of a run (control steps k0 = j·n … k1 − 1, n = agent_per
 - a  = the W_df the controller applied in the period (``/tv/cg_forces`` ``w_df`` of step k0; the
   ``action_constant`` flag says whether it was the same for every step of the period);
 - r  = ``tv_rl_tuner.env.reward`` of the period's mean squared and max absolute errors and its
-  termination — the environment's own reward function;
+  termination — the environment's own reward function (error weights (10, 5, 5) = the paper's,
+  or ``reward_weights`` / ``tv bag dataset --reward-weights``: docs/beyond_paper.md);
 - s' = the observation at k1: from the messages of step k1 when it is a control step, else (the
   final state) with the controller's CIM (``tv_controller.cim.desired_forces``) and C.G. forces
   (``tv_controller.allocation.cg_forces``) from the final VehicleState and DriverInput, since no
@@ -55,10 +56,12 @@ def final_observation(run: RunCollector, step: int, c: np.ndarray) -> np.ndarray
 
 
 def transitions(run: RunCollector, steps_per_agent: int = 50, c: np.ndarray | None = None,
-                episode: int = 0) -> dict[str, np.ndarray]:
-    """The transitions of one collected run (``full=True``); raises :class:`IncompleteRun`."""
-    from tv_rl_tuner.env import reward
+                episode: int = 0, reward_weights=None) -> dict[str, np.ndarray]:
+    """The transitions of one collected run (``full=True``); raises :class:`IncompleteRun`.
+    ``reward_weights``: error weights of the reward (None: the paper's (10, 5, 5))."""
+    from tv_rl_tuner.env import ERROR_WEIGHTS, check_error_weights, reward
 
+    weights = check_error_weights(ERROR_WEIGHTS if reward_weights is None else reward_weights)
     c = controller_array_for() if c is None else c
     final = run.final_step
     if final <= 0:
@@ -86,7 +89,8 @@ def transitions(run: RunCollector, steps_per_agent: int = 50, c: np.ndarray | No
         rows["obs"].append(obs(k0))
         rows["action"].append(w[0])
         rows["action_constant"].append(bool(np.all(w == w[0])))
-        rows["reward"].append(reward(np.mean(e**2, axis=0), np.max(np.abs(e), axis=0), term))
+        rows["reward"].append(reward(np.mean(e**2, axis=0), np.max(np.abs(e), axis=0), term,
+                                     weights))
         rows["next_obs"].append(obs(k1))
         rows["terminated"].append(term)
         rows["truncated"].append(end and not term)
@@ -116,10 +120,16 @@ def steps_per_agent_of(params: dict[str, dict]) -> int:
         return 50
 
 
-def dataset_from_files(paths: list[str | Path]) -> tuple[dict[str, np.ndarray], list[str]]:
-    """Transitions of every readable recording, concatenated; plus one error line per
-    recording that could not be used."""
+def dataset_from_files(paths: list[str | Path], reward_weights=None
+                       ) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Transitions of every readable recording, concatenated (plus ``files`` and the
+    ``reward_weights`` used, None → the paper's); plus one error line per recording that could
+    not be used."""
+    from tv_rl_tuner.env import ERROR_WEIGHTS, check_error_weights
+
     from . import reader
+
+    weights = check_error_weights(ERROR_WEIGHTS if reward_weights is None else reward_weights)
 
     parts, errors = [], []
     for i, path in enumerate(paths):
@@ -129,11 +139,13 @@ def dataset_from_files(paths: list[str | Path]) -> tuple[dict[str, np.ndarray], 
             c = controller_array_for(str(ctrl.get("vehicle", "paper")),
                                      str(ctrl.get("preset", "paper")))
             run = reader.read_run(path, full=True)
-            parts.append(transitions(run, steps_per_agent_of(params), c, episode=i))
+            parts.append(transitions(run, steps_per_agent_of(params), c, episode=i,
+                                     reward_weights=weights))
         except Exception as exc:  # noqa: BLE001 - report and go on with the other files
             errors.append(f"{path}: {type(exc).__name__}: {exc}")
     if not parts:
         return {}, errors
     data = {k: np.concatenate([p[k] for p in parts]) for k in KEYS}
     data["files"] = np.array([str(p) for p in paths])
+    data["reward_weights"] = np.array(weights, dtype=np.float64)
     return data, errors
