@@ -16,7 +16,10 @@ from rclpy.task import Future
 
 from tv_msgs.msg import VehicleState
 
-QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # the contract's, publisher
+# The receiver keeps 10 samples: a scheduling stall of the test process (this VM wakes timers up to
+# ~50 ms late) must not count as transport loss; the publisher keeps the contract's depth 1.
+RX_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 TOPIC = "/tv/vehicle_state"
 
 
@@ -73,7 +76,7 @@ def subscribe(n: int, out: str) -> None:
         if got and time.monotonic() - last_rx[0] > 2.0 and not done.done():
             done.set_result(False)
 
-    node.create_subscription(VehicleState, TOPIC, on_msg_and_check, QOS)
+    node.create_subscription(VehicleState, TOPIC, on_msg_and_check, RX_QOS)
     node.create_timer(0.2, watchdog)
     print("ready", flush=True)
     rclpy.spin_until_future_complete(node, done, timeout_sec=30.0)
