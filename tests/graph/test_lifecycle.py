@@ -89,3 +89,18 @@ def test_out_of_range_parameters_are_refused(exe: str, param: str, words: list[s
     assert first.startswith(f"{exe}:")
     for word in words:
         assert word in first, first
+
+
+@pytest.mark.parametrize(("extra", "words"), [
+    (["--weights", "ga", "--ga", "/no/such/ga.json"], "GA result not found: /no/such/ga.json"),
+    (["--weights", "ga"], "--weights ga needs --ga"),
+    (["--weights", "policy", "--policy", "/no/such.pt"], "policy checkpoint not found"),
+])
+def test_launch_refuses_missing_inputs_before_starting_nodes(tmp_path: Path, extra: list[str],
+                                                             words: str) -> None:
+    logs = tmp_path / "logs"
+    res = subprocess.run([sys.executable, "-m", "tv_rl_tuner.cli", "launch", "--log-dir",
+                          str(logs), *extra], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    assert words in res.stderr
+    assert not logs.exists() or not any(logs.iterdir())  # no node was started

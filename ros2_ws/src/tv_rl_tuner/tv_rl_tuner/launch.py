@@ -288,8 +288,32 @@ def print_summary(summary: dict) -> None:
         print(f"  {key:<20} {text} {UNITS.get(key, '')}".rstrip())
 
 
+def check_inputs(args: argparse.Namespace) -> str | None:
+    """What is wrong with the files the chosen weights need (before any process starts)."""
+    if args.weights == "ga":
+        if args.ga is None:
+            return "--weights ga needs --ga RESULT.json (from 'tv ga')"
+        from tv_rl_tuner.tuners import GAResultError, read_ga_result
+
+        try:
+            read_ga_result(args.ga)
+        except GAResultError as exc:
+            return str(exc)
+    if args.weights == "policy":
+        from tv_rl_tuner.node import SHIPPED_POLICY
+
+        path = args.policy or SHIPPED_POLICY
+        if not Path(path).is_file():
+            return f"policy checkpoint not found: {path} (train one with 'tv train')"
+    return None
+
+
 def main(args: argparse.Namespace) -> int:
-    """Run the graph; exit 0 when the scenario completed, 1 when a node failed."""
+    """Run the graph; exit 0 when the scenario completed, 1 when a node failed, 2 on bad input."""
+    problem = check_inputs(args)
+    if problem:
+        print(f"tv launch: {problem}", file=sys.stderr)
+        return 2
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="tv-launch-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     if args.record is not None:
