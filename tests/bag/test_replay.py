@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -11,6 +10,7 @@ import time
 
 import numpy as np
 
+from tv_rl_tuner.launch import stop_process
 from tv_sim import topics
 
 
@@ -51,16 +51,6 @@ class Collector:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 def test_replay_into_fresh_controller_reproduces_torques(recorded, tmp_path) -> None:
     from tv_rl_tuner.bag import reader
 
@@ -84,7 +74,7 @@ def test_replay_into_fresh_controller_reproduces_torques(recorded, tmp_path) -> 
         while len(collector.torques) < len(recorded_torques) and time.monotonic() < deadline:
             time.sleep(0.05)
     finally:
-        _stop(ctrl)
+        stop_process(ctrl, 10.0)
         log.close()
         collector.close()
     got = collector.torques

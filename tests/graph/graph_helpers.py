@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import threading
 import time
@@ -13,27 +12,18 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from tv_rl_tuner.launch import param_args, stop_process
+
 
 def start_node(exe: str, log: Path, **params: object) -> subprocess.Popen:
     """``exe --ros-args -p k:=v ...`` with output to ``log``."""
-    args = [exe, "--ros-args"]
-    for key, value in params.items():
-        if isinstance(value, bool):
-            value = str(value).lower()
-        args += ["-p", f"{key}:={value}"]
-    return subprocess.Popen(args, stdout=log.open("w"), stderr=subprocess.STDOUT)
+    return subprocess.Popen([exe, "--ros-args", *param_args(params)], stdout=log.open("w"),
+                            stderr=subprocess.STDOUT)
 
 
 def stop(proc: subprocess.Popen, timeout: float = 5.0) -> int:
     """SIGINT and wait; SIGKILL after ``timeout``. Returns the exit code."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
+    return stop_process(proc, timeout)
 
 
 class Collector:

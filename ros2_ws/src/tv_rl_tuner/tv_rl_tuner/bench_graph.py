@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -43,11 +42,10 @@ def _cpu_seconds(pid: int) -> float | None:
 
 
 def _start(exe: str, log: Path, params: dict[str, object]) -> subprocess.Popen:
-    args = [exe, "--ros-args"]
-    for key, value in params.items():
-        value = str(value).lower() if isinstance(value, bool) else value
-        args += ["-p", f"{key}:={value}"]
-    return subprocess.Popen(args, stdout=log.open("w"), stderr=subprocess.STDOUT)
+    from tv_rl_tuner.launch import param_args
+
+    return subprocess.Popen([exe, "--ros-args", *param_args(params)], stdout=log.open("w"),
+                            stderr=subprocess.STDOUT)
 
 
 def run_graph(mode: str, duration: float, workdir: Path) -> dict:
@@ -100,10 +98,10 @@ def run_graph(mode: str, duration: float, workdir: Path) -> dict:
         if time.monotonic() - t0 > duration * 3 + 120:
             break
     wall = time.monotonic() - t0
+    from tv_rl_tuner.launch import stop_process
+
     for p in procs.values():
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-            p.wait(10)
+        stop_process(p, 10.0)
     stop.set()
     spin.join(2.0)
     node.destroy_node()

@@ -62,6 +62,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--verbose", action="store_true", help="echo the nodes' output")
 
 
+def stop_process(proc: subprocess.Popen, timeout: float = STOP_TIMEOUT) -> int:
+    """SIGINT a node process, wait ``timeout`` s, then SIGKILL; return its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def param_args(params: dict[str, object]) -> list[str]:
+    """``-p key:=value`` arguments (booleans as ``true``/``false``) for ``--ros-args``."""
+    out: list[str] = []
+    for key, value in params.items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        out += ["-p", f"{key}:={value}"]
+    return out
+
+
 @dataclass
 class Child:
     """One node process of the graph."""
@@ -83,17 +105,11 @@ class Child:
 
     def stop(self, timeout: float = STOP_TIMEOUT) -> int | None:
         """SIGINT, wait ``timeout`` s, then SIGKILL; return the exit code."""
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        code = None if self.proc is None else stop_process(self.proc, timeout)
         if self._log is not None:
             self._log.close()
             self._log = None
-        return None if self.proc is None else self.proc.returncode
+        return code
 
     def tail(self, n: int = 15) -> str:
         try:
@@ -115,15 +131,6 @@ def _config(package: str, name: str) -> str:
     from ament_index_python.packages import get_package_share_directory
 
     return str(Path(get_package_share_directory(package), "config", name))
-
-
-def _param_args(params: dict[str, object]) -> list[str]:
-    out: list[str] = []
-    for key, value in params.items():
-        if isinstance(value, bool):
-            value = "true" if value else "false"
-        out += ["-p", f"{key}:={value}"]
-    return out
 
 
 def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
@@ -152,7 +159,7 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
                       {**common, "output": str(args.record.resolve())}))
     children = []
     for name, exe, package, config, params in specs:
-        cmd = [exe, "--ros-args", "--params-file", _config(package, config), *_param_args(params)]
+        cmd = [exe, "--ros-args", "--params-file", _config(package, config), *param_args(params)]
         children.append(Child(name, cmd, log_dir / f"{name}.log"))
     return children
 

@@ -20,13 +20,14 @@ import argparse
 import json
 import os
 import random
-import signal
 import struct
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from tv_rl_tuner.launch import stop_process
 
 DEFAULT_RATES = (1000, 2000, 5000, 10000, 15000, 20000, 30000, 40000)
 TARGET_RATE = 10000
@@ -107,17 +108,6 @@ def publisher(rates: list[int], phase: float, out: Path, wait_subscribers: int =
     return 0
 
 
-def _stop(proc: subprocess.Popen, timeout: float = 20.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
-
-
 def synthetic(workdir: Path, rates: list[int], phase: float, env: dict[str, str]) -> dict:
     """Part 1 (see the module docstring)."""
     from tv_sim import topics
@@ -136,7 +126,7 @@ def synthetic(workdir: Path, rates: list[int], phase: float, env: dict[str, str]
                           str(facts), "--phase", str(phase), "--rates",
                           ",".join(map(str, rates))], env=env, capture_output=True, text=True,
                          timeout=60 + len(rates) * (phase + 1))
-    _stop(rec)
+    stop_process(rec, 20.0)
     wall = time.monotonic() - t0
     if pub.returncode != 0:
         raise RuntimeError(f"publisher failed: {pub.stderr[-2000:]}")
