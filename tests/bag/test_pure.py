@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from tv_rl_tuner.bag import schema as sch
-from tv_rl_tuner.bag.recover import recover
-from tv_rl_tuner.bag.writer import BagWriter, cdr_stamp_ns, parse_qos_yaml, qos_profile_yaml
+from tv_bag import schema as sch
+from tv_bag.recover import recover
+from tv_bag.writer import BagWriter, cdr_stamp_ns, parse_qos_yaml, qos_profile_yaml
 
 SEP = "\n" + "=" * 80 + "\n"
 
@@ -43,7 +43,7 @@ def test_type_hash_from_installed_description() -> None:
 
 
 def test_qos_yaml_round_trip() -> None:
-    from tv_sim import topics
+    from tv_common import topics
 
     text = qos_profile_yaml([topics.qos_for(topics.VEHICLE_STATE), topics.qos_for(topics.W_DF)])
     entries = parse_qos_yaml(text)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from tv_sim import topics
+from tv_common import topics
 
 PER_STEP = (topics.CLOCK, topics.DRIVER_INPUT, topics.VEHICLE_STATE, topics.WHEEL_TORQUES,
             topics.CG_FORCES)
@@ -24,7 +24,7 @@ SEP = "\n" + "=" * 80 + "\n"
 
 
 def _tv(*args: str) -> subprocess.CompletedProcess:
-    res = subprocess.run([sys.executable, "-m", "tv_rl_tuner.cli", *args], capture_output=True,
+    res = subprocess.run([sys.executable, "-m", "tv_bringup.cli", *args], capture_output=True,
                          text=True, timeout=120)
     assert res.returncode == 0, res.stdout + res.stderr
     return res
@@ -122,7 +122,7 @@ def test_schemas_are_the_installed_msg_files(recorded) -> None:
 
 
 def test_metadata_holds_parameters_and_the_live_summary(recorded) -> None:
-    from tv_rl_tuner.bag import reader
+    from tv_bag import reader
 
     meta = reader.read_metadata(recorded.bag)
     params = reader.recorded_parameters(meta)
@@ -157,7 +157,7 @@ def test_bag_info(recorded) -> None:
 
 def test_dataset_equals_in_process_transitions(recorded, tmp_path: Path) -> None:
     from tv_controller.closed_loop import ClosedLoop
-    from tv_rl_tuner.env import reward
+    from tv_rl_tuner.env.environment import reward
     from tv_rl_tuner.node import RandomTuner
 
     out = tmp_path / "data.npz"

@@ -10,8 +10,8 @@ import time
 
 import numpy as np
 
-from tv_rl_tuner.launch import stop_process
-from tv_sim import topics
+from tv_bringup.launch import stop_process
+from tv_common import topics
 
 
 class Collector:
@@ -52,7 +52,7 @@ class Collector:
 
 
 def test_replay_into_fresh_controller_reproduces_torques(recorded, tmp_path) -> None:
-    from tv_rl_tuner.bag import reader
+    from tv_bag import reader
 
     recorded_torques = {k: np.array(v[0]) for k, v in reader.read_run(recorded.bag).torques.items()}
     collector = Collector()
@@ -65,7 +65,7 @@ def test_replay_into_fresh_controller_reproduces_torques(recorded, tmp_path) -> 
             assert time.monotonic() < deadline, "the controller did not come up"
             time.sleep(0.05)
         play = subprocess.run(
-            [sys.executable, "-m", "tv_rl_tuner.cli", "bag", "play", str(recorded.bag),
+            [sys.executable, "-m", "tv_bringup.cli", "bag", "play", str(recorded.bag),
              "--rate", "0.5", "--topics", topics.VEHICLE_STATE, topics.DRIVER_INPUT, topics.W_DF,
              "--wait-subscribers", "1", "--answer-topic", topics.WHEEL_TORQUES],
             capture_output=True, text=True, timeout=60)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from tv_rl_tuner.bag.bench import _step_offset
-from tv_sim import topics
+from tv_bringup.commands.bench import load_benchmark
+from tv_common import topics
 
 
 def _recorder(out: Path, log: Path, *params: str) -> subprocess.Popen:
@@ -29,7 +29,7 @@ def _recorder(out: Path, log: Path, *params: str) -> subprocess.Popen:
 
 
 def _publisher(facts: Path, rate: int, seconds: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "tv_rl_tuner.bag.bench", "--publisher",
+    return subprocess.Popen([sys.executable, str(load_benchmark("record").__file__), "--publisher",
                              str(facts), "--phase", str(seconds), "--rates", str(rate)],
                             env=dict(os.environ), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
@@ -37,7 +37,7 @@ def _publisher(facts: Path, rate: int, seconds: float) -> subprocess.Popen:
 
 def _steps(path: Path) -> list[int]:
     with open(path, "rb") as f:
-        return [struct.unpack_from("<Q", m.data, _step_offset(m.data))[0]
+        return [struct.unpack_from("<Q", m.data, load_benchmark("record")._step_offset(m.data))[0]
                 for _s, _c, m in make_reader(f).iter_messages(log_time_order=False)]
 
 
@@ -84,11 +84,11 @@ def test_sigkill_then_recover_loses_at_most_one_chunk(tmp_path: Path) -> None:
             rec.kill()
             rec.wait()
     sent = json.loads(facts.read_text())["phases"][0]["sent"]
-    from tv_rl_tuner.bag.reader import summary_or_none
+    from tv_bag.reader import summary_or_none
 
     assert summary_or_none(bag) is None  # no summary: the kill left it unfinished
     out = tmp_path / "fixed.mcap"
-    res = subprocess.run([sys.executable, "-m", "tv_rl_tuner.cli", "bag", "recover", str(bag),
+    res = subprocess.run([sys.executable, "-m", "tv_bringup.cli", "bag", "recover", str(bag),
                           "-o", str(out)], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
     with open(out, "rb") as f:

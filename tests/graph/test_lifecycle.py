@@ -33,7 +33,7 @@ def _alive(pid: int) -> bool:
 
 
 def _start_launch(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen, dict[int, str]]:
-    cmd = [sys.executable, "-m", "tv_rl_tuner.cli", "launch", "--mode", "realtime",
+    cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "realtime",
            "--duration", "120", "--summary-json", str(tmp_path / "summary.json"),
            "--log-dir", str(tmp_path / "logs"), *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -99,7 +99,7 @@ def test_out_of_range_parameters_are_refused(exe: str, param: str, words: list[s
 def test_launch_refuses_missing_inputs_before_starting_nodes(tmp_path: Path, extra: list[str],
                                                              words: str) -> None:
     logs = tmp_path / "logs"
-    res = subprocess.run([sys.executable, "-m", "tv_rl_tuner.cli", "launch", "--log-dir",
+    res = subprocess.run([sys.executable, "-m", "tv_bringup.cli", "launch", "--log-dir",
                           str(logs), *extra], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
     assert words in res.stderr

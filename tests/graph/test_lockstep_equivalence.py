@@ -23,7 +23,7 @@ from tv_rl_tuner.tuners import PolicyTuner
 
 def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
-    cmd = [sys.executable, "-m", "tv_rl_tuner.cli", "launch", "--mode", "lockstep",
+    cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
            "--scenario", "paper", "--mu", "0.4", "--v0", "100", "--trace", str(trace),
            "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs"), *extra]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)

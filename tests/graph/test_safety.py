@@ -16,8 +16,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import serialize_message
 
+from tv_common import topics
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState
-from tv_sim import topics
 
 from .graph_helpers import Collector, start_node, stop
 

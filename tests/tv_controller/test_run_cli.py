@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from tv_controller import run_cli
+from tv_bringup.commands import run as run_cli
 
 
 def _parse(argv):

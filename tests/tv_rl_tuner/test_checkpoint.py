@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from tv_rl_tuner.checkpoint import (
+from tv_rl_tuner.env.spaces import OBS_SCALE, scaling_description
+from tv_rl_tuner.rl.checkpoint import (
     FORMAT_VERSION,
     CheckpointError,
     load_actor,
@@ -12,8 +13,7 @@ from tv_rl_tuner.checkpoint import (
     save_actor,
     save_checkpoint,
 )
-from tv_rl_tuner.ddpg import DDPGAgent, DDPGConfig, Transition
-from tv_rl_tuner.scaling import OBS_SCALE, scaling_description
+from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig, Transition
 
 
 @pytest.fixture(scope="module")

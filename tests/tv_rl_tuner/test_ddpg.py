@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from tv_rl_tuner.ddpg import (
+from tv_rl_tuner.env.spaces import OBS_SCALE, W_MAX, W_MIN, weights_to_action
+from tv_rl_tuner.rl.ddpg import (
     AdamKernel,
     DDPGAgent,
     DDPGConfig,
@@ -17,7 +18,7 @@ from tv_rl_tuner.ddpg import (
     soft_update,
     td_target,
 )
-from tv_rl_tuner.networks import (
+from tv_rl_tuner.rl.networks import (
     Actor,
     Critic,
     linear_layers,
@@ -25,8 +26,7 @@ from tv_rl_tuner.networks import (
     mlp_input_grad,
     mlp_param_grads,
 )
-from tv_rl_tuner.replay import Batch, ReplayBuffer
-from tv_rl_tuner.scaling import OBS_SCALE, W_MAX, W_MIN, weights_to_action
+from tv_rl_tuner.rl.replay import Batch, ReplayBuffer
 
 
 @pytest.fixture(autouse=True)

@@ -7,7 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from tv_controller.closed_loop import ClosedLoop
-from tv_rl_tuner.env import (
+from tv_rl_tuner.env.environment import (
     MU_RANGE,
     V0_KMH_RANGE,
     BatchTorqueVectoringEnv,

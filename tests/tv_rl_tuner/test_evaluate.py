@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
+from tv_bringup.commands import evaluate as eval_cli
 from tv_controller.closed_loop import ClosedLoop
-from tv_rl_tuner import eval_cli
-from tv_rl_tuner.checkpoint import save_checkpoint
-from tv_rl_tuner.ddpg import DDPGAgent, DDPGConfig
-from tv_rl_tuner.evaluate import ROW_KEYS, evaluate, format_tables, make_grid, run_tuner
-from tv_rl_tuner.plots import moving_average, plot_reward_curve
+from tv_rl_tuner.evaluation.evaluate import ROW_KEYS, evaluate, format_tables, make_grid, run_tuner
+from tv_rl_tuner.evaluation.plots import moving_average, plot_reward_curve
+from tv_rl_tuner.rl.checkpoint import save_checkpoint
+from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig
 from tv_rl_tuner.tuners import (
     ConstantTuner,
     GAResultError,

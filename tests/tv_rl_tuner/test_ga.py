@@ -6,9 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from tv_rl_tuner import ga_cli
-from tv_rl_tuner.env import TorqueVectoringEnv
-from tv_rl_tuner.ga import (
+from tv_bringup.commands import ga as ga_cli
+from tv_rl_tuner.baselines.ga import (
     TERMINATION_PENALTY,
     Condition,
     EpisodeCost,
@@ -16,6 +15,7 @@ from tv_rl_tuner.ga import (
     draw_conditions,
     run_ga,
 )
+from tv_rl_tuner.env.environment import TorqueVectoringEnv
 
 SMALL = dict(
     generations=4, population=6, parents_mating=4, keep_elitism=1, conditions=1, parallel=False

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tv_rl_tuner.noise import OUNoise
+from tv_rl_tuner.rl.noise import OUNoise
 
 THETA, TS, SIGMA0, DECAY = 0.15, 0.5, 30.0, 1e-3
 

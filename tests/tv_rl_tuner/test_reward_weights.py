@@ -13,12 +13,11 @@ import numpy as np
 import pytest
 import torch
 
-from tv_rl_tuner import ga_cli
-from tv_rl_tuner.bag.dataset import transitions
-from tv_rl_tuner.bag.evaluate import RunCollector
-from tv_rl_tuner.checkpoint import load_checkpoint, read_extra
-from tv_rl_tuner.cli import main as tv_main
-from tv_rl_tuner.env import (
+from tv_bag.evaluate import RunCollector
+from tv_bringup.cli import main as tv_main
+from tv_bringup.commands import ga as ga_cli
+from tv_rl_tuner.baselines.ga import Condition, EpisodeCost, GAConfig
+from tv_rl_tuner.env.environment import (
     ERROR_WEIGHTS,
     BatchTorqueVectoringEnv,
     TorqueVectoringEnv,
@@ -29,7 +28,8 @@ from tv_rl_tuner.env import (
     reward,
     reward_terms,
 )
-from tv_rl_tuner.ga import Condition, EpisodeCost, GAConfig
+from tv_rl_tuner.rl.checkpoint import load_checkpoint, read_extra
+from tv_rl_tuner.training.dataset import transitions
 
 CTRL = (10.0, 0.0, 5.0)
 BAD_WEIGHTS = [(1.0, 2.0), (1.0, 2.0, 3.0, 4.0), (1.0, -1.0, 0.0), (math.nan, 1.0, 1.0),

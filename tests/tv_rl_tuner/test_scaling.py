@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from tv_rl_tuner.scaling import (
+from tv_rl_tuner.env.spaces import (
     OBS_SCALE,
     action_to_weights,
     clip_weights,

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from tv_rl_tuner import bench_train, train_cli
-from tv_rl_tuner import train as train_mod
-from tv_rl_tuner.checkpoint import CheckpointError, load_actor, load_checkpoint
-from tv_rl_tuner.cli import main as tv_main
-from tv_rl_tuner.env import TorqueVectoringEnv
-from tv_rl_tuner.train import (
+from tv_bringup.cli import main as tv_main
+from tv_bringup.commands import train as train_cli
+from tv_bringup.commands.bench import load_benchmark
+from tv_rl_tuner.env.environment import TorqueVectoringEnv
+from tv_rl_tuner.rl.checkpoint import CheckpointError, load_actor, load_checkpoint
+from tv_rl_tuner.training import online as train_mod
+from tv_rl_tuner.training.online import (
     CSV_COLUMNS,
     default_config,
     evaluate_returns,
@@ -227,7 +228,7 @@ def test_evaluate_returns_fixed_conditions():
 
 
 def test_bench_train_json_smoke(tmp_path, capsys):
-    skip = bench_train.sb3_version() is None
+    skip = load_benchmark("train").sb3_version() is None
     argv = ["bench", "train", "--episodes", "3", "--eval-episodes", "2", "--json",
             str(tmp_path / "b.json")] + (["--skip-sb3"] if skip else [])
     assert tv_main(argv) == 0

@@ -3,10 +3,12 @@
 <package format="3">
   <name>tv_rl_tuner</name>
   <version>0.1.0</version>
-  <description>DDPG tuner of the control weights W_df, GA and manual baselines, evaluation, MCAP record/replay and the tv command.</description>
+  <description>DDPG tuner of the control weights W_df (learner, environment, training), the GA baseline, the paper's evaluation and the tuner node.</description>
   <maintainer email="tv-dev@example.com">tv developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>tv_common</exec_depend>
+  <exec_depend>tv_bag</exec_depend>
   <exec_depend>tv_controller</exec_depend>
   <exec_depend>tv_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -6,8 +6,8 @@ from setuptools import find_packages, setup
 
 PACKAGE = "tv_rl_tuner"
 DESCRIPTION = (
-    "DDPG tuner of the control weights W_df, GA and manual baselines, evaluation, "
-    "MCAP record/replay and the tv command."
+    "DDPG tuner of the control weights W_df (learner, environment, training), the GA "
+    "baseline, the paper's evaluation and the tuner node."
 )
 
 setup(
@@ -28,10 +28,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "tv = tv_rl_tuner.cli:main",
             "tv_tuner = tv_rl_tuner.node:main",
-            "tv_recorder = tv_rl_tuner.bag.recorder_node:main",
-            "tv_player = tv_rl_tuner.bag.player_node:main",
         ]
     },
 )

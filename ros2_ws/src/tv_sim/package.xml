@@ -7,6 +7,7 @@
   <maintainer email="tv-dev@example.com">tv developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>tv_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

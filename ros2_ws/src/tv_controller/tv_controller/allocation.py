@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import C_LF, C_LR, C_TF, C_TR, C_WEMZ, C_WEX, C_WEY
+from tv_controller.params import C_LF, C_LR, C_TF, C_TR, C_WEMZ, C_WEX, C_WEY
 
 
 @njit(cache=True)

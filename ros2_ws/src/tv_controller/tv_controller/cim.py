@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .params import (
+from tv_controller.params import (
     C_G,
     C_IZ,
     C_KUS,

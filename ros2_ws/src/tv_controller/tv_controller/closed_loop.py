@@ -31,14 +31,13 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
+from tv_controller.allocation import cg_forces_nb
+from tv_controller.cim import desired_forces_nb
+from tv_controller.controller import controller_step_nb
+from tv_controller.params import C_IZ, C_TAUR, ControllerParams, controller_array, validate_w_df
 from tv_sim.integrate import advance_nb
 from tv_sim.params import SimConfig, VehicleParams, load_params, validate_mu
 from tv_sim.vehicle import BETA_MAX, N_STATE, initial_state, tyre_forces_nb
-
-from .allocation import cg_forces_nb
-from .cim import desired_forces_nb
-from .controller import controller_step_nb
-from .params import C_IZ, C_TAUR, ControllerParams, controller_array, validate_w_df
 
 # ----------------------------------------------------------------------------- trace layout
 T_T = 0  # time t_k, s

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .allocation import allocate_nb, cg_forces_nb
-from .cim import desired_forces_nb
-from .params import (
+from tv_controller.allocation import allocate_nb, cg_forces_nb
+from tv_controller.cim import desired_forces_nb
+from tv_controller.params import (
     C_AW,
     C_AWTOL,
     C_REFF,

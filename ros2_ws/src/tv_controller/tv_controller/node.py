@@ -24,13 +24,13 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from tv_common import topics
+from tv_common.diagnostics import Diagnostics
+from tv_common.ros_params import Param, declare, run_node
 from tv_controller.controller import TorqueVectoringController
 from tv_controller.params import load_controller_params, validate_w_df
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
-from tv_sim import topics
-from tv_sim.diagnostics import Diagnostics
 from tv_sim.params import load_params
-from tv_sim.ros_params import Param, declare, run_node
 
 W_DF_APPLIED = "/tv/w_df_applied"
 

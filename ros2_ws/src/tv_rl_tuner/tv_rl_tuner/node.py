@@ -23,15 +23,15 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 
+from tv_common import topics
+from tv_common.diagnostics import Diagnostics
+from tv_common.ros_params import Param, declare, run_node
 from tv_controller.allocation import cg_forces
 from tv_controller.cim import desired_forces
 from tv_controller.params import controller_array, load_controller_params, validate_w_df
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
 from tv_rl_tuner.tuners import ConstantTuner, ManualTuner, PolicyTuner, Tuner, load_ga_result
-from tv_sim import topics
-from tv_sim.diagnostics import Diagnostics
 from tv_sim.params import load_params
-from tv_sim.ros_params import Param, declare, run_node
 
 MODES = ("manual", "ga", "policy", "random")
 

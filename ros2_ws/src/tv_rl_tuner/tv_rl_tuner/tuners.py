@@ -20,7 +20,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .scaling import OBS_OFFSET, OBS_SCALE, W_MAX, W_MIN, action_to_weights, scale_observation
+from tv_rl_tuner.env.spaces import (
+    OBS_OFFSET,
+    OBS_SCALE,
+    W_MAX,
+    W_MIN,
+    action_to_weights,
+    scale_observation,
+)
 
 MANUAL_W_DF = (100.0, 100.0, 100.0, 100.0)
 
@@ -79,7 +86,7 @@ class PolicyTuner(Tuner):
 
     Args:
         actor: torch module mapping scaled observations (B, 9) to tanh outputs (B, 4).
-        obs_scaling: (scale (9,), offset (9,)) of the network input (`tv_rl_tuner.scaling`).
+        obs_scaling: (scale (9,), offset (9,)) of the network input (`tv_rl_tuner.env.spaces`).
         action_scaling: (low, high) W_df bounds the tanh output maps onto.
     """
 
@@ -98,7 +105,7 @@ class PolicyTuner(Tuner):
     def from_checkpoint(cls, path: str | os.PathLike[str]) -> PolicyTuner:
         """Load the actor of a `tv train` checkpoint (`checkpoint.load_actor`; raises
         `checkpoint.CheckpointError` with a clear message for a bad file)."""
-        from .checkpoint import load_actor
+        from tv_rl_tuner.rl.checkpoint import load_actor
 
         policy = load_actor(path)
         c = policy.config

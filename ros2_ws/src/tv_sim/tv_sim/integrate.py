@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-from .params import (
+from tv_sim.params import (
     P_BF,
     P_BR,
     P_C,
@@ -37,7 +37,7 @@ from .params import (
     P_VMIN,
     VehicleParams,
 )
-from .vehicle import (
+from tv_sim.vehicle import (
     _WCOS,
     _WD,
     _WSIN,

@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import validate_mu
-from .vehicle import initial_state, initial_state_batch
+from tv_sim.params import validate_mu
+from tv_sim.vehicle import initial_state, initial_state_batch
 
 __all__ = [
     "CSV_HEADER",

@@ -25,13 +25,13 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from tv_common import topics
+from tv_common.ros_params import Param, declare, run_node
 from tv_msgs.msg import DriverInput, VehicleState, WheelTorques
-from tv_sim import topics
 from tv_sim.command_hold import CommandHold
 from tv_sim.integrate import advance_nb
 from tv_sim.manoeuvres import SCENARIOS, make_manoeuvre, make_scenario
 from tv_sim.params import SimConfig, load_params
-from tv_sim.ros_params import Param, declare, run_node
 from tv_sim.vehicle import S_TACT, is_terminated_nb, sideslip_nb, tyre_forces_nb
 
 PARAMS = [

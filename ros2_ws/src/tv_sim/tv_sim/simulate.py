@@ -11,10 +11,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .integrate import advance_nb
-from .manoeuvres import Manoeuvre, Scenario
-from .params import SimConfig, VehicleParams, validate_mu
-from .vehicle import N_STATE, initial_state, is_terminated_nb, params_array
+from tv_sim.integrate import advance_nb
+from tv_sim.manoeuvres import Manoeuvre, Scenario
+from tv_sim.params import SimConfig, VehicleParams, validate_mu
+from tv_sim.vehicle import N_STATE, initial_state, is_terminated_nb, params_array
 
 __all__ = ["OpenLoopResult", "run_inputs_nb", "simulate_open_loop"]
 

@@ -20,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-from .params import (
+from tv_sim.params import (
     N_PARAMS,
     P_BF,
     P_BR,
@@ -45,7 +45,7 @@ from .params import (
     VehicleParams,
     validate_mu,
 )
-from .tyre import atan_nb, sin_nb
+from tv_sim.tyre import atan_nb, sin_nb
 
 __all__ = [
     "BETA_MAX",

@@ -1,0 +1,1 @@
+"""tv_bringup: the ``tv`` command, its subcommands and the graph launcher."""

@@ -1,0 +1,1 @@
+"""One module per ``tv`` subcommand, each with ``add_arguments(parser)`` and ``main(args)``."""

@@ -1,0 +1,171 @@
+"""``tv bag``: MCAP recordings — info, play, eval, dataset, recover (SPEC.md §8).
+
+    tv bag info RUN.mcap [--json]
+    tv bag play RUN.mcap [--rate R] [--topics T …] [--loop] [--clock/--no-clock]
+                [--timing stamp|log_time] [--wait-subscribers N] [--answer-topic TOPIC]
+    tv bag eval RUN.mcap … [--json PATH]
+    tv bag dataset RUN.mcap … --out data.npz [--reward-weights WX,WY,WMZ]
+    tv bag recover RUN.mcap [-o OUT.mcap]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _weights(text: str):
+    from tv_rl_tuner.env.environment import error_weights_arg
+
+    return error_weights_arg(text)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Sub-commands of ``tv bag``."""
+    sub = parser.add_subparsers(dest="bag_command", required=True, metavar="SUBCOMMAND")
+    p = sub.add_parser("info", help="topics, types, counts, rates, duration, parameters")
+    p.add_argument("bag", type=Path, metavar="RUN.mcap")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+    p = sub.add_parser("play", help="republish a recording with its original timing")
+    p.add_argument("bag", type=Path, metavar="RUN.mcap")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor (default: 1)")
+    p.add_argument("--topics", nargs="+", default=None, help="topics to play (default: all)")
+    p.add_argument("--loop", action="store_true", help="start again at the end")
+    p.add_argument("--timing", choices=("stamp", "log_time"), default="stamp",
+                   help="stamp: by header stamps, a step's messages together (default); "
+                        "log_time: recorded order at log times, as rosbag2")
+    p.add_argument("--clock", action=argparse.BooleanOptionalAction, default=True,
+                   help="publish /clock from the recording (default: on)")
+    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+                   help="wait for N subscribers on --wait-topic before starting")
+    p.add_argument("--wait-topic", default="/tv/vehicle_state")
+    p.add_argument("--answer-topic", default="", metavar="TOPIC",
+                   help="lockstep replay: after each --wait-topic message wait for the answer "
+                        "with the same step on TOPIC (e.g. /tv/wheel_torques)")
+    p.add_argument("--start-delay", type=float, default=0.5, metavar="S")
+    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
+                   help="further ROS arguments for the player node")
+
+    p = sub.add_parser("eval", help="SPEC §7 metrics from recordings")
+    p.add_argument("bags", type=Path, nargs="+", metavar="RUN.mcap")
+    p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write JSON here")
+
+    p = sub.add_parser("dataset", help="agent-period transitions for offline training")
+    p.add_argument("bags", type=Path, nargs="+", metavar="RUN.mcap")
+    p.add_argument("--out", type=Path, required=True, metavar="data.npz")
+    p.add_argument("--reward-weights", type=_weights, default=None, metavar="WX,WY,WMZ",
+                   help="error weights of the reward (default 10,5,5 = the paper's; beyond "
+                        "the paper: docs/beyond_paper.md)")
+
+    p = sub.add_parser("recover", help="complete a recording left without summary/footer")
+    p.add_argument("bag", type=Path, metavar="RUN.mcap")
+    p.add_argument("-o", "--output", type=Path, default=None, metavar="OUT.mcap",
+                   help="default: RUN.recovered.mcap next to the input")
+
+
+def _info(args: argparse.Namespace) -> int:
+    from tv_bag.info import bag_info, format_info
+
+    info = bag_info(args.bag)
+    print(json.dumps(info, indent=2) if args.json else format_info(info))
+    return 0
+
+
+def play_argv(args: argparse.Namespace) -> list[str]:
+    """``tv_player`` arguments for the ``tv bag play`` options."""
+    from ament_index_python.packages import get_package_share_directory
+
+    params = Path(get_package_share_directory("tv_bag"), "config", "player.yaml")
+    argv = ["tv_player", "--ros-args", "--params-file", str(params),
+            "-p", f"input:={args.bag.resolve()}", "-p", f"rate:={float(args.rate)}",
+            "-p", f"loop:={'true' if args.loop else 'false'}", "-p", f"timing:={args.timing}",
+            "-p", f"clock:={'true' if args.clock else 'false'}",
+            "-p", f"min_subscribers:={int(args.wait_subscribers)}",
+            "-p", f"wait_topic:={args.wait_topic}",
+            "-p", f"start_delay:={float(args.start_delay)}",
+            "-p", f"answer_topic:={args.answer_topic}"]
+    if args.topics:
+        argv += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
+    return argv + list(args.ros_args or [])
+
+
+def _play(args: argparse.Namespace) -> int:
+    from tv_bag.player_node import main as player_main
+
+    if not args.bag.is_file():
+        print(f"tv bag play: no such file: {args.bag}", file=sys.stderr)
+        return 2
+    return player_main(play_argv(args))
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from tv_bag.evaluate import evaluate_file, mean_summary
+
+    runs = []
+    for path in args.bags:
+        try:
+            runs.append(evaluate_file(path))
+        except Exception as exc:  # noqa: BLE001 - one bad file must not hide the others
+            print(f"tv bag eval: {path}: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
+    result = {"runs": runs, "mean": mean_summary(runs)}
+    for run in runs:
+        print(run["path"])
+        for key, value in run.items():
+            if key != "path":
+                text = f"{value:.6g}" if isinstance(value, float) else str(value)
+                print(f"  {key:<20} {text}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def _dataset(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from tv_rl_tuner.training.dataset import dataset_from_files
+
+    data, errors = dataset_from_files(args.bags, reward_weights=args.reward_weights)
+    for line in errors:
+        print(f"tv bag dataset: skipped {line}", file=sys.stderr)
+    if not data:
+        print("tv bag dataset: no transitions", file=sys.stderr)
+        return 1
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(args.out, **data)
+    n = data["obs"].shape[0]
+    print(f"{n} transitions from {len(args.bags) - len(errors)} recordings "
+          f"({int(data['terminated'].sum())} terminated, {int(data['truncated'].sum())} "
+          f"truncated) -> {args.out}")
+    return 1 if errors else 0
+
+
+def _recover(args: argparse.Namespace) -> int:
+    from tv_bag.recover import recover
+
+    rep = recover(args.bag, args.output)
+    state = "was already complete" if rep.complete else (
+        f"stopped at byte {rep.bytes_read}: {rep.error}" if rep.error else "had no footer")
+    print(f"{rep.input} {state}")
+    print(f"wrote {rep.output}: {rep.messages} messages on {rep.channels} channels, "
+          f"{rep.metadata} metadata records"
+          + (f", {rep.orphan_messages} messages without channel dropped"
+             if rep.orphan_messages else ""))
+    for topic, n in sorted(rep.topics.items()):
+        print(f"  {topic}: {n}")
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the ``tv bag`` sub-command; exit code."""
+    handler = {"info": _info, "play": _play, "eval": _eval, "dataset": _dataset,
+               "recover": _recover}[args.bag_command]
+    try:
+        return handler(args)
+    except (OSError, ValueError) as exc:
+        print(f"tv bag {args.bag_command}: {exc}", file=sys.stderr)
+        return 1

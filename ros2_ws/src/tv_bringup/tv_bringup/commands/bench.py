@@ -1,0 +1,65 @@
+"""``tv bench …``: benchmarks that print JSON (targets of the issues; never run as tests).
+
+Each benchmark is a script in the repository's top-level ``benchmarks/`` folder with
+``add_arguments(parser)`` and ``main(args)``; ``tv bench NAME`` loads ``benchmarks/NAME.py`` from
+``$TV_ROOT`` (set by ``scripts/env.sh``) and runs it:
+
+- ``plant`` / ``controller``: the plant and controller cores;
+- ``graph``: the ROS node graph, realtime latency and lockstep speed;
+- ``train``: the full DDPG training, against Stable-Baselines3;
+- ``record``: the MCAP recorder's sustained rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import sys
+from pathlib import Path
+from types import ModuleType
+
+BENCHMARKS = {
+    "plant": "the vehicle plant: one vehicle and a batch, RK4 steps per second",
+    "controller": "closed loop and one allocation step",
+    "graph": "the ROS node graph: realtime latency, lockstep speed",
+    "train": "the paper's DDPG training, against Stable-Baselines3",
+    "record": "the MCAP recorder's sustained rate and file size",
+}
+PASS_THROUGH = True  # `tv bench plant --json X`: the benchmark parses its own options
+
+
+def benchmarks_dir() -> Path:
+    """The repository's ``benchmarks/`` folder (``$TV_ROOT/benchmarks``, else ``./benchmarks``)."""
+    return Path(os.environ.get("TV_ROOT", Path.cwd())) / "benchmarks"
+
+
+def load_benchmark(name: str) -> ModuleType:
+    """Import ``benchmarks/NAME.py`` as module ``benchmarks.NAME``; FileNotFoundError if absent."""
+    path = benchmarks_dir() / f"{name}.py"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found (source scripts/env.sh in a tv checkout)")
+    spec = importlib.util.spec_from_file_location(f"benchmarks.{name}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="bench", required=True, metavar="BENCH")
+    for name, text in BENCHMARKS.items():
+        sub.add_parser(name, help=f"{text} (its options: tv bench {name} --help)", add_help=False)
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        module = load_benchmark(args.bench)
+    except FileNotFoundError as exc:
+        print(f"tv bench {args.bench}: {exc}", file=sys.stderr)
+        return 2
+    parser = argparse.ArgumentParser(prog=f"tv bench {args.bench}", description=module.__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    module.add_arguments(parser)
+    return int(module.main(parser.parse_args(args.rest)) or 0)

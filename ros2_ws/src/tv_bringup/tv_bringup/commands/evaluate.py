@@ -1,0 +1,97 @@
+"""``tv eval``: DDPG, GA and manual tuners on the SPEC §7 conditions; tables, JSON, figures.
+
+Example::
+
+    tv eval --policy runs/ddpg-0/checkpoint.pt --ga runs/ga-0.json --json eval.json --plots figs
+
+Without ``--policy`` the shipped policy ``tv_rl_tuner/policies/ddpg_default.pt`` is used if it
+exists (``--no-policy`` skips DDPG); without ``--ga`` the GA row is left out. Prints the two
+paper tables (max |e_x| per condition, rows per tuner, ratios to manual) and the OOD case.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tv_rl_tuner.evaluation.evaluate import GRIDS, evaluate, format_tables
+from tv_rl_tuner.tuners import GAResultError, ManualTuner, PolicyTuner, Tuner, load_ga_result
+
+DEFAULT_POLICY = Path(__file__).resolve().parent / "policies" / "ddpg_default.pt"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", type=Path, default=None,
+                        help=f"DDPG checkpoint (default: {DEFAULT_POLICY.name} if shipped)")
+    parser.add_argument("--no-policy", action="store_true", help="evaluate GA and manual only")
+    parser.add_argument("--ga", type=Path, default=None, help="GA result JSON from 'tv ga'")
+    parser.add_argument("--json", type=Path, default=None, help="write eval.json here")
+    parser.add_argument("--plots", type=Path, default=None, help="write the PNG figures here")
+    parser.add_argument("--reward-csv", type=Path, default=None,
+                        help="training returns CSV: also plot the reward curve")
+    parser.add_argument("--grid", choices=GRIDS, default="paper",
+                        help="paper: all SPEC §7 conditions; tiny: one μ and one v0 (tests)")
+
+
+def _git_revision() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5, cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (out.stdout.strip() or None) if out.returncode == 0 else None
+
+
+def build_tuners(args: argparse.Namespace) -> list[Tuner]:
+    """DDPG (if any), GA (if any), manual; raises CheckpointError / GAResultError."""
+    tuners: list[Tuner] = []
+    policy = args.policy
+    if policy is None and not args.no_policy and DEFAULT_POLICY.is_file():
+        policy = DEFAULT_POLICY
+    if policy is not None and not args.no_policy:
+        tuners.append(PolicyTuner.from_checkpoint(policy))
+    if args.ga is not None:
+        tuners.append(load_ga_result(args.ga))
+    tuners.append(ManualTuner())
+    return tuners
+
+
+def main(args: argparse.Namespace) -> int:
+    from tv_rl_tuner.rl.checkpoint import CheckpointError
+
+    try:
+        tuners = build_tuners(args)
+    except (CheckpointError, GAResultError) as exc:
+        print(f"tv eval: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    ev = evaluate(tuners, args.grid)
+    wall = time.perf_counter() - t0
+    print(format_tables(ev))
+    print(f"\n{len(ev.runs)} runs ({', '.join(ev.tuners)}) in {wall:.1f} s", file=sys.stderr)
+    if args.json is not None:
+        data = {
+            "conditions": ev.rows(),
+            "grid": args.grid,
+            "tuners": [t.describe() for t in tuners],
+            "git_revision": _git_revision(),
+            "wall_time_s": wall,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(data, indent=2) + "\n")
+        print(f"wrote {args.json}", file=sys.stderr)
+    if args.plots is not None:
+        from tv_rl_tuner.evaluation.plots import make_figures, plot_reward_curve
+
+        g = ev.grid
+        titles = {"mu0.4_v100": "μ = 0.4, 100 km/h, paper manoeuvre",
+                  "ood": f"OOD: μ = {g.ood.mu:g}, {g.ood.v0_kmh:g} km/h, {g.ood.scenario}"}
+        paths = make_figures(ev.figure_traces(), args.plots, titles)
+        if args.reward_csv is not None:
+            paths.append(plot_reward_curve(args.reward_csv, args.plots / "reward_curve.png"))
+        print(f"wrote {len(paths)} figures to {args.plots}", file=sys.stderr)
+    return 0

@@ -1,0 +1,182 @@
+"""``tv train``: train the DDPG tuner (SPEC §5) and write its checkpoint, returns and plot.
+
+Examples::
+
+    tv train --episodes 650 --seed 0 --out runs/ddpg-0/            # the paper's training
+    tv train --offline data.npz --updates 20000 --init runs/ddpg-0/checkpoint.pt --out runs/off/
+    tv train --reward-weights 10,0,5 --out runs/ddpg-ctrl-0/       # beyond the paper (see below)
+
+On-policy output in ``--out``: ``checkpoint.pt`` (actor, critic, targets, optimisers, config,
+git revision, seed, episodes, threads, scalings), ``policy.pt`` (actor only, for ``tv eval``
+and the tuner node), ``returns.csv`` (episode, return, sigma, terminated, steps, wall_s, mu,
+v0_kmh, critic_loss, w_fl, w_fr, w_rl, w_rr), ``reward_curve.png`` and ``config.json``.
+Ctrl-C saves what exists and exits with status 130.
+
+``--offline`` trains from a transition dataset (``tv bag dataset`` format) without the
+simulator and prints the critic TD loss over the dataset before and after.
+
+``--reward-weights WX,WY,WMZ`` replaces the paper's error weights (10, 5, 5) of the reward
+``−0.01 (WX ē_x² + WY ē_y² + WMZ ē_Mz²) + 6 M + N`` (docs/beyond_paper.md); the weights are
+recorded as ``reward_weights`` in the checkpoints' extra and config.json. Offline training takes
+its rewards from the dataset (``tv bag dataset --reward-weights``), so the option is refused there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from tv_rl_tuner.rl.ddpg import DDPGConfig
+
+
+def _config(args: argparse.Namespace) -> DDPGConfig:
+    from tv_rl_tuner.training.online import default_config
+
+    return default_config() if args.reward_scale is None else default_config(
+        reward_scale=args.reward_scale)
+
+
+def _weights(text: str):
+    from tv_rl_tuner.env.environment import error_weights_arg
+
+    return error_weights_arg(text)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--episodes", type=int, default=650, help="training episodes (650)")
+    parser.add_argument("--seed", type=int, default=0, help="agent and condition seed")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch intra-op threads (1: fastest for these networks; the "
+                             "returns are reproducible for the same seed and thread count)")
+    parser.add_argument("--offline", type=Path, default=None, metavar="DATA.npz",
+                        help="pure off-policy training from a transition dataset")
+    parser.add_argument("--updates", type=int, default=10_000,
+                        help="gradient steps with --offline (10000)")
+    parser.add_argument("--init", type=Path, default=None, metavar="CKPT",
+                        help="start from this full checkpoint (checkpoint.pt)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="episode length in s (default 15 s = 30 agent steps; for tests)")
+    parser.add_argument("--reward-scale", type=float, default=None,
+                        help="learner-internal reward scale (default "
+                             "train.DEFAULT_REWARD_SCALE = 1e-5; returns are always reported "
+                             "in paper units)")
+    parser.add_argument("--reward-weights", type=_weights, default=None, metavar="WX,WY,WMZ",
+                        help="error weights of the reward (default 10,5,5 = the paper's; "
+                             "beyond the paper: docs/beyond_paper.md)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    from tv_rl_tuner.rl.checkpoint import CheckpointError
+    from tv_rl_tuner.rl.ddpg import configure_torch
+
+    if args.threads < 1 or args.episodes < 0 or args.updates < 0:
+        print("tv train: --threads must be >= 1, --episodes and --updates >= 0", file=sys.stderr)
+        return 2
+    if args.offline is not None and args.reward_weights is not None:
+        print("tv train: --reward-weights does not apply to --offline (the rewards come from the "
+              "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
+        return 2
+    configure_torch(args.threads)
+    try:
+        if args.offline is not None:
+            return _offline(args)
+        return _online(args)
+    except CheckpointError as exc:
+        print(f"tv train: {exc}", file=sys.stderr)
+        return 2
+
+
+def _online(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from tv_rl_tuner.training.online import load_agent, train, write_outputs
+
+    agent = None
+    if args.init is not None:
+        agent = load_agent(args.init)
+        agent = _reseeded(agent, args.seed)
+    env_kwargs = {} if args.duration is None else {"duration": args.duration}
+    if args.reward_weights is not None:
+        env_kwargs["reward_weights"] = args.reward_weights
+    bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
+               file=sys.stderr, dynamic_ncols=True)
+
+    def progress(record, result) -> None:
+        t = result.timing
+        sps = result.agent_steps / t.total_s if t.total_s > 0 else 0.0
+        bar.set_postfix_str(f"ep {record.episode} return {record.ret:.4g} "
+                            f"σ {record.sigma:.2f} {sps:.0f} steps/s", refresh=False)
+        bar.update(1)
+
+    try:
+        result = train(_config(args), args.episodes, args.seed, agent=agent,
+                       env_kwargs=env_kwargs, on_episode=progress)
+    finally:
+        bar.close()
+    init = str(args.init) if args.init is not None else None
+    paths = write_outputs(args.out, result, threads=args.threads, init=init,
+                          command="tv train " + " ".join(sys.argv[2:]) if sys.argv else "")
+    t = result.timing
+    n = len(result.records)
+    print(f"{n} episodes, {result.agent_steps} agent steps in {t.total_s:.1f} s "
+          f"(simulation {t.sim_s:.1f} s, act {t.act_s:.1f} s, learning {t.learn_s:.1f} s); "
+          f"final return {result.returns[-1]:.4g} → {args.out}" if n else
+          f"no episode completed → {args.out}", file=sys.stderr)
+    for name, path in paths.items():
+        print(f"  {name}: {path}", file=sys.stderr)
+    if result.interrupted:
+        print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "
+              f"checkpoint and returns so far in {args.out}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _reseeded(agent, seed: int):
+    """A fresh agent seeded by ``seed`` (noise, replay) with the networks, optimisers and
+    progress (σ continues) of the warm-start ``agent``."""
+    from tv_rl_tuner.rl.ddpg import DDPGAgent
+
+    fresh = DDPGAgent(dataclasses.replace(agent.config, seed=seed))
+    fresh.load_state_dict(agent.state_dict())
+    return fresh
+
+
+def _offline(args: argparse.Namespace) -> int:
+    from tv_rl_tuner.rl.checkpoint import save_actor, save_checkpoint
+    from tv_rl_tuner.training.online import (
+        git_revision,
+        load_agent,
+        load_dataset,
+        train_offline,
+        write_json,
+    )
+
+    try:
+        data = load_dataset(args.offline)
+    except (OSError, ValueError) as exc:
+        print(f"tv train: {exc}", file=sys.stderr)
+        return 2
+    agent = load_agent(args.init) if args.init is not None else None
+    res = train_offline(data, args.updates, _config(args), args.seed, agent=agent)
+    meta = {
+        "git_revision": git_revision(), "seed": args.seed, "mode": "offline",
+        "dataset": str(args.offline), "transitions": res.transitions, "updates": res.updates,
+        "init": str(args.init) if args.init is not None else None,
+        "td_loss_before": res.td_loss_before, "td_loss_after": res.td_loss_after,
+        "threads": args.threads, "wall_s": res.wall_s, "interrupted": res.interrupted,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(args.out / "checkpoint.pt", res.agent, meta)
+    save_actor(args.out / "policy.pt", res.agent, meta)
+    write_json(args.out / "config.json",
+               {"ddpg": dataclasses.asdict(res.agent.config), **meta})
+    print(f"offline: {res.transitions} transitions, {res.updates} updates in {res.wall_s:.1f} s; "
+          f"critic TD loss {res.td_loss_before:.6g} → {res.td_loss_after:.6g} → {args.out}")
+    if res.interrupted:
+        print("tv train: interrupted; saved the agent so far", file=sys.stderr)
+        return 130
+    return 0

@@ -1,0 +1,1 @@
+"""The MDP of the paper: observation/action spaces, reward, Gymnasium environment."""

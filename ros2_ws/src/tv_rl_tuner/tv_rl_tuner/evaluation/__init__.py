@@ -1,0 +1,1 @@
+"""The paper's evaluation: tables over the test conditions and figures."""

@@ -1,0 +1,224 @@
+"""Evaluation protocol of SPEC §7 (paper §V): DDPG, GA and manual on the paper's conditions.
+
+Conditions (``grid="paper"``): μ ∈ {0.4, 0.45, …, 0.7} at v0 = 100 km/h and v0 ∈ {70, 80, …, 130}
+km/h at μ = 0.4, manoeuvre ``paper`` (the shared condition μ 0.4 / 100 km/h is run once), plus
+the out-of-distribution case (tv_sim scenario ``ood``: μ 0.3, 80 km/h, steering step).
+``grid="tiny"`` keeps one μ (0.4 at 100 km/h) and one v0 (80 km/h at μ 0.4) for tests.
+
+Each run is one 15 s closed-loop episode (`ClosedLoop.run`); a constant tuner takes the
+one-kernel fast path, the DDPG tuner picks W_df from the observation at every agent step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tv_controller.closed_loop import ClosedLoop, Metrics, Trace
+from tv_rl_tuner.tuners import Tuner
+from tv_sim.manoeuvres import SCENARIOS
+
+PAPER_MUS = (0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7)
+PAPER_V0S_KMH = (70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0)
+BASE_MU = 0.4
+BASE_V0_KMH = 100.0
+PAPER_SCENARIO = "paper"
+OOD_SCENARIO = "ood"
+GRIDS = ("paper", "tiny")
+
+#: Keys of every row of eval.json, in order.
+ROW_KEYS = ("mu", "v0_kmh", "scenario", "tuner", "max_abs_ex", "rms_ex", "rms_ey", "rms_emz",
+            "max_abs_beta_deg", "terminated", "t_end", "mean_P")
+#: The two figure cases: the base condition and the OOD case.
+FIGURE_CASES = ("mu0.4_v100", "ood")
+
+
+@dataclass(frozen=True)
+class EvalCondition:
+    mu: float
+    v0_kmh: float
+    scenario: str = PAPER_SCENARIO
+
+    @property
+    def key(self) -> tuple[float, float, str]:
+        return (round(self.mu, 6), round(self.v0_kmh, 6), self.scenario)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The μ sweep (at BASE_V0), the v0 sweep (at BASE_MU) and the OOD condition."""
+
+    name: str
+    mus: tuple[float, ...]
+    v0s_kmh: tuple[float, ...]
+    ood: EvalCondition
+
+    def mu_conditions(self) -> list[EvalCondition]:
+        return [EvalCondition(m, BASE_V0_KMH) for m in self.mus]
+
+    def v0_conditions(self) -> list[EvalCondition]:
+        return [EvalCondition(BASE_MU, v) for v in self.v0s_kmh]
+
+    def base(self) -> EvalCondition:
+        return EvalCondition(BASE_MU, BASE_V0_KMH)
+
+    def conditions(self) -> list[EvalCondition]:
+        """Unique conditions in table order, then the base condition (for the figures) if it
+        is missing, then the OOD case."""
+        out: dict[tuple, EvalCondition] = {}
+        for c in [*self.mu_conditions(), *self.v0_conditions(), self.base(), self.ood]:
+            out.setdefault(c.key, c)
+        return list(out.values())
+
+
+def make_grid(name: str = "paper") -> Grid:
+    ood_sc = SCENARIOS[OOD_SCENARIO]
+    ood = EvalCondition(float(ood_sc.mu), float(ood_sc.v0_kmh), OOD_SCENARIO)
+    if name == "paper":
+        return Grid(name, PAPER_MUS, PAPER_V0S_KMH, ood)
+    if name == "tiny":
+        return Grid(name, (BASE_MU,), (80.0,), ood)
+    raise ValueError(f"unknown grid {name!r}; known: {', '.join(GRIDS)}")
+
+
+# ----------------------------------------------------------------------------- running
+@dataclass
+class Run:
+    condition: EvalCondition
+    tuner: str
+    metrics: Metrics
+    trace: Trace
+
+    def row(self) -> dict[str, Any]:
+        m = self.metrics
+        vals = {
+            "mu": self.condition.mu,
+            "v0_kmh": self.condition.v0_kmh,
+            "scenario": self.condition.scenario,
+            "tuner": self.tuner,
+            "max_abs_ex": m.max_abs_ex,
+            "rms_ex": m.rms_ex,
+            "rms_ey": m.rms_ey,
+            "rms_emz": m.rms_emz,
+            "max_abs_beta_deg": m.max_abs_beta_deg,
+            "terminated": bool(m.terminated),
+            "t_end": m.t_end,
+            "mean_P": m.mean_P,
+        }
+        return {k: _json_safe(vals[k]) for k in ROW_KEYS}
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float | np.floating):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    return v
+
+
+def run_tuner(loop: ClosedLoop, tuner: Tuner, cond: EvalCondition) -> tuple[Trace, Metrics]:
+    """One episode of ``tuner`` on ``cond``."""
+    if tuner.constant:
+        w: Any = tuner(np.zeros(9))
+    else:
+        def w(_j: int, obs: np.ndarray) -> np.ndarray:
+            return tuner(obs)
+    return loop.run(cond.mu, cond.v0_kmh / 3.6, cond.scenario, w_df=w)
+
+
+@dataclass
+class Evaluation:
+    grid: Grid
+    tuners: list[str]
+    runs: list[Run] = field(default_factory=list)
+
+    def get(self, cond: EvalCondition, tuner: str) -> Run:
+        for r in self.runs:
+            if r.tuner == tuner and r.condition.key == cond.key:
+                return r
+        raise KeyError((cond, tuner))
+
+    def rows(self) -> list[dict[str, Any]]:
+        return [r.row() for r in self.runs]
+
+    def figure_traces(self) -> dict[str, dict[str, Trace]]:
+        """{case: {tuner: trace}} for the two figure cases."""
+        cases = {FIGURE_CASES[0]: self.grid.base(), FIGURE_CASES[1]: self.grid.ood}
+        return {case: {t: self.get(c, t).trace for t in self.tuners} for case, c in cases.items()}
+
+
+def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
+             loop: ClosedLoop | None = None) -> Evaluation:
+    """Run every tuner on every condition of the grid."""
+    grid = make_grid(grid) if isinstance(grid, str) else grid
+    names = [t.name for t in tuners]
+    if len(set(names)) != len(names):
+        raise ValueError(f"tuner names must be unique, got {names}")
+    loop = loop or ClosedLoop()
+    ev = Evaluation(grid, names)
+    for cond in grid.conditions():
+        for tuner in tuners:
+            trace, metrics = run_tuner(loop, tuner, cond)
+            ev.runs.append(Run(cond, tuner.name, metrics, trace))
+    return ev
+
+
+# ----------------------------------------------------------------------------- tables
+def _cell(run: Run) -> str:
+    v = run.metrics.max_abs_ex
+    s = "nan" if not math.isfinite(v) else f"{v:.0f}"
+    return s + (" †" if run.metrics.terminated else "")
+
+
+def _ratio(num: Run, den: Run) -> str:
+    a, b = num.metrics.max_abs_ex, den.metrics.max_abs_ex
+    return f"{a / b:.2f}" if (math.isfinite(a) and math.isfinite(b) and b > 0) else "n/a"
+
+
+def _table(header: str, labels: list[str], conds: list[EvalCondition], ev: Evaluation) -> str:
+    lines = [f"| {header} | " + " | ".join(labels) + " |",
+             "|---|" + "---|" * len(labels)]
+    for t in ev.tuners:
+        lines.append(f"| {t} | " + " | ".join(_cell(ev.get(c, t)) for c in conds) + " |")
+    if "manual" in ev.tuners:
+        for t in ev.tuners:
+            if t != "manual":
+                cells = [_ratio(ev.get(c, t), ev.get(c, "manual")) for c in conds]
+                lines.append(f"| {t}/manual | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _fmt_num(v: float) -> str:
+    return f"{v:g}"
+
+
+def format_tables(ev: Evaluation) -> str:
+    """Both paper tables (max |e_x| in N; † = terminated, |β| > 8°) plus the OOD case."""
+    g = ev.grid
+    mu_c, v0_c = g.mu_conditions(), g.v0_conditions()
+    parts = [
+        f"max |e_x| (N), manoeuvre paper, v0 = {_fmt_num(BASE_V0_KMH)} km/h",
+        "",
+        _table("μ", [_fmt_num(m) for m in g.mus], mu_c, ev),
+        "",
+        f"max |e_x| (N), manoeuvre paper, μ = {_fmt_num(BASE_MU)}",
+        "",
+        _table("v0 km/h", [_fmt_num(v) for v in g.v0s_kmh], v0_c, ev),
+        "",
+        f"out-of-distribution case (scenario {g.ood.scenario}: μ = {_fmt_num(g.ood.mu)}, "
+        f"v0 = {_fmt_num(g.ood.v0_kmh)} km/h)",
+        "",
+        "| tuner | max abs e_x (N) | RMS e_x (N) | RMS e_y (N) | RMS e_Mz (N m) | "
+        "max abs β (°) | terminated | t_end (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for t in ev.tuners:
+        m = ev.get(g.ood, t).metrics
+        parts.append(f"| {t} | {m.max_abs_ex:.0f} | {m.rms_ex:.0f} | {m.rms_ey:.0f} | "
+                     f"{m.rms_emz:.0f} | {m.max_abs_beta_deg:.2f} | "
+                     f"{'yes' if m.terminated else 'no'} | {m.t_end:.2f} |")
+    parts += ["", "† terminated (|β| > 8°) before the end of the 15 s run"]
+    return "\n".join(parts)

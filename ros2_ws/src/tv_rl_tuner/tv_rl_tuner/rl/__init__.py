@@ -1,0 +1,1 @@
+"""The DDPG learner: networks, OU noise, replay buffer, agent update and checkpoints."""

@@ -1,0 +1,1 @@
+"""Training loops (online, offline from recordings), evaluation returns and run artefacts."""
