@@ -50,10 +50,7 @@ from tv_bag.writer import BagWriter, cdr_stamp_ns, qos_profile_yaml
 from tv_common import topics
 from tv_common.ros_params import Param, declare, run_node
 
-DEFAULT_TOPICS = [*topics.TOPIC_TYPES, "/tv/w_df_applied"]
-#: types of recorded topics outside the SPEC §2 table (published by the controller)
-EXTRA_TYPES = {"/tv/w_df_applied": "tv_msgs/msg/ControlWeights"}
-EXTRA_QOS = {"/tv/w_df_applied": topics.W_DF}
+DEFAULT_TOPICS = list(topics.TOPIC_TYPES)
 
 PARAMS = [
     Param("output", "run.mcap", "MCAP file to write (overwritten)"),
@@ -76,9 +73,8 @@ PARAMS = [
 def subscription_qos(topic: str, depth: int, offered: list[QoSProfile] | None = None) -> QoSProfile:
     """Recorder QoS: the contract's reliability/durability (or, for other topics, the most
     permissive the publishers allow, as rosbag2 adapts), a deep history and no deadline."""
-    contract = EXTRA_QOS.get(topic, topic)
-    if contract in topics.TOPIC_TYPES:
-        base = topics.qos_for(contract)
+    if topic in topics.TOPIC_TYPES:
+        base = topics.qos_for(topic)
         rel, dur = base.reliability, base.durability
     else:
         offered = offered or []
@@ -123,7 +119,7 @@ class RecorderNode(Node):
         self.pending: set[str] = set()
         for entry in cfg["topics"]:
             name, _, tname = entry.partition(":")
-            tname = tname or topics.TOPIC_TYPES.get(name) or EXTRA_TYPES.get(name, "")
+            tname = tname or topics.TOPIC_TYPES.get(name, "")
             if tname:
                 self._subscribe(name, tname)
             else:
@@ -183,9 +179,8 @@ class RecorderNode(Node):
         tname = self.types[topic]
         infos = self.get_publishers_info_by_topic(topic)
         profiles = [e.qos_profile for e in infos]
-        contract = EXTRA_QOS.get(topic, topic)
-        if not profiles and contract in topics.TOPIC_TYPES:
-            profiles = [topics.qos_for(contract)]
+        if not profiles and topic in topics.TOPIC_TYPES:
+            profiles = [topics.qos_for(topic)]
         thash = sch.type_hash(tname)
         if not thash:
             hashes = [str(e.topic_type_hash) for e in infos]

@@ -28,6 +28,7 @@ VEHICLE_STATE = "/tv/vehicle_state"
 WHEEL_TORQUES = "/tv/wheel_torques"
 CG_FORCES = "/tv/cg_forces"
 W_DF = "/tv/w_df"
+W_DF_APPLIED = "/tv/w_df_applied"
 CLOCK = "/clock"
 
 #: topic -> ROS type name, the order in which the recorder lists them
@@ -38,6 +39,7 @@ TOPIC_TYPES: dict[str, str] = {
     CG_FORCES: "tv_msgs/msg/CgForces",
     W_DF: "tv_msgs/msg/ControlWeights",
     CLOCK: "rosgraph_msgs/msg/Clock",
+    W_DF_APPLIED: "tv_msgs/msg/ControlWeights",
 }
 
 
@@ -50,7 +52,7 @@ def qos_for(topic: str, control_period: float = 0.01) -> QoSProfile:
         return QoSProfile(depth=1, **reliable)
     if topic == CG_FORCES:
         return QoSProfile(depth=10, **reliable)
-    if topic == W_DF:
+    if topic in (W_DF, W_DF_APPLIED):
         return QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, **reliable)
     if topic == CLOCK:
         return QoSProfile(

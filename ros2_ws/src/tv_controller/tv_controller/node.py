@@ -32,8 +32,6 @@ from tv_controller.params import load_controller_params, validate_w_df
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
 from tv_sim.params import load_params
 
-W_DF_APPLIED = "/tv/w_df_applied"
-
 PARAMS = [
     Param("preset", "paper", "controller parameter set name or YAML path (W_E, W_df bounds)"),
     Param("vehicle", "paper", "vehicle parameter set name or YAML path (geometry, R_eff)"),
@@ -93,7 +91,8 @@ class ControllerNode(Node):
         self.pub_torques = self.create_publisher(WheelTorques, topics.WHEEL_TORQUES,
                                                  qos[topics.WHEEL_TORQUES])
         self.pub_forces = self.create_publisher(CgForces, topics.CG_FORCES, qos[topics.CG_FORCES])
-        self.pub_applied = self.create_publisher(ControlWeights, W_DF_APPLIED, qos[topics.W_DF])
+        self.pub_applied = self.create_publisher(ControlWeights, topics.W_DF_APPLIED,
+                                                 qos[topics.W_DF_APPLIED])
         log = self.get_logger().warning
         self.in_state = topics.Inbox(topics.VEHICLE_STATE, VehicleState,
                                      topics.validate_vehicle_state, self._on_state, log)
