@@ -5,14 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tv_controller.closed_loop import (
-    N_OBS,
-    T_ERR,
-    BatchClosedLoop,
-    ClosedLoop,
-    sample_driver_inputs,
-)
+from tv_controller.closed_loop import N_OBS, BatchClosedLoop, ClosedLoop
 from tv_controller.controller import TorqueVectoringController
+from tv_controller.scenario import sample_driver_inputs
+from tv_controller.trace import T_ERR
 from tv_sim.integrate import advance_nb
 from tv_sim.vehicle import initial_state, tyre_forces_nb
 

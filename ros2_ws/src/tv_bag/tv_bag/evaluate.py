@@ -116,7 +116,7 @@ def controller_array_for(vehicle: str = "paper", preset: str = "paper") -> np.nd
 
 def summary_from_arrays(data: dict[str, np.ndarray], c: np.ndarray | None = None) -> dict:
     """``{control_steps, lost_states, <Metrics>}`` exactly as ``tv launch`` computes them."""
-    from tv_controller.closed_loop import metrics_from_arrays
+    from tv_controller.metrics import metrics_from_arrays
 
     c = controller_array_for() if c is None else c
     t_end = float(data["t"][-1]) if data["t"].size else float("nan")

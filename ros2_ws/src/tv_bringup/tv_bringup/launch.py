@@ -269,7 +269,7 @@ class Monitor:
 
 def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float) -> dict:
     """Metrics of SPEC.md §7 from the monitor's arrays, plus run facts."""
-    from tv_controller.closed_loop import metrics_from_arrays
+    from tv_controller.metrics import metrics_from_arrays
     from tv_controller.params import controller_array, load_controller_params
     from tv_sim.params import load_params
 

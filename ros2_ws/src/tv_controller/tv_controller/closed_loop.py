@@ -16,7 +16,7 @@ at control step 50 j (it depends on the state and driver input only, not on W_df
 x(t_j). So the observation that chooses W_df for period j is exactly row 50 j's error of the trace.
 After termination it is the error/state at the terminal state (inputs at that time).
 
-Each agent period is one numba call (`_run_steps_nb`); a whole episode with a fixed W_df is one
+Each agent period is one numba call (`run_steps_nb`); a whole episode with a fixed W_df is one
 call. The batch kernels loop over vehicles calling the single-vehicle kernel, so a batch equals the
 single runs bit for bit.
 """
@@ -25,308 +25,32 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
 
-from tv_controller.allocation import cg_forces_nb
-from tv_controller.cim import desired_forces_nb
-from tv_controller.controller import controller_step_nb
-from tv_controller.params import C_IZ, C_TAUR, ControllerParams, controller_array, validate_w_df
-from tv_sim.integrate import advance_nb
+from tv_controller.loop_kernels import (
+    errors_batch_nb,
+    errors_nb,
+    run_batch_nb,
+    run_batch_par_nb,
+    run_steps_nb,
+)
+from tv_controller.metrics import Metrics, compute_metrics
+from tv_controller.params import ControllerParams, controller_array, validate_w_df
+from tv_controller.scenario import ResolvedScenario, resolve_scenario, sample_driver_inputs
+from tv_controller.trace import N_TRACE, T_ERR, Trace
 from tv_sim.params import SimConfig, VehicleParams, load_params, validate_mu
-from tv_sim.vehicle import BETA_MAX, N_STATE, initial_state, tyre_forces_nb
+from tv_sim.vehicle import BETA_MAX, N_STATE, initial_state
 
-# ----------------------------------------------------------------------------- trace layout
-T_T = 0  # time t_k, s
-T_STATE = 1  # state x(t_k) (10,)
-T_DELTA = 11  # road-wheel steer δ_k, rad
-T_TFF = 12  # driver torque T_ff (4,), N m
-T_FX = 16  # wheel-frame longitudinal tyre force (4,), N
-T_FY = 20  # wheel-frame lateral tyre force (4,), N
-T_DES = 24  # desired C.G. forces F* (3,), N, N, N m
-T_ACT = 27  # actual C.G. forces F (3,)
-T_ERR = 30  # error E = F* − F (3,)
-T_P = 33  # performance index P
-T_TORQUE = 34  # commanded torque T_cmd (4,), N m
-T_CORR = 38  # accumulated correction u_k (4,), N m
-T_WDF = 42  # W_df used (4,)
-T_BETA = 46  # sideslip β(t_k), rad
-N_TRACE = 47
-
-WHEELS = ("FL", "FR", "RL", "RR")
-STATE_NAMES = ("vx", "vy", "psi", "r", "X", "Y", "tact_FL", "tact_FR", "tact_RL", "tact_RR")
-FORCE_NAMES = ("Fx", "Fy", "Gz")
+#: the observation of the agent (SPEC §5): force error and the first six states, SI
 OBS_NAMES = ("e_x", "e_y", "e_Mz", "vx", "vy", "psi", "r", "X", "Y")
-N_OBS = 9
+N_OBS = len(OBS_NAMES)
 
 WdfSpec = (
     None | float | Sequence[float] | np.ndarray | Callable[[int, np.ndarray], Any]
 )
-
-
-def trace_column_names() -> list[str]:
-    """Column names of the trace table, in `N_TRACE` order (SI units)."""
-    names = ["t", *STATE_NAMES, "delta"]
-    names += [f"tff_{w}" for w in WHEELS]
-    names += [f"fx_{w}" for w in WHEELS] + [f"fy_{w}" for w in WHEELS]
-    for kind in ("desired", "actual", "error"):
-        names += [f"{kind}_{f}" for f in FORCE_NAMES]
-    names += ["P"]
-    names += [f"torque_{w}" for w in WHEELS] + [f"correction_{w}" for w in WHEELS]
-    names += [f"w_df_{w}" for w in WHEELS] + ["beta"]
-    assert len(names) == N_TRACE
-    return names
-
-
-# ----------------------------------------------------------------------------- kernels
-@njit(cache=True)
-def _errors_nb(x, delta, tff, mu, p, c, err):
-    """Force error E = F* − F (3,) at state x with driver inputs (δ, T_ff), no side effects."""
-    fx = np.empty(4)
-    fy = np.empty(4)
-    tyre_forces_nb(x, delta, mu, p, fx, fy)
-    des = np.empty(3)
-    act = np.empty(3)
-    desired_forces_nb(delta, tff, x[0], x[3], c, des)
-    cg_forces_nb(fx, fy, delta, c, act)
-    for a in range(3):
-        err[a] = des[a] - act[a]
-
-
-@njit(cache=True)
-def _run_steps_nb(x, u, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phys, dt_ctrl,
-                  tv_on, beta_max, buf):
-    """Run control steps k0 … k1−1 of one vehicle (x (10,), u (4,) updated in place).
-
-    delta_seq (K+1,), tff_seq (K+1, 4): driver inputs per control step; buf (K, N_TRACE): trace.
-    Returns (k_next, terminated).
-    """
-    fx = np.empty(4)
-    fy = np.empty(4)
-    torque = np.empty(4)
-    des = np.empty(3)
-    act = np.empty(3)
-    err = np.empty(3)
-    for k in range(k0, k1):
-        delta = delta_seq[k]
-        tff = tff_seq[k]
-        tyre_forces_nb(x, delta, mu, p, fx, fy)
-        pidx = controller_step_nb(
-            delta, tff, x[0], x[3], fx, fy, x[6:10], w_df, u, c, tv_on, torque, des, act, err
-        )
-        row = buf[k]
-        row[T_T] = k * dt_ctrl
-        for j in range(N_STATE):
-            row[T_STATE + j] = x[j]
-        row[T_DELTA] = delta
-        for i in range(4):
-            row[T_TFF + i] = tff[i]
-            row[T_FX + i] = fx[i]
-            row[T_FY + i] = fy[i]
-            row[T_TORQUE + i] = torque[i]
-            row[T_CORR + i] = u[i]
-            row[T_WDF + i] = w_df[i]
-        for a in range(3):
-            row[T_DES + a] = des[a]
-            row[T_ACT + a] = act[a]
-            row[T_ERR + a] = err[a]
-        row[T_P] = pidx
-        row[T_BETA] = math.atan2(x[1], x[0])
-        advance_nb(x, delta, torque, mu, p, dt_phys, n_sub)
-        beta = math.atan2(x[1], x[0])
-        finite = True
-        for j in range(N_STATE):
-            if not math.isfinite(x[j]):
-                finite = False
-        if not (finite and abs(beta) <= beta_max):
-            return k + 1, True
-    return k1, False
-
-
-@njit(cache=True)
-def _run_batch_nb(X, U, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub, dt_phys,
-                  dt_ctrl, tv_on, beta_max, buf):
-    """Batch of `_run_steps_nb` up to k1: X (N,10), U (N,4), mu (N,), delta_seq (N,K+1),
-    tff_seq (N,K+1,4), W (N,4), k_next (N,) int64 and done (N,) bool updated, buf (N,K,N_TRACE)."""
-    for n in range(X.shape[0]):
-        if done[n] or k_next[n] >= k1:
-            continue
-        kn, term = _run_steps_nb(X[n], U[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
-                                 k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, beta_max, buf[n])
-        k_next[n] = kn
-        done[n] = term
-
-
-@njit(cache=True, parallel=True)
-def _run_batch_par_nb(X, U, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub, dt_phys,
-                      dt_ctrl, tv_on, beta_max, buf):
-    """`_run_batch_nb` over vehicles in parallel threads (identical results)."""
-    for n in prange(X.shape[0]):
-        if done[n] or k_next[n] >= k1:
-            continue
-        kn, term = _run_steps_nb(X[n], U[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
-                                 k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, beta_max, buf[n])
-        k_next[n] = kn
-        done[n] = term
-
-
-@njit(cache=True)
-def _errors_batch_nb(X, delta_seq, tff_seq, k_idx, mu, p, c, out):
-    for n in range(X.shape[0]):
-        _errors_nb(X[n], delta_seq[n, k_idx[n]], tff_seq[n, k_idx[n]], mu[n], p, c, out[n])
-
-
-# ----------------------------------------------------------------------------- results
-@dataclass
-class Trace:
-    """Per-control-step trace of one run (SI units). ``data`` is (K_run, N_TRACE) in the
-    ``T_*`` column layout; the properties are views. ``x_final`` is the state after the last
-    step (at t_end)."""
-
-    data: np.ndarray
-    x_final: np.ndarray
-    terminated: bool
-    t_end: float
-    mu: float
-    v0: float
-    tv_enabled: bool = True
-    n_clipped: int = 0
-
-    def _cols(self, start: int, n: int) -> np.ndarray:
-        return self.data[:, start : start + n]
-
-    @property
-    def t(self) -> np.ndarray:
-        return self.data[:, T_T]
-
-    @property
-    def state(self) -> np.ndarray:
-        return self._cols(T_STATE, N_STATE)
-
-    @property
-    def delta(self) -> np.ndarray:
-        return self.data[:, T_DELTA]
-
-    @property
-    def tff(self) -> np.ndarray:
-        return self._cols(T_TFF, 4)
-
-    @property
-    def fx(self) -> np.ndarray:
-        return self._cols(T_FX, 4)
-
-    @property
-    def fy(self) -> np.ndarray:
-        return self._cols(T_FY, 4)
-
-    @property
-    def desired(self) -> np.ndarray:
-        return self._cols(T_DES, 3)
-
-    @property
-    def actual(self) -> np.ndarray:
-        return self._cols(T_ACT, 3)
-
-    @property
-    def error(self) -> np.ndarray:
-        return self._cols(T_ERR, 3)
-
-    @property
-    def P(self) -> np.ndarray:  # noqa: N802 - the paper's symbol
-        return self.data[:, T_P]
-
-    @property
-    def torque(self) -> np.ndarray:
-        return self._cols(T_TORQUE, 4)
-
-    @property
-    def correction(self) -> np.ndarray:
-        return self._cols(T_CORR, 4)
-
-    @property
-    def w_df(self) -> np.ndarray:
-        return self._cols(T_WDF, 4)
-
-    @property
-    def beta(self) -> np.ndarray:
-        return self.data[:, T_BETA]
-
-    def __len__(self) -> int:
-        return self.data.shape[0]
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """Mapping column name → 1-D array (names from `trace_column_names`)."""
-        return {n: self.data[:, i] for i, n in enumerate(trace_column_names())}
-
-
-@dataclass(frozen=True)
-class Metrics:
-    """Per-run metrics (SPEC §7), SI except ``max_abs_beta_deg``.
-
-    max_abs_ex / max_abs_ey: max |e_x|, |e_y| (N); rms_ex, rms_ey: N; rms_emz: N m;
-    max_abs_beta_deg: max |β| incl. the final state (deg); terminated: |β| > 8° reached;
-    t_end: time of the final state (s); mean_P: mean performance index;
-    rms_yaw_rate_error: RMS of r_d − r (rad/s); n_steps: control steps run.
-    """
-
-    max_abs_ex: float
-    rms_ex: float
-    rms_ey: float
-    rms_emz: float
-    max_abs_beta_deg: float
-    terminated: bool
-    t_end: float
-    mean_P: float  # noqa: N815 - the paper's symbol
-    max_abs_ey: float
-    rms_yaw_rate_error: float
-    n_steps: int
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def metrics_from_arrays(error: np.ndarray, desired_gz: np.ndarray, P: np.ndarray,  # noqa: N803
-                        beta: np.ndarray, terminated: bool, t_end: float,
-                        c: np.ndarray) -> Metrics:
-    """Metrics of SPEC §7 from per-step arrays, however they were obtained (in-process trace,
-    the ROS graph's topics or a recording).
-
-    error (K, 3) and P (K,) of the K control steps run, desired_gz (K,) Gz* (for r_d − r),
-    beta (≥ K,) sideslip [rad] of every state including the final one, t_end time of the final
-    state [s]; ``c`` is the controller array (τ_r, I_z).
-    """
-    e = np.asarray(error, dtype=np.float64).reshape(-1, 3)
-    b = np.asarray(beta, dtype=np.float64)
-    max_beta = math.degrees(float(np.max(np.abs(b)))) if b.size else float("nan")
-    if e.shape[0] == 0:
-        nan = float("nan")
-        return Metrics(nan, nan, nan, nan, max_beta, bool(terminated), float(t_end), nan, nan,
-                       nan, 0)
-    yaw_err = np.asarray(desired_gz, dtype=np.float64) * c[C_TAUR] / c[C_IZ]  # Gz* = I_z(r_d−r)/τ_r
-    return Metrics(
-        max_abs_ex=float(np.max(np.abs(e[:, 0]))),
-        rms_ex=float(np.sqrt(np.mean(e[:, 0] ** 2))),
-        rms_ey=float(np.sqrt(np.mean(e[:, 1] ** 2))),
-        rms_emz=float(np.sqrt(np.mean(e[:, 2] ** 2))),
-        max_abs_beta_deg=max_beta,
-        terminated=bool(terminated),
-        t_end=float(t_end),
-        mean_P=float(np.mean(P)),
-        max_abs_ey=float(np.max(np.abs(e[:, 1]))),
-        rms_yaw_rate_error=float(np.sqrt(np.mean(yaw_err**2))),
-        n_steps=int(e.shape[0]),
-    )
-
-
-def compute_metrics(trace: Trace, c: np.ndarray) -> Metrics:
-    """Metrics of a trace; ``c`` is the controller array (for τ_r / I_z in r_d − r)."""
-    beta_final = math.atan2(trace.x_final[1], trace.x_final[0])
-    beta = np.append(trace.beta, beta_final)
-    return metrics_from_arrays(trace.error, trace.desired[:, 2], trace.P, beta,
-                               trace.terminated, trace.t_end, c)
 
 
 @dataclass(frozen=True)
@@ -352,62 +76,6 @@ class PeriodResult:
     n_clipped: Any
 
 
-# ----------------------------------------------------------------------------- scenarios
-@dataclass(frozen=True)
-class ResolvedScenario:
-    """Manoeuvre plus default condition (mu, v0 m/s, duration s) of a scenario."""
-
-    name: str
-    manoeuvre: Any
-    mu: float | None
-    v0: float | None
-    duration: float
-
-
-def resolve_scenario(scenario: Any, duration: float | None = None) -> ResolvedScenario:
-    """Accept a scenario name (tv_sim SCENARIOS registry, else a manoeuvre name for
-    `make_manoeuvre`), a tv_sim Scenario, or any object with ``sample(t) -> (delta, tff)``."""
-    if isinstance(scenario, str):
-        from tv_sim import manoeuvres as mv
-
-        reg = getattr(mv, "SCENARIOS", {})
-        if scenario in reg:
-            scenario = reg[scenario]
-        else:
-            man = mv.make_manoeuvre(scenario)
-            return ResolvedScenario(scenario, man, None, None, duration or 15.0)
-    if hasattr(scenario, "manoeuvre") and not hasattr(scenario, "sample"):
-        v0_kmh = getattr(scenario, "v0_kmh", None)
-        return ResolvedScenario(
-            str(getattr(scenario, "name", "scenario")),
-            scenario.manoeuvre,
-            getattr(scenario, "mu", None),
-            None if v0_kmh is None else float(v0_kmh) / 3.6,
-            float(duration or getattr(scenario, "duration", None) or 15.0),
-        )
-    if hasattr(scenario, "sample"):
-        return ResolvedScenario(
-            str(getattr(scenario, "name", type(scenario).__name__)),
-            scenario,
-            None,
-            None,
-            float(duration or getattr(scenario, "duration", None) or 15.0),
-        )
-    raise ValueError(f"cannot interpret scenario {scenario!r}")
-
-
-def sample_driver_inputs(manoeuvre: Any, n_steps: int, dt_control: float):
-    """Driver inputs at t_k = k dt_control, k = 0 … n_steps: (delta (K+1,), tff (K+1, 4))."""
-    t = np.arange(n_steps + 1, dtype=np.float64) * dt_control
-    delta, tff = manoeuvre.sample(t)
-    delta = np.ascontiguousarray(np.broadcast_to(np.asarray(delta, dtype=np.float64), t.shape))
-    tff = np.ascontiguousarray(np.broadcast_to(np.asarray(tff, dtype=np.float64), (t.size, 4)))
-    if not (np.all(np.isfinite(delta)) and np.all(np.isfinite(tff))):
-        raise ValueError("manoeuvre produced non-finite driver inputs")
-    return delta, tff
-
-
-# ----------------------------------------------------------------------------- closed loops
 class _Base:
     def __init__(
         self,
@@ -494,11 +162,11 @@ class ClosedLoop(_Base):
         """[e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] at the current control step (SI)."""
         err = np.empty(3)
         k = min(self.k, self.n_steps)
-        _errors_nb(self.x, self.delta_seq[k], self.tff_seq[k], self.mu, self.p, self.c, err)
+        errors_nb(self.x, self.delta_seq[k], self.tff_seq[k], self.mu, self.p, self.c, err)
         return np.concatenate([err, self.x[:6]])
 
     def _run_to(self, k1: int, w: np.ndarray) -> None:
-        kn, term = _run_steps_nb(
+        kn, term = run_steps_nb(
             self.x, self.u, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, w,
             self.k, k1, self.n_sub, self.dt_physics, self.dt_control, self.tv_enabled, BETA_MAX,
             self.buf,
@@ -604,11 +272,11 @@ class BatchClosedLoop(_Base):
     def observation(self) -> np.ndarray:
         err = np.empty((self.N, 3))
         k = np.minimum(self.k_next, self.n_steps)
-        _errors_batch_nb(self.X, self.delta_seq, self.tff_seq, k, self.mu, self.p, self.c, err)
+        errors_batch_nb(self.X, self.delta_seq, self.tff_seq, k, self.mu, self.p, self.c, err)
         return np.concatenate([err, self.X[:, :6]], axis=1)
 
     def _run_to(self, k1: int, W: np.ndarray) -> None:
-        kern = _run_batch_par_nb if self.parallel else _run_batch_nb
+        kern = run_batch_par_nb if self.parallel else run_batch_nb
         kern(self.X, self.U, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, W,
              self.k_next, self.terminated, k1, self.n_sub, self.dt_physics, self.dt_control,
              self.tv_enabled, BETA_MAX, self.buf)
@@ -684,16 +352,3 @@ class BatchClosedLoop(_Base):
                 obs = self.run_agent_period(w).observation
         trs = self.traces()
         return trs, [compute_metrics(tr, self.c) for tr in trs]
-
-
-def run_closed_loop(scenario: Any = "paper", mu: float | None = None, v0: float | None = None,
-                    w_df: WdfSpec = None, tv_enabled: bool = True,
-                    duration: float | None = None, **kw: Any) -> tuple[Trace, Metrics]:
-    """Convenience: one run (v0 in m/s). Extra keywords go to `ClosedLoop`."""
-    return ClosedLoop(tv_enabled=tv_enabled, **kw).run(mu, v0, scenario, w_df, duration)
-
-
-def run_batch(scenario: Any, mu: Any, v0: Any, w_df: Any = None, tv_enabled: bool = True,
-              duration: float | None = None, **kw: Any) -> tuple[list[Trace], list[Metrics]]:
-    """Convenience: a batch of runs (v0 in m/s). Extra keywords go to `BatchClosedLoop`."""
-    return BatchClosedLoop(tv_enabled=tv_enabled, **kw).run(mu, v0, scenario, w_df, duration)

@@ -21,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tv_controller.closed_loop import WHEELS, Trace  # noqa: E402
+from tv_controller.trace import WHEELS, Trace  # noqa: E402
 
 _RETURN_COLUMNS = ("return", "episode_return", "reward", "ep_return", "total_reward")
 _DPI = 110
