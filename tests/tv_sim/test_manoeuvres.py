@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from tv_sim.manoeuvres import SCENARIOS, CsvManoeuvre, make_manoeuvre, make_scenario
+from tv_sim.plant import sideslip
 from tv_sim.simulate import simulate_open_loop
-from tv_sim.vehicle import BETA_MAX, sideslip
+from tv_sim.vehicle import BETA_MAX
 
 DEG = math.pi / 180
 

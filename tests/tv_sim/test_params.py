@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,39 @@ def test_as_array_index_constants() -> None:
     assert a[pm.P_M] == 1500.0 and a[pm.P_VMIN] == 0.5
     assert a[pm.P_TAUM] == 0.03 and a[pm.P_LAMR] == 0.9
     assert a[pm.P_SR] == 16.0 and a[pm.P_CDA] == 0.7 and a[pm.P_E] == -0.5
+
+
+# The flat layout written out independently: index constant -> VehicleParams field.
+LAYOUT = {
+    "P_M": "m", "P_IZ": "iz", "P_REFF": "r_eff", "P_LF": "lf", "P_LR": "lr", "P_TF": "tf",
+    "P_TR": "tr", "P_BF": "b_f", "P_BR": "b_r", "P_C": "c_shape", "P_E": "e_curv",
+    "P_LAMF": "lambda_f", "P_LAMR": "lambda_r", "P_TAUM": "tau_m", "P_TMAX": "t_max",
+    "P_RHO": "rho", "P_CDA": "cd_a", "P_CRR": "c_rr", "P_G": "g", "P_SR": "steering_ratio",
+    "P_VMIN": "v_min",
+}  # fmt: skip
+
+
+def test_flat_layout_matches_dataclass_fields_one_by_one() -> None:
+    """Every entry of as_array() / params_array() is its dataclass field (name and value), and
+    every P_* constant points at the field it names."""
+    base = VehicleParams()
+    names = [f.name for f in fields(VehicleParams)]
+    # distinct, valid values, so that a swapped pair of entries cannot pass
+    p = base.replace(**{n: getattr(base, n) * (1.0 + 0.01 * (i + 1)) for i, n in enumerate(names)})
+    values = [getattr(p, n) for n in names]
+    assert len(set(values)) == len(names) == pm.N_PARAMS
+    for a in (p.as_array(), pm.params_array(p), pm.params_array(p.as_array())):
+        assert a.shape == (pm.N_PARAMS,) and a.dtype == np.float64
+        for i, name in enumerate(names):
+            assert a[i] == getattr(p, name), name
+    consts = {k: v for k, v in vars(pm).items() if k.startswith("P_") and isinstance(v, int)}
+    assert consts.keys() == LAYOUT.keys()
+    assert sorted(consts.values()) == list(range(pm.N_PARAMS))
+    for const, name in LAYOUT.items():
+        assert names[consts[const]] == name, const
+        assert p.as_array()[consts[const]] == getattr(p, name), const
+    with pytest.raises(ValueError, match="shape"):
+        pm.params_array(np.zeros(pm.N_PARAMS - 1))
 
 
 @pytest.mark.parametrize(

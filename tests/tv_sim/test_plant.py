@@ -7,15 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from tv_sim.integrate import (
-    advance,
-    advance_batch,
-    advance_batch_loop_nb,
-    advance_batch_nb,
-    advance_nb,
-    rk4_step_nb,
-)
+from tv_sim.integrate import advance_batch_loop_nb, advance_batch_nb, advance_nb
 from tv_sim.params import VehicleParams
+from tv_sim.plant import advance, advance_batch, derivatives, sideslip, slip_angles, tyre_forces
+from tv_sim.simulate import run_inputs_nb
 from tv_sim.tyre import atan_nb, peak_slip_angle, sin_nb
 from tv_sim.vehicle import (
     BETA_MAX,
@@ -27,12 +22,9 @@ from tv_sim.vehicle import (
     S_VY,
     S_X,
     S_Y,
-    derivatives,
     derivatives_nb,
     initial_state,
-    sideslip,
-    slip_angles,
-    tyre_forces,
+    is_terminated_nb,
 )
 
 P = VehicleParams()
@@ -264,14 +256,6 @@ def test_rk4_fourth_order() -> None:
     assert e1 / e2 >= 12.0
 
 
-def test_rk4_step_equals_advance_one_step() -> None:
-    x = np.array(CASES[0][0])
-    y = x.copy()
-    rk4_step_nb(x, 0.03, CASES[0][2], 0.9, PA, 1e-3)
-    advance_nb(y, 0.03, CASES[0][2], 0.9, PA, 1e-3, 1)
-    assert np.array_equal(x, y)
-
-
 @pytest.mark.parametrize("tau", [0.02, 0.05])
 def test_motor_lag_63_percent_at_tau(tau: float) -> None:
     prm = P.replace(tau_m=tau)
@@ -335,6 +319,26 @@ def test_sideslip_and_wrapper_validation() -> None:
         derivatives(bad, 0.0, np.zeros(4), 1.0, P)
     with pytest.raises(ValueError, match="n_steps"):
         advance(x, 0.0, np.zeros(4), 1.0, P, 1e-3, -1)
+
+
+def test_termination_predicate() -> None:
+    """|β| > 8° or any non-finite component terminates; NaN does not slip through."""
+    x = initial_state(20.0)
+    assert not is_terminated_nb(x)
+    for beta_deg, expected in ((7.99, False), (-7.99, False), (8.01, True), (-8.01, True)):
+        x[S_VY] = 20.0 * math.tan(math.radians(beta_deg))
+        assert is_terminated_nb(x) is expected, beta_deg
+    for j in range(N_STATE):
+        for bad in (np.nan, np.inf, -np.inf):
+            y = initial_state(20.0)
+            y[j] = bad
+            assert is_terminated_nb(y), (j, bad)
+    # the open-loop runner stops on a state that became non-finite
+    x0 = initial_state(20.0)
+    x0[S_TACT] = np.nan
+    states = np.zeros((4, N_STATE))
+    done = run_inputs_nb(x0, np.zeros(3), np.zeros((3, 4)), 1.0, PA, 1e-3, 10, states)
+    assert done == 1
 
 
 def test_elementary_functions_match_libm() -> None:

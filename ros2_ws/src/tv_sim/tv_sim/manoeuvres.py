@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tv_common.units import kmh_to_mps
 from tv_sim.params import validate_mu
 from tv_sim.vehicle import initial_state, initial_state_batch
 
@@ -337,7 +338,7 @@ class Scenario:
     @property
     def v0(self) -> float:
         """Initial speed, m/s."""
-        return self.v0_kmh / 3.6
+        return kmh_to_mps(self.v0_kmh)
 
     def initial_state(self) -> np.ndarray:
         """Initial state (10,): straight at v0."""

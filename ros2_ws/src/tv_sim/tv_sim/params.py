@@ -27,32 +27,9 @@ __all__ = [
     "VehicleParams",
     "available_param_sets",
     "load_params",
+    "params_array",
     "validate_mu",
 ]
-
-# Index constants into VehicleParams.as_array() (order of the dataclass fields).
-P_M = 0  # mass m, kg
-P_IZ = 1  # yaw inertia I_z, kg m^2
-P_REFF = 2  # effective wheel radius R_eff, m
-P_LF = 3  # C.G. to front axle, m
-P_LR = 4  # C.G. to rear axle, m
-P_TF = 5  # front track, m
-P_TR = 6  # rear track, m
-P_BF = 7  # Magic Formula stiffness factor B, front, 1/rad
-P_BR = 8  # Magic Formula stiffness factor B, rear, 1/rad
-P_C = 9  # Magic Formula shape factor C, -
-P_E = 10  # Magic Formula curvature factor E, -
-P_LAMF = 11  # peak-friction factor lambda, front axle, -
-P_LAMR = 12  # peak-friction factor lambda, rear axle, -
-P_TAUM = 13  # motor torque lag time constant, s
-P_TMAX = 14  # motor torque limit per wheel, N m
-P_RHO = 15  # air density, kg/m^3
-P_CDA = 16  # drag area C_d A, m^2
-P_CRR = 17  # rolling-resistance coefficient, -
-P_G = 18  # gravity, m/s^2
-P_SR = 19  # steering ratio (steering-wheel / road-wheel angle), -
-P_VMIN = 20  # lower bound of the wheel longitudinal speed in the slip angle, m/s
-N_PARAMS = 21
 
 MU_MAX = 1.5
 """Upper bound of the road friction coefficient accepted by the public API."""
@@ -173,8 +150,47 @@ class VehicleParams:
 
 
 _FIELD_ORDER = [f.name for f in fields(VehicleParams)]
-assert len(_FIELD_ORDER) == N_PARAMS
-assert _FIELD_ORDER[P_VMIN] == "v_min" and _FIELD_ORDER[P_TAUM] == "tau_m"
+
+
+def _index(name: str) -> int:
+    return _FIELD_ORDER.index(name)
+
+
+# Index constants into VehicleParams.as_array(), looked up by field name (the array follows the
+# dataclass field order, so the layout has one source: the dataclass).
+P_M = _index("m")  # mass m, kg
+P_IZ = _index("iz")  # yaw inertia I_z, kg m^2
+P_REFF = _index("r_eff")  # effective wheel radius R_eff, m
+P_LF = _index("lf")  # C.G. to front axle, m
+P_LR = _index("lr")  # C.G. to rear axle, m
+P_TF = _index("tf")  # front track, m
+P_TR = _index("tr")  # rear track, m
+P_BF = _index("b_f")  # Magic Formula stiffness factor B, front, 1/rad
+P_BR = _index("b_r")  # Magic Formula stiffness factor B, rear, 1/rad
+P_C = _index("c_shape")  # Magic Formula shape factor C, -
+P_E = _index("e_curv")  # Magic Formula curvature factor E, -
+P_LAMF = _index("lambda_f")  # peak-friction factor lambda, front axle, -
+P_LAMR = _index("lambda_r")  # peak-friction factor lambda, rear axle, -
+P_TAUM = _index("tau_m")  # motor torque lag time constant, s
+P_TMAX = _index("t_max")  # motor torque limit per wheel, N m
+P_RHO = _index("rho")  # air density, kg/m^3
+P_CDA = _index("cd_a")  # drag area C_d A, m^2
+P_CRR = _index("c_rr")  # rolling-resistance coefficient, -
+P_G = _index("g")  # gravity, m/s^2
+P_SR = _index("steering_ratio")  # steering ratio (steering-wheel / road-wheel angle), -
+P_VMIN = _index("v_min")  # lower bound of the wheel longitudinal speed in the slip angle, m/s
+N_PARAMS = len(_FIELD_ORDER)
+
+
+def params_array(params: VehicleParams | np.ndarray) -> np.ndarray:
+    """The float64 vector (N_PARAMS,) the kernels read, from a VehicleParams or an array."""
+    if isinstance(params, VehicleParams):
+        return params.as_array()
+    p = np.ascontiguousarray(params, dtype=np.float64)
+    if p.shape != (N_PARAMS,):
+        raise ValueError(f"params must be VehicleParams or shape ({N_PARAMS},), got {p.shape}")
+    return p
+
 
 _META_KEYS = {"description", "name"}
 

@@ -13,8 +13,8 @@ import numpy as np
 
 from tv_sim.integrate import advance_nb
 from tv_sim.manoeuvres import Manoeuvre, Scenario
-from tv_sim.params import SimConfig, VehicleParams, validate_mu
-from tv_sim.vehicle import N_STATE, initial_state, is_terminated_nb, params_array
+from tv_sim.params import SimConfig, VehicleParams, params_array, validate_mu
+from tv_sim.vehicle import N_STATE, initial_state, is_terminated_nb
 
 __all__ = ["OpenLoopResult", "run_inputs_nb", "simulate_open_loop"]
 
@@ -33,7 +33,8 @@ def run_inputs_nb(
     """Apply inputs delta (K,), t_cmd (K, 4) one control period each, starting from x (10,).
 
     ``states`` (K + 1, 10) receives x at every control instant (row 0 = initial). Stops early
-    when |β| > 8°; returns the number of control periods completed. ``x`` is updated in place.
+    when ``is_terminated_nb`` (|β| > 8° or a non-finite state); returns the number of control
+    periods completed. ``x`` is updated in place.
     """
     states[0] = x
     n = delta.shape[0]
@@ -66,7 +67,8 @@ def simulate_open_loop(
 ) -> OpenLoopResult:
     """Simulate a manoeuvre (or a Scenario, whose μ, v0 and duration are the defaults).
 
-    ``v0`` in m/s, ``duration`` in s. Stops early on |β| > 8° (``terminated``).
+    ``v0`` in m/s, ``duration`` in s. Stops early on |β| > 8° or a non-finite state
+    (``terminated``).
     """
     if isinstance(manoeuvre, Scenario):
         sc = manoeuvre

@@ -1,9 +1,15 @@
-"""Lateral Magic Formula tyre (SPEC.md §3), scalar numba kernel and a numpy version.
+"""Tyre model of the plant (SPEC.md §3): slip angle, lateral Magic Formula, combined slip.
 
-    f_y0 = −D sin(C atan(B α − E (B α − atan(B α))))        D = λ μ F_z
+    α    = atan2(v_c, max(v_l, v_min))                       (wheel-frame velocity v_l, v_c)
+    f_y0 = −D sin(C atan(B α − E (B α − atan(B α))))         D = λ μ F_z
+    f_x  = clip(T_act / R_eff, −D, +D)                       (quasi-static wheel)
+    f_y  = f_y0 · sqrt(1 − (f_x / D)²)                       (friction ellipse)
 
 The sign makes the force oppose the slip angle (ISO 8855: positive α gives a negative lateral
 force). The slope at α = 0 is −B C D (the linearised cornering stiffness B C D, N/rad).
+
+The ``*_nb`` kernels are inlined into the vehicle kernels (``inline="always"``), so the single and
+the vectorised batch plant evaluate the very same operations.
 """
 
 from __future__ import annotations
@@ -11,24 +17,50 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 
-__all__ = ["magic_formula_lateral", "magic_formula_lateral_nb", "peak_slip_angle"]
+__all__ = [
+    "atan_nb",
+    "magic_formula_lateral_nb",
+    "peak_slip_angle",
+    "sin_nb",
+    "slip_angle_nb",
+    "wheel_forces_nb",
+]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def slip_angle_nb(v_long: float, v_lat: float, v_min: float) -> float:
+    """Slip angle α, rad, from the wheel-frame velocity (v_l, v_c), m/s, with the v_min floor.
+
+    atan of the ratio equals atan2(v_c, max(v_l, v_min)) because the denominator is > 0.
+    """
+    return atan_nb(v_lat / max(v_long, v_min))
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def magic_formula_lateral_nb(alpha: float, b: float, c: float, e: float, d: float) -> float:
-    """Pure lateral force, N, at slip angle ``alpha`` (rad) with peak ``d`` (N)."""
+    """Pure lateral force f_y0, N, at slip angle ``alpha`` (rad) with peak ``d`` (N)."""
     ba = b * alpha
     return -d * sin_nb(c * atan_nb(ba - e * (ba - atan_nb(ba))))
 
 
-def magic_formula_lateral(
-    alpha: np.ndarray | float, b: float, c: float, e: float, d: np.ndarray | float
-) -> np.ndarray:
-    """Vectorised numpy version of :func:`magic_formula_lateral_nb`, N."""
-    ba = b * np.asarray(alpha, dtype=np.float64)
-    return -np.asarray(d) * np.sin(c * np.arctan(ba - e * (ba - np.arctan(ba))))
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def wheel_forces_nb(
+    alpha: float, f_drive: float, b: float, c: float, e: float, d: float
+) -> tuple[float, float]:
+    """Wheel-frame (f_x, f_y), N: the drive force ``f_drive`` = T_act / R_eff clipped to ±D and
+    the Magic Formula lateral force reduced by the friction ellipse."""
+    fy0 = magic_formula_lateral_nb(alpha, b, c, e, d)
+    fx = f_drive
+    if fx > d:
+        fx = d
+    elif fx < -d:
+        fx = -d
+    q = fx / d
+    arg = 1.0 - q * q
+    if arg < 0.0:
+        arg = 0.0
+    return fx, fy0 * math.sqrt(arg)
 
 
 def peak_slip_angle(b: float, c: float, e: float) -> float:
