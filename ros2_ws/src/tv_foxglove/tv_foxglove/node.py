@@ -1,0 +1,148 @@
+"""``tv_foxglove`` node: the running graph, live in Foxglove (foxglove-sdk WebSocket server).
+
+Every topic of the contract (``tv_common.topics.TOPIC_TYPES``: the ``/tv/*`` topics and
+``/clock``) and ``/diagnostics`` is advertised at start-up with its full ``ros2msg`` schema
+(:mod:`tv_foxglove.channels`, the recorder's text); with ``discover`` any other ``/tv/*`` topic
+that appears later is added. Subscriptions are ``raw=True``: the CDR bytes go to the client as
+they came, never decoded. The callbacks only append to the bounded drop-oldest queue of
+:class:`~tv_foxglove.forwarder.Forwarder`, whose own thread feeds the SDK.
+
+QoS: a topic the contract makes transient-local (``/tv/w_df``, ``/tv/w_df_applied``) is
+subscribed reliable + transient-local, so a client sees the current weights at once; every
+other topic best-effort with a short history, so no publisher ever waits for the bridge's
+acknowledgements or retransmits to it — the bridge cannot slow the control loop through DDS
+either. ``/diagnostics`` carries the bridge's counters (received, forwarded, dropped_oldest,
+queue, client subscriptions); it is WARN while the queue drops messages.
+
+Start-up errors (port in use, a host that is not an address of this machine, a parameter out
+of range) end the node with one line on stderr and exit code 2; SIGINT/SIGTERM stop it cleanly.
+"""
+
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tv_bag import schema as sch
+from tv_common import topics
+from tv_common.diagnostics import Diagnostics
+from tv_common.ros_params import Param, declare, run_node
+from tv_foxglove.channels import DIAGNOSTICS, DIAGNOSTICS_TYPE, channel_spec, parse_topics, wanted
+from tv_foxglove.forwarder import Forwarder
+
+#: topic -> type of everything the graph publishes: the contract plus /diagnostics
+GRAPH_TOPICS: dict[str, str] = {**topics.TOPIC_TYPES, DIAGNOSTICS: DIAGNOSTICS_TYPE}
+DEFAULT_TOPICS = list(GRAPH_TOPICS)
+
+PARAMS = [
+    Param("port", 8765, "TCP port of the Foxglove WebSocket server (0: any free port)", 0, 65535),
+    Param("host", "127.0.0.1", "address the server listens on (0.0.0.0: every interface, i.e. "
+          "anyone who can reach this machine can watch)"),
+    Param("name", "tv", "server name shown in Foxglove"),
+    Param("topics", DEFAULT_TOPICS, "topics to bridge; 'name:pkg/msg/Type' gives the type of a "
+          "topic outside the contract (else it is discovered)"),
+    Param("discover", True, "also bridge every other /tv/* topic that appears in the graph"),
+    Param("queue_size", 2000, "forwarding queue [messages]: when full, the oldest is dropped "
+          "(counted as dropped_oldest in /diagnostics)", 1, 1_000_000),
+    Param("depth", 10, "history depth of each (best-effort) subscription", 1, 10_000),
+    Param("message_backlog", 1024, "messages the SDK buffers per client before dropping that "
+          "client's oldest", 1, 1_000_000),
+    Param("use_clock", True, "Foxglove time and log times from /clock (sim time); false: the "
+          "wall time of reception"),
+]
+
+
+def subscription_qos(topic: str, depth: int, transient_local: bool | None = None) -> QoSProfile:
+    """Bridge QoS of ``topic``: reliable + transient-local (depth 1) for a transient-local topic
+    (``None``: as the contract says), else best effort with ``depth``."""
+    if transient_local is None:
+        transient_local = topic in topics.TOPIC_TYPES and \
+            topics.qos_for(topic).durability == DurabilityPolicy.TRANSIENT_LOCAL
+    if transient_local:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+class BridgeNode(Node):
+    """Raw subscriptions → :class:`~tv_foxglove.forwarder.Forwarder`."""
+
+    def __init__(self) -> None:
+        super().__init__("tv_foxglove")
+        cfg = declare(self, PARAMS)
+        self.cfg = cfg
+        resolved, self.pending = parse_topics(cfg["topics"], GRAPH_TOPICS)
+        specs = [channel_spec(t, tname) for t, tname in resolved.items()]
+        values = {name: p.value for name, p in sorted(self._parameters.items())}
+        self.forwarder = Forwarder(specs, cfg["host"], cfg["port"], name=cfg["name"],
+                                   queue_size=cfg["queue_size"], use_clock=cfg["use_clock"],
+                                   parameters=values, message_backlog=cfg["message_backlog"])
+        self.subs: dict[str, object] = {}
+        for topic, tname in resolved.items():
+            self._subscribe(topic, tname)
+        self._last_dropped = 0
+        self.diagnostics = Diagnostics(self, self.forwarder.stats, self._level)
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if cfg["discover"] or self.pending:
+            self.create_timer(0.5, self._discover, clock=self.steady)
+        self.get_logger().info(f"Foxglove WebSocket server on {self.forwarder.url}: "
+                               f"{len(self.subs)} topics")
+
+    def _subscribe(self, topic: str, type_name: str, transient_local: bool | None = None) -> None:
+        submit = self.forwarder.submit
+        self.subs[topic] = self.create_subscription(
+            sch.python_type(type_name), topic,
+            lambda data, t=topic: submit(t, data, time.time_ns()),
+            subscription_qos(topic, self.cfg["depth"], transient_local), raw=True)
+
+    def _discover(self) -> None:
+        for topic, tnames in self.get_topic_names_and_types():
+            if topic in self.subs or not tnames:
+                continue
+            if not wanted(topic, self.pending, self.cfg["discover"]):
+                continue
+            try:
+                spec = channel_spec(topic, tnames[0])
+            except (OSError, ValueError, LookupError) as exc:  # type not installed here
+                self.get_logger().warning(f"not bridging {topic} ({tnames[0]}): {exc}",
+                                          once=True)
+                continue
+            offered = [e.qos_profile for e in self.get_publishers_info_by_topic(topic)]
+            tl = bool(offered) and all(
+                p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
+            self.forwarder.add_channel(spec)
+            self._subscribe(topic, spec.type_name, tl)
+            if topic in self.pending:
+                self.pending.remove(topic)
+            self.get_logger().info(f"bridging {topic} ({spec.type_name}), discovered")
+
+    def _level(self) -> tuple[int, str]:
+        dropped = self.forwarder.queue.dropped
+        new, self._last_dropped = dropped - self._last_dropped, dropped
+        if new > 0:
+            return DiagnosticStatus.WARN, f"dropped {new} oldest messages (slow client?)"
+        if self.forwarder.errors:
+            return DiagnosticStatus.WARN, f"forwarding errors: {self.forwarder.last_error}"
+        return DiagnosticStatus.OK, f"serving {self.forwarder.url}"
+
+    def shutdown(self) -> None:
+        """Stop the server and the forwarding thread (also on SIGINT/SIGTERM)."""
+        self.forwarder.close()
+        stats = self.forwarder.stats()
+        self.get_logger().info(f"forwarded {stats['forwarded']} of {stats['received']} "
+                               f"messages, dropped {stats['dropped_oldest']}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``tv_foxglove``."""
+    return run_node("tv_foxglove", BridgeNode, argv=argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
