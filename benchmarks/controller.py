@@ -28,6 +28,7 @@ import numpy as np
 from tv_controller.allocation import allocate_nb
 from tv_controller.closed_loop import BatchClosedLoop, ClosedLoop
 from tv_controller.controller import TorqueVectoringController, controller_step_nb
+from tv_controller.params import initial_estimate
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -95,18 +96,20 @@ def main(args: argparse.Namespace) -> int:
     allocate_nb(E, 0.01, w, c, dF)
     alloc_us = _per_call_us(lambda: allocate_nb(E, 0.01, w, c, dF), args.calls)
     u = np.zeros(4)
+    est = initial_estimate(c)
     tq, des, act, err = np.empty(4), np.empty(3), np.empty(3), np.empty(3)
     fx, fy, ta, tffv = (rng.normal(0, 500, 4) for _ in range(4))
 
     def kstep():
         u[:] = 0.0
-        controller_step_nb(0.01, tffv, 27.0, 0.05, fx, fy, ta, w, u, c, True, tq, des, act, err)
+        controller_step_nb(0.01, tffv, 27.0, 0.0, 0.05, fx, fy, ta, w, u, est, c, True, tq, des,
+                           act, err)
 
     kstep()
     kstep_us = _per_call_us(kstep, args.calls)
     ctl = TorqueVectoringController(cl.vehicle_params)
-    ctl.step(0.01, tffv, 27.0, 0.05, fx, fy, ta, w)
-    cstep_us = _per_call_us(lambda: ctl.step(0.01, tffv, 27.0, 0.05, fx, fy, ta, w),
+    ctl.step(0.01, tffv, 27.0, 0.0, 0.05, fx, fy, ta, w)
+    cstep_us = _per_call_us(lambda: ctl.step(0.01, tffv, 27.0, 0.0, 0.05, fx, fy, ta, w),
                             max(1, args.calls // 4))
 
     # batch

@@ -139,7 +139,7 @@ def test_ros_path_controller_class_equals_closed_loop(vp):
     fx, fy = np.empty(4), np.empty(4)
     for k in range(n):
         tyre_forces_nb(x, delta[k], 0.4, p, fx, fy)
-        out = ctl.step(delta[k], tff[k], x[0], x[3], fx, fy, x[6:10], w)
+        out = ctl.step(delta[k], tff[k], x[0], x[1], x[3], fx, fy, x[6:10], w)
         np.testing.assert_array_equal(out.torque, tr.torque[k])
         np.testing.assert_array_equal(out.error, tr.error[k])
         assert out.P == tr.P[k]

@@ -19,7 +19,7 @@ def test_anti_windup_stops_growth_on_saturated_wheel(vp):
     integ = np.zeros(4)
     hist = []
     for _ in range(6000):
-        out = ctl.step(0.0, tff, 25.0, 0.0, fx, fy, t_act, np.full(4, 100.0))
+        out = ctl.step(0.0, tff, 25.0, 0.0, 0.0, fx, fy, t_act, np.full(4, 100.0))
         # the same increment without clamp or anti-windup: R δF = Δu of the unsaturated wheels
         integ += 0.3 * _delta_f(ctl, out.error)
         hist.append(out.correction.copy())
@@ -49,7 +49,7 @@ def test_anti_windup_releases_in_the_other_direction(vp):
     fx = np.full(4, -2000.0)  # braking, saturated
     t_act = np.full(4, -900.0)
     ctl.u[:] = -800.0
-    out = ctl.step(0.0, tff, 25.0, 0.0, fx, np.zeros(4), t_act)
+    out = ctl.step(0.0, tff, 25.0, 0.0, 0.0, fx, np.zeros(4), t_act)
     # pulled back to R f_x - T_ff = -600
     np.testing.assert_allclose(out.correction, -600.0 + 0.0 * out.correction, atol=200.0)
     assert np.all(out.correction >= -600.0 - 1e-9)
@@ -58,7 +58,7 @@ def test_anti_windup_releases_in_the_other_direction(vp):
 def test_no_tv_passes_driver_torque(vp):
     ctl = TorqueVectoringController(vp, tv_enabled=False)
     tff = np.array([150.0, 150.0, 1500.0, -1500.0])
-    out = ctl.step(0.02, tff, 25.0, 0.0, np.zeros(4), np.zeros(4), np.zeros(4))
+    out = ctl.step(0.02, tff, 25.0, 0.0, 0.0, np.zeros(4), np.zeros(4), np.zeros(4))
     np.testing.assert_array_equal(out.torque, [150.0, 150.0, 1000.0, -1000.0])
     np.testing.assert_array_equal(out.correction, 0.0)
 
@@ -66,12 +66,12 @@ def test_no_tv_passes_driver_torque(vp):
 def test_step_validates_w_df(vp):
     ctl = TorqueVectoringController(vp)
     z = np.zeros(4)
-    ctl.step(0.0, z, 25.0, 0.0, z, z, z, [1.0, 100.0, 100.0, 5000.0])
+    ctl.step(0.0, z, 25.0, 0.0, 0.0, z, z, z, [1.0, 100.0, 100.0, 5000.0])
     assert ctl.n_clipped == 2
     with pytest.raises(ValueError):
-        ctl.step(0.0, z, 25.0, 0.0, z, z, z, [np.nan, 100.0, 100.0, 100.0])
+        ctl.step(0.0, z, 25.0, 0.0, 0.0, z, z, z, [np.nan, 100.0, 100.0, 100.0])
     with pytest.raises(ValueError):
-        ctl.step(0.0, z, 25.0, 0.0, z, z, z, [100.0, 100.0])
+        ctl.step(0.0, z, 25.0, 0.0, 0.0, z, z, z, [100.0, 100.0])
 
 
 def test_select_w_df_node_policy():

@@ -1,7 +1,9 @@
 """Command interpreter (CIM, SPEC §4): desired C.G. forces [Fx*, Fy*, Gz*] from the driver's inputs.
 
-The reference assumes normal high-friction driving (μ_nom = 1) and a linear single-track model with
-understeer gradient K_us (see `params.understeer_gradient`):
+Two interpreters, chosen by the controller parameter ``cim`` (`cim_step_nb` dispatches):
+
+**paper** (`desired_forces_nb`). The reference assumes normal high-friction driving (μ_nom = 1)
+and a linear single-track model with understeer gradient K_us (see `params.understeer_gradient`):
 
     Fx* = Σ T_ff,i / R_eff
     r_ss = vx δ / (L + K_us vx²) ;  r_d = sign(r_ss) min(|r_ss|, μ_nom g / vx)
@@ -10,17 +12,37 @@ understeer gradient K_us (see `params.understeer_gradient`):
 Guards (our choices): vx is replaced by max(vx, v_min); for an oversteering reference above its
 critical speed (L + K_us vx² ≤ 1e-3 L) the denominator is held at 1e-3 L, so r_d takes the
 friction limit μ_nom g / vx in the direction of the steer.
+
+**envelope** (`desired_forces_envelope_nb`, beyond the paper; docs/design.md). The same
+steady-state yaw rate, bounded by what the road gives and guarded by the sideslip:
+
+    r_lim = k μ̂ g / vx              (k = 0.85; Rajamani, Vehicle Dynamics and Control §8.5)
+    β_lim = atan(k_β μ̂ g)           (k_β = 0.02 s²/m; ibid.)
+    γ(β)  = 1 for |β| ≤ s β_lim, falling linearly to 0 at |β| = β_lim   (s = 0.5)
+    r_d   = sign(r_ss) min(|r_ss|, r_lim) γ(β)
+    Fy*   = clip(m vx r_d, ±μ̂ m g) ;  Gz* = I_z (r_d − r) / τ_r
+
+with μ̂ from `friction.estimate_friction_nb` (measured signals only). As |β| grows the yaw demand
+falls to 0, so Gz* = −I_z r / τ_r opposes the rotation: the controller stops adding yaw before
+the car's sideslip reaches the limit the road allows.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
+from tv_controller.friction import estimate_friction_nb
 from tv_controller.params import (
+    C_BGUARD,
+    C_CIM,
     C_G,
     C_IZ,
+    C_KBETA,
     C_KUS,
+    C_KYAW,
     C_LF,
     C_LR,
     C_M,
@@ -63,6 +85,47 @@ def desired_forces_nb(delta, tff, vx, r, c, out):
     out[1] = fy
     out[2] = c[C_IZ] * (r_d - r) / c[C_TAUR]
     return r_d
+
+
+@njit(cache=True)
+def desired_forces_envelope_nb(delta, tff, vx, vy, r, mu_hat, c, out):
+    """Envelope CIM: desired C.G. forces into out[3] (N, N, N m) for friction estimate μ̂;
+    returns r_d (rad/s). vy: lateral velocity, m/s (sideslip β = atan2(vy, vx))."""
+    reff = c[C_REFF]
+    m = c[C_M]
+    g = c[C_G]
+    L = c[C_LF] + c[C_LR]
+    out[0] = (tff[0] + tff[1] + tff[2] + tff[3]) / reff
+    v = max(vx, c[C_VMIN])
+    den = L + c[C_KUS] * v * v
+    if den < 1e-3 * L:
+        den = 1e-3 * L
+    r_ss = v * delta / den
+    a = min(abs(r_ss), c[C_KYAW] * mu_hat * g / v)
+    beta_lim = math.atan(c[C_KBETA] * mu_hat * g)
+    x = abs(math.atan2(vy, v)) / beta_lim
+    s = c[C_BGUARD]
+    if x >= 1.0:
+        a = 0.0
+    elif x > s:
+        a *= (1.0 - x) / (1.0 - s)
+    r_d = a if r_ss > 0.0 else (-a if r_ss < 0.0 else 0.0)
+    fy_lim = mu_hat * m * g
+    out[1] = min(max(m * v * r_d, -fy_lim), fy_lim)
+    out[2] = c[C_IZ] * (r_d - r) / c[C_TAUR]
+    return r_d
+
+
+@njit(cache=True)
+def cim_step_nb(delta, tff, vx, vy, r, actual, t_act, est, c, out):
+    """The CIM of one control step: paper or envelope by c[C_CIM]. The envelope first updates
+    the friction estimate est (in place) from the measured C.G. forces ``actual`` (3,) and the
+    delivered wheel torques t_act (4,) N m.
+    Writes out[3] = (Fx*, Fy*, Gz*); returns r_d (rad/s)."""
+    if c[C_CIM] < 0.5:
+        return desired_forces_nb(delta, tff, vx, r, c, out)
+    mu_hat = estimate_friction_nb(delta, vx, vy, r, actual, t_act, c, est)
+    return desired_forces_envelope_nb(delta, tff, vx, vy, r, mu_hat, c, out)
 
 
 def desired_forces(

@@ -38,11 +38,16 @@ from tv_controller.loop_kernels import (
     run_steps_nb,
 )
 from tv_controller.metrics import Metrics, compute_metrics
-from tv_controller.params import ControllerParams, controller_array, validate_w_df
+from tv_controller.params import (
+    ControllerParams,
+    controller_array,
+    initial_estimate,
+    validate_w_df,
+)
 from tv_controller.scenario import ResolvedScenario, resolve_scenario, sample_driver_inputs
 from tv_controller.trace import N_TRACE, T_ERR, Trace
 from tv_sim.params import SimConfig, VehicleParams, load_params, validate_mu
-from tv_sim.vehicle import BETA_MAX, N_STATE, initial_state
+from tv_sim.vehicle import N_STATE, initial_state
 
 #: the observation of the agent (SPEC §5): force error and the first six states, SI
 OBS_NAMES = ("e_x", "e_y", "e_Mz", "vx", "vy", "psi", "r", "X", "Y")
@@ -95,7 +100,7 @@ class _Base:
         self.parallel = bool(parallel)
         self.p = vehicle_params.as_array()
         self.c = controller_array(controller_vehicle_params or vehicle_params,
-                                  self.controller_params)
+                                  self.controller_params, self.sim_config.dt_control)
         self.n_sub = self.sim_config.substeps
         self.steps_per_agent = self.sim_config.control_steps_per_agent
         self.dt_control = self.sim_config.dt_control
@@ -144,6 +149,7 @@ class ClosedLoop(_Base):
         self.v0 = float(v0)
         self.x = initial_state(self.v0)
         self.u = np.zeros(4)
+        self.est = initial_estimate(self.c)
         self.delta_seq, self.tff_seq = sample_driver_inputs(sc.manoeuvre, self.n_steps,
                                                             self.dt_control)
         self.buf = np.empty((self.n_steps, N_TRACE))
@@ -162,14 +168,14 @@ class ClosedLoop(_Base):
         """[e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] at the current control step (SI)."""
         err = np.empty(3)
         k = min(self.k, self.n_steps)
-        errors_nb(self.x, self.delta_seq[k], self.tff_seq[k], self.mu, self.p, self.c, err)
+        errors_nb(self.x, self.delta_seq[k], self.tff_seq[k], self.mu, self.p, self.c, self.est,
+                  err)
         return np.concatenate([err, self.x[:6]])
 
     def _run_to(self, k1: int, w: np.ndarray) -> None:
         kn, term = run_steps_nb(
-            self.x, self.u, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, w,
-            self.k, k1, self.n_sub, self.dt_physics, self.dt_control, self.tv_enabled, BETA_MAX,
-            self.buf,
+            self.x, self.u, self.est, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, w,
+            self.k, k1, self.n_sub, self.dt_physics, self.dt_control, self.tv_enabled, self.buf,
         )
         self.k = int(kn)
         self.terminated = bool(term)
@@ -254,6 +260,7 @@ class BatchClosedLoop(_Base):
         self.X = np.zeros((n, N_STATE))
         self.X[:, 0] = self.v0
         self.U = np.zeros((n, 4))
+        self.EST = np.tile(initial_estimate(self.c), (n, 1))
         d, t = sample_driver_inputs(self.scenario.manoeuvre, self.n_steps, self.dt_control)
         self.delta_seq = np.ascontiguousarray(np.broadcast_to(d, (n, d.size)))
         self.tff_seq = np.ascontiguousarray(np.broadcast_to(t, (n, *t.shape)))
@@ -272,14 +279,15 @@ class BatchClosedLoop(_Base):
     def observation(self) -> np.ndarray:
         err = np.empty((self.N, 3))
         k = np.minimum(self.k_next, self.n_steps)
-        errors_batch_nb(self.X, self.delta_seq, self.tff_seq, k, self.mu, self.p, self.c, err)
+        errors_batch_nb(self.X, self.EST, self.delta_seq, self.tff_seq, k, self.mu, self.p, self.c,
+                        err)
         return np.concatenate([err, self.X[:, :6]], axis=1)
 
     def _run_to(self, k1: int, W: np.ndarray) -> None:
         kern = run_batch_par_nb if self.parallel else run_batch_nb
-        kern(self.X, self.U, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, W,
+        kern(self.X, self.U, self.EST, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, W,
              self.k_next, self.terminated, k1, self.n_sub, self.dt_physics, self.dt_control,
-             self.tv_enabled, BETA_MAX, self.buf)
+             self.tv_enabled, self.buf)
 
     def _weights(self, w_df: Any) -> tuple[np.ndarray, np.ndarray]:
         w = self.controller_params.w_df_manual if w_df is None else w_df

@@ -26,32 +26,35 @@ import numpy as np
 from numba import njit
 
 from tv_controller.allocation import allocate_nb, cg_forces_nb
-from tv_controller.cim import desired_forces_nb
+from tv_controller.cim import cim_step_nb
 from tv_controller.params import (
     C_AW,
     C_AWTOL,
     C_REFF,
     C_TMAX,
     C_WEX,
+    E_MU,
     ControllerParams,
     controller_array,
+    initial_estimate,
     validate_w_df,
 )
 
 
 @njit(cache=True)
 def controller_step_nb(
-    delta, tff, vx, r, fx, fy, t_act, w_df, u, c, tv_on, torque, desired, actual, error
+    delta, tff, vx, vy, r, fx, fy, t_act, w_df, u, est, c, tv_on, torque, desired, actual, error
 ):
-    """One control step for one vehicle; updates the accumulated correction u (4,) in place.
+    """One control step for one vehicle; updates the accumulated correction u (4,) and the CIM
+    state est (N_EST,: the friction estimate of the envelope CIM) in place.
 
-    Inputs: delta (rad), tff (4,) N m, vx (m/s), r (rad/s), fx/fy wheel-frame tyre forces (4,) N,
-    t_act delivered motor torque (4,) N m, w_df (4,) diagonal, c controller array, tv_on bool.
-    Outputs (written): torque T_cmd (4,) N m, desired F* (3,), actual F (3,), error E (3,).
-    Returns the performance index P of the applied δF.
+    Inputs: delta (rad), tff (4,) N m, vx, vy (m/s), r (rad/s), fx/fy wheel-frame tyre forces
+    (4,) N, t_act delivered motor torque (4,) N m, w_df (4,) diagonal, c controller array,
+    tv_on bool. Outputs (written): torque T_cmd (4,) N m, desired F* (3,), actual F (3,),
+    error E (3,). Returns the performance index P of the applied δF.
     """
-    desired_forces_nb(delta, tff, vx, r, c, desired)
     cg_forces_nb(fx, fy, delta, c, actual)
+    cim_step_nb(delta, tff, vx, vy, r, actual, t_act, est, c, desired)
     for a in range(3):
         error[a] = desired[a] - actual[a]
     tmax = c[C_TMAX]
@@ -87,7 +90,8 @@ def controller_step_nb(
 @dataclass(frozen=True)
 class ControlOutput:
     """Result of one control step (SI): torque T_cmd (4,) N m, correction u (4,) N m,
-    desired / actual / error C.G. forces (3,) (N, N, N m), performance index P, W_df used (4,)."""
+    desired / actual / error C.G. forces (3,) (N, N, N m), performance index P, W_df used (4,),
+    friction estimate μ̂ of the CIM (envelope; μ_nom for the paper's CIM)."""
 
     torque: np.ndarray
     correction: np.ndarray
@@ -96,10 +100,11 @@ class ControlOutput:
     error: np.ndarray
     P: float
     w_df: np.ndarray
+    mu_hat: float
 
 
 class TorqueVectoringController:
-    """Stateful single-vehicle controller (holds the accumulated correction u).
+    """Stateful single-vehicle controller (holds the accumulated correction u and the CIM state).
 
     The ROS controller node calls `step` once per DriverInput/VehicleState pair; it runs the same
     numba kernel as the in-process closed loop, so both give identical commands.
@@ -110,6 +115,7 @@ class TorqueVectoringController:
         vehicle_params: object | None = None,
         params: ControllerParams | None = None,
         tv_enabled: bool = True,
+        dt_control: float = 0.01,
     ) -> None:
         if vehicle_params is None:
             from tv_sim.params import load_params
@@ -117,9 +123,10 @@ class TorqueVectoringController:
             vehicle_params = load_params("paper")
         self.vehicle_params = vehicle_params
         self.params = params or ControllerParams()
-        self.c = controller_array(vehicle_params, self.params)
+        self.c = controller_array(vehicle_params, self.params, dt_control)
         self.tv_enabled = bool(tv_enabled)
         self.u = np.zeros(4)
+        self.est = initial_estimate(self.c)
         self.n_clipped = 0  # W_df entries clipped to the bounds so far
         self._torque = np.empty(4)
         self._des = np.empty(3)
@@ -127,14 +134,16 @@ class TorqueVectoringController:
         self._err = np.empty(3)
 
     def reset(self) -> None:
-        """Zero the accumulated correction (u_0 = 0)."""
+        """Zero the accumulated correction (u_0 = 0) and restart the friction estimate."""
         self.u[:] = 0.0
+        self.est[:] = initial_estimate(self.c)
 
     def step(
         self,
         delta: float,
         tff: np.ndarray,
         vx: float,
+        vy: float,
         r: float,
         fx: np.ndarray,
         fy: np.ndarray,
@@ -158,12 +167,14 @@ class TorqueVectoringController:
             float(delta),
             np.ascontiguousarray(tff, dtype=np.float64),
             float(vx),
+            float(vy),
             float(r),
             np.ascontiguousarray(fx, dtype=np.float64),
             np.ascontiguousarray(fy, dtype=np.float64),
             np.ascontiguousarray(t_act, dtype=np.float64),
             w,
             self.u,
+            self.est,
             self.c,
             self.tv_enabled,
             self._torque,
@@ -179,6 +190,7 @@ class TorqueVectoringController:
             error=self._err.copy(),
             P=float(p),
             w_df=w,
+            mu_hat=float(self.est[E_MU]),
         )
 
 

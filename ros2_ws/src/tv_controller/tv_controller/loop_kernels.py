@@ -13,8 +13,9 @@ import numpy as np
 from numba import njit, prange
 
 from tv_controller.allocation import cg_forces_nb
-from tv_controller.cim import desired_forces_nb
+from tv_controller.cim import cim_step_nb
 from tv_controller.controller import controller_step_nb
+from tv_controller.params import E_MU
 from tv_controller.trace import (
     T_ACT,
     T_BETA,
@@ -24,6 +25,7 @@ from tv_controller.trace import (
     T_ERR,
     T_FX,
     T_FY,
+    T_MUHAT,
     T_P,
     T_STATE,
     T_T,
@@ -32,27 +34,30 @@ from tv_controller.trace import (
     T_WDF,
 )
 from tv_sim.integrate import advance_nb
-from tv_sim.vehicle import N_STATE, tyre_forces_nb
+from tv_sim.vehicle import N_STATE, S_R, S_TACT, S_VX, S_VY, is_terminated_nb, tyre_forces_nb
 
 
 @njit(cache=True)
-def errors_nb(x, delta, tff, mu, p, c, err):
-    """Force error E = F* − F (3,) at state x with driver inputs (δ, T_ff), no side effects."""
+def errors_nb(x, delta, tff, mu, p, c, est, err):
+    """Force error E = F* − F (3,) at state x with driver inputs (δ, T_ff) — what the controller
+    computes at this step — without side effects (the CIM state ``est`` is not changed)."""
     fx = np.empty(4)
     fy = np.empty(4)
     tyre_forces_nb(x, delta, mu, p, fx, fy)
     des = np.empty(3)
     act = np.empty(3)
-    desired_forces_nb(delta, tff, x[0], x[3], c, des)
     cg_forces_nb(fx, fy, delta, c, act)
+    cim_step_nb(delta, tff, x[S_VX], x[S_VY], x[S_R], act, x[S_TACT:S_TACT + 4], est.copy(), c,
+                des)
     for a in range(3):
         err[a] = des[a] - act[a]
 
 
 @njit(cache=True)
-def run_steps_nb(x, u, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phys, dt_ctrl,
-                  tv_on, beta_max, buf):
-    """Run control steps k0 … k1−1 of one vehicle (x (10,), u (4,) updated in place).
+def run_steps_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phys, dt_ctrl,
+                 tv_on, buf):
+    """Run control steps k0 … k1−1 of one vehicle (x (10,), correction u (4,) and CIM state
+    est (N_EST,) updated in place).
 
     delta_seq (K+1,), tff_seq (K+1, 4): driver inputs per control step; buf (K, N_TRACE): trace.
     Returns (k_next, terminated).
@@ -67,9 +72,9 @@ def run_steps_nb(x, u, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phy
         delta = delta_seq[k]
         tff = tff_seq[k]
         tyre_forces_nb(x, delta, mu, p, fx, fy)
-        pidx = controller_step_nb(
-            delta, tff, x[0], x[3], fx, fy, x[6:10], w_df, u, c, tv_on, torque, des, act, err
-        )
+        pidx = controller_step_nb(delta, tff, x[S_VX], x[S_VY], x[S_R], fx, fy,
+                                  x[S_TACT:S_TACT + 4], w_df, u, est, c, tv_on, torque, des, act,
+                                  err)
         row = buf[k]
         row[T_T] = k * dt_ctrl
         for j in range(N_STATE):
@@ -87,47 +92,45 @@ def run_steps_nb(x, u, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phy
             row[T_ACT + a] = act[a]
             row[T_ERR + a] = err[a]
         row[T_P] = pidx
-        row[T_BETA] = math.atan2(x[1], x[0])
+        row[T_BETA] = math.atan2(x[S_VY], x[S_VX])
+        row[T_MUHAT] = est[E_MU]
         advance_nb(x, delta, torque, mu, p, dt_phys, n_sub)
-        beta = math.atan2(x[1], x[0])
-        finite = True
-        for j in range(N_STATE):
-            if not math.isfinite(x[j]):
-                finite = False
-        if not (finite and abs(beta) <= beta_max):
+        if is_terminated_nb(x):
             return k + 1, True
     return k1, False
 
 
 @njit(cache=True)
-def run_batch_nb(X, U, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub, dt_phys,
-                  dt_ctrl, tv_on, beta_max, buf):
-    """Batch of `run_steps_nb` up to k1: X (N,10), U (N,4), mu (N,), delta_seq (N,K+1),
-    tff_seq (N,K+1,4), W (N,4), k_next (N,) int64 and done (N,) bool updated, buf (N,K,N_TRACE)."""
+def run_batch_nb(X, U, EST, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub, dt_phys,
+                 dt_ctrl, tv_on, buf):
+    """Batch of `run_steps_nb` up to k1: X (N,10), U (N,4), EST (N,N_EST), mu (N,),
+    delta_seq (N,K+1), tff_seq (N,K+1,4), W (N,4); k_next (N,) int64 and done (N,) bool updated,
+    buf (N,K,N_TRACE)."""
     for n in range(X.shape[0]):
         if done[n] or k_next[n] >= k1:
             continue
-        kn, term = run_steps_nb(X[n], U[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
-                                 k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, beta_max, buf[n])
+        kn, term = run_steps_nb(X[n], U[n], EST[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
+                                k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, buf[n])
         k_next[n] = kn
         done[n] = term
 
 
 @njit(cache=True, parallel=True)
-def run_batch_par_nb(X, U, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub, dt_phys,
-                      dt_ctrl, tv_on, beta_max, buf):
+def run_batch_par_nb(X, U, EST, mu, p, c, delta_seq, tff_seq, W, k_next, done, k1, n_sub,
+                     dt_phys, dt_ctrl, tv_on, buf):
     """`run_batch_nb` over vehicles in parallel threads (identical results)."""
     for n in prange(X.shape[0]):
         if done[n] or k_next[n] >= k1:
             continue
-        kn, term = run_steps_nb(X[n], U[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
-                                 k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, beta_max, buf[n])
+        kn, term = run_steps_nb(X[n], U[n], EST[n], mu[n], p, c, delta_seq[n], tff_seq[n], W[n],
+                                k_next[n], k1, n_sub, dt_phys, dt_ctrl, tv_on, buf[n])
         k_next[n] = kn
         done[n] = term
 
 
 @njit(cache=True)
-def errors_batch_nb(X, delta_seq, tff_seq, k_idx, mu, p, c, out):
+def errors_batch_nb(X, EST, delta_seq, tff_seq, k_idx, mu, p, c, out):
     """`errors_nb` of N vehicles at their control steps k_idx (N,) into out (N, 3)."""
     for n in range(X.shape[0]):
-        errors_nb(X[n], delta_seq[n, k_idx[n]], tff_seq[n, k_idx[n]], mu[n], p, c, out[n])
+        errors_nb(X[n], delta_seq[n, k_idx[n]], tff_seq[n, k_idx[n]], mu[n], p, c, EST[n],
+                  out[n])

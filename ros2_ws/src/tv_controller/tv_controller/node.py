@@ -70,9 +70,10 @@ class ControllerNode(Node):
                                   cparams.w_df_min, cparams.w_df_max)
         cparams = cparams.replace(w_df_manual=tuple(manual), command_stale_s=cfg["w_df_timeout"])
         self.params = cparams
-        self.core = TorqueVectoringController(load_params(cfg["vehicle"]), cparams)
+        self.core = TorqueVectoringController(load_params(cfg["vehicle"]), cparams,
+                                              dt_control=cfg["control_period"])
         # compile / load the numba kernel now, not on the first state of a run
-        self.core.step(0.0, np.zeros(4), 20.0, 0.0, np.zeros(4), np.zeros(4), np.zeros(4))
+        self.core.step(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(4), np.zeros(4), np.zeros(4))
         self.core.reset()
         self.manual = cparams.w_df_manual_array
         self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
@@ -179,7 +180,7 @@ class ControllerNode(Node):
         tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
         w, source = weights
         # w: the manual weights (validated at start-up) or weights validated on receipt
-        out = self.core.step(delta, tff, msg.vx, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
+        out = self.core.step(delta, tff, msg.vx, msg.vy, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
                              msg.wheel_torque, w, checked=True)
         self.steps += 1
         if source == "fallback":

@@ -25,6 +25,12 @@ REFERENCE_PLANT = "plant"  # plant's own μ = 1 linearisation: C_α,i = B_i C F_
 REFERENCE_PAPER = "paper"  # paper's 16000 N/rad per tyre: OVERSTEERING, v_crit ≈ 98 km/h
 REFERENCES = (REFERENCE_PLANT, REFERENCE_PAPER)
 
+#: Command interpreters: the paper's (yaw-rate reference bounded by μ_nom g / vx only) and the
+#: friction- and sideslip-aware ``envelope`` (μ̂ bound, β guard; see `cim` and docs/design.md).
+CIM_PAPER = "paper"
+CIM_ENVELOPE = "envelope"
+CIMS = (CIM_PAPER, CIM_ENVELOPE)
+
 # Flat controller-array layout (float64), consumed by the numba kernels.
 C_M = 0  # mass, kg
 C_IZ = 1  # yaw inertia, kg m^2
@@ -44,7 +50,27 @@ C_WEMZ = 14  # W_E diagonal (Gz)
 C_TMAX = 15  # torque limit of correction and command, N m
 C_AWTOL = 16  # anti-windup slip tolerance, N
 C_AW = 17  # anti-windup on (1.0) / off (0.0)
-N_CP = 18
+# envelope CIM and friction estimator (unused by the paper's CIM)
+C_CIM = 18  # 0.0 paper CIM, 1.0 envelope CIM
+C_KYAW = 19  # yaw-rate bound factor k in |r_d| <= k mu_hat g / vx, -
+C_KBETA = 20  # sideslip limit gain: beta_lim = atan(k_beta mu_hat g), s^2/m
+C_BGUARD = 21  # |beta| / beta_lim at which the guard starts to lower the yaw demand, -
+C_MUMIN = 22  # lower bound of mu_hat, -
+C_MUTAU = 23  # estimator time constant while mu is observable, s
+C_MUREC = 24  # recovery time constant towards mu_nom while it is not, s
+C_MUEXC = 25  # predicted (mu = 1) lateral acceleration that makes mu observable, g
+C_DT = 26  # control period, s
+C_BF = 27  # nominal Magic Formula B, front, 1/rad
+C_BR = 28  # nominal Magic Formula B, rear, 1/rad
+C_CSH = 29  # nominal Magic Formula C, -
+C_ECURV = 30  # nominal Magic Formula E, -
+C_FZF = 31  # nominal front axle load lambda_f m g lr / L (mu = 1 peak force), N
+C_FZR = 32  # nominal rear axle load lambda_r m g lf / L, N
+N_CP = 33
+
+#: controller state besides the correction u: the friction estimate mu_hat
+E_MU = 0
+N_EST = 1
 
 
 @dataclass(frozen=True)
@@ -64,6 +90,18 @@ class ControllerParams:
         antiwindup: back-calculation anti-windup on the accumulated correction.
         antiwindup_tolerance: |T_act / R_eff| - |f_x| above which a wheel counts as saturated, N.
         command_stale_s: age after which the node falls back to the manual W_df, s.
+        cim: ``"paper"`` (the paper's command interpreter) or ``"envelope"`` (friction- and
+            sideslip-aware; the fields below are used only by it, see docs/design.md).
+        yaw_bound_factor: k in |r_d| <= k mu_hat g / vx (Rajamani §8.5: 0.85), -.
+        beta_limit_gain: k_beta in beta_lim = atan(k_beta mu_hat g), s^2/m (Rajamani's
+            stability bound: 0.02; 0.0125 chosen by scripts/envelope_study.py).
+        beta_guard_start: |beta| / beta_lim at which the yaw demand starts to fall to 0 at
+            |beta| = beta_lim, -.
+        mu_min: lower bound of the friction estimate, -.
+        mu_tau: estimator time constant while friction is observable, s.
+        mu_recover_tau: time constant of the return to mu_nom while it is not, s.
+        mu_excitation: lateral acceleration the tyres would give at mu = 1 above which friction
+            counts as observable, in g.
     """
 
     w_e: tuple[float, float, float] = (0.4, 0.02, 1500.0)
@@ -78,6 +116,14 @@ class ControllerParams:
     antiwindup: bool = True
     antiwindup_tolerance: float = 1.0
     command_stale_s: float = 1.5
+    cim: str = CIM_PAPER
+    yaw_bound_factor: float = 0.85
+    beta_limit_gain: float = 0.0125
+    beta_guard_start: float = 0.25
+    mu_min: float = 0.1
+    mu_tau: float = 0.05
+    mu_recover_tau: float = 10.0
+    mu_excitation: float = 0.15
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "w_e", tuple(float(v) for v in self.w_e))
@@ -101,6 +147,17 @@ class ControllerParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if self.cim not in CIMS:
+            raise ValueError(f"cim must be one of {CIMS}, got {self.cim!r}")
+        for name in ("yaw_bound_factor", "beta_limit_gain", "mu_min", "mu_tau",
+                     "mu_recover_tau", "mu_excitation"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if not 0.0 <= self.beta_guard_start < 1.0:
+            raise ValueError(f"beta_guard_start must be in [0, 1), got {self.beta_guard_start}")
+        if not self.mu_min <= self.mu_nom:
+            raise ValueError(f"need mu_min <= mu_nom, got {self.mu_min} > {self.mu_nom}")
         if self.reference not in REFERENCES:
             raise ValueError(f"reference must be one of {REFERENCES}, got {self.reference!r}")
         if self.t_max is not None and not (math.isfinite(self.t_max) and self.t_max > 0):
@@ -183,8 +240,10 @@ def critical_speed(vp: Any, cp: ControllerParams) -> float:
     return math.inf if k >= 0 else math.sqrt(-(vp.lf + vp.lr) / k)
 
 
-def controller_array(vp: Any, cp: ControllerParams | None = None) -> np.ndarray:
-    """Pack nominal vehicle + controller parameters into the flat float64 array (``C_*``)."""
+def controller_array(vp: Any, cp: ControllerParams | None = None,
+                     dt_control: float = 0.01) -> np.ndarray:
+    """Pack nominal vehicle + controller parameters into the flat float64 array (``C_*``);
+    ``dt_control`` is the control period (s) the friction estimator integrates over."""
     cp = cp or ControllerParams()
     a = np.zeros(N_CP, dtype=np.float64)
     a[C_M] = vp.m
@@ -203,7 +262,32 @@ def controller_array(vp: Any, cp: ControllerParams | None = None) -> np.ndarray:
     a[C_TMAX] = vp.t_max if cp.t_max is None else cp.t_max
     a[C_AWTOL] = cp.antiwindup_tolerance
     a[C_AW] = 1.0 if cp.antiwindup else 0.0
+    a[C_CIM] = 1.0 if cp.cim == CIM_ENVELOPE else 0.0
+    a[C_KYAW] = cp.yaw_bound_factor
+    a[C_KBETA] = cp.beta_limit_gain
+    a[C_BGUARD] = cp.beta_guard_start
+    a[C_MUMIN] = cp.mu_min
+    a[C_MUTAU] = cp.mu_tau
+    a[C_MUREC] = cp.mu_recover_tau
+    a[C_MUEXC] = cp.mu_excitation
+    if not (math.isfinite(dt_control) and dt_control > 0):
+        raise ValueError(f"dt_control must be finite and > 0, got {dt_control}")
+    a[C_DT] = dt_control
+    a[C_BF] = vp.b_f
+    a[C_BR] = vp.b_r
+    a[C_CSH] = vp.c_shape
+    a[C_ECURV] = vp.e_curv
+    L = vp.lf + vp.lr
+    a[C_FZF] = vp.lambda_f * vp.m * vp.g * vp.lr / L
+    a[C_FZR] = vp.lambda_r * vp.m * vp.g * vp.lf / L
     return a
+
+
+def initial_estimate(c: np.ndarray) -> np.ndarray:
+    """Controller state besides u at the start of a run: mu_hat = mu_nom (``E_*`` layout)."""
+    est = np.zeros(N_EST)
+    est[E_MU] = c[C_MUNOM]
+    return est
 
 
 def validate_w_df(

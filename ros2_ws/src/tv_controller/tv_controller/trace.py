@@ -27,7 +27,8 @@ T_TORQUE = 34  # commanded torque T_cmd (4,), N m
 T_CORR = 38  # accumulated correction u_k (4,), N m
 T_WDF = 42  # W_df used (4,)
 T_BETA = 46  # sideslip β(t_k), rad
-N_TRACE = 47
+T_MUHAT = 47  # friction estimate μ̂ the CIM used at step k (envelope; μ_nom for paper), -
+N_TRACE = 48
 
 WHEELS = ("FL", "FR", "RL", "RR")
 STATE_NAMES = ("vx", "vy", "psi", "r", "X", "Y", "tact_FL", "tact_FR", "tact_RL", "tact_RR")
@@ -43,7 +44,7 @@ def trace_column_names() -> list[str]:
         names += [f"{kind}_{f}" for f in FORCE_NAMES]
     names += ["P"]
     names += [f"torque_{w}" for w in WHEELS] + [f"correction_{w}" for w in WHEELS]
-    names += [f"w_df_{w}" for w in WHEELS] + ["beta"]
+    names += [f"w_df_{w}" for w in WHEELS] + ["beta", "mu_hat"]
     assert len(names) == N_TRACE
     return names
 
@@ -121,6 +122,10 @@ class Trace:
     @property
     def beta(self) -> np.ndarray:
         return self.data[:, T_BETA]
+
+    @property
+    def mu_hat(self) -> np.ndarray:
+        return self.data[:, T_MUHAT]
 
     def __len__(self) -> int:
         return self.data.shape[0]

@@ -1,0 +1,90 @@
+"""``tv handling``: the handling suite — FMVSS 126 sine with dwell, ISO 7401 step steer, the paper's
+14 conditions and the out-of-distribution case — for no TV, the ``paper`` and ``envelope``
+controllers with manual weights, the preset under test and optionally a policy (in-process).
+
+Example::
+
+    tv handling --controller-params envelope --json runs/handling.json --plots runs/handling
+
+Prints one table per manoeuvre and the stability-envelope targets (pass/fail with the numbers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from tv_controller.params import load_controller_params
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--controller-params", default="envelope", metavar="NAME",
+                        help="controller preset or YAML under test (default: envelope)")
+    parser.add_argument("--policy", type=Path, default=None, metavar="CKPT",
+                        help="also run this DDPG checkpoint with the preset under test")
+    parser.add_argument("--vehicle", default="paper", help="vehicle parameter set or YAML")
+    parser.add_argument("--json", type=Path, default=None, metavar="PATH",
+                        help="write handling.json (every case and metric) here")
+    parser.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                        help="write the yaw-rate / sideslip figures here")
+    parser.add_argument("--fast", action="store_true",
+                        help="the subset of cases the tests use (a few seconds)")
+    parser.epilog = ("example: tv handling --json runs/handling.json --plots runs/handling")
+
+
+def main(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from tv_rl_tuner.evaluation.handling import (
+        format_tables,
+        make_cases,
+        run_suite,
+        steering_calibration,
+        to_json,
+    )
+    from tv_rl_tuner.rl.checkpoint import CheckpointError
+    from tv_rl_tuner.tuners import PolicyTuner
+    from tv_sim.params import load_params
+
+    try:
+        load_controller_params(args.controller_params)
+        vp = load_params(args.vehicle)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"tv handling: {exc}", file=sys.stderr)
+        return 2
+    tuner = None
+    if args.policy is not None:
+        try:
+            tuner = PolicyTuner.from_checkpoint(args.policy)
+        except CheckpointError as exc:
+            print(f"tv handling: {exc}", file=sys.stderr)
+            return 2
+        tuner.name = "ddpg"
+    t0 = time.perf_counter()
+    n_variants = 3 + (args.controller_params not in ("paper", "envelope")) + (tuner is not None)
+    n_cases = len(make_cases(steering_calibration(vp), args.fast))
+    with tqdm(total=n_cases * n_variants, desc="handling suite", unit="run",
+              file=sys.stderr) as bar:
+        suite = run_suite(args.controller_params, args.vehicle, tuner, args.fast, bar.update)
+    wall = time.perf_counter() - t0
+    print(format_tables(suite))
+    print(f"\n{len(suite.results)} runs in {wall:.1f} s", file=sys.stderr)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(to_json(suite), indent=1) + "\n")
+        print(f"wrote {args.json}", file=sys.stderr)
+    if args.plots is not None:
+        from tv_rl_tuner.evaluation.handling_plots import plot_envelope_terms, suite_figures
+
+        paths = suite_figures(suite, args.plots)
+        swd = [c for c in suite.cases if c.kind == "sine_with_dwell" and c.mu == 0.6]
+        if swd:
+            paths.append(plot_envelope_terms(min(swd, key=lambda c: abs(c.factor - 4.0)),
+                                             args.plots))
+        paths.append(plot_envelope_terms(next(c for c in suite.cases if c.kind == "ood"),
+                                         args.plots))
+        print(f"wrote {len(paths)} figures to {args.plots}", file=sys.stderr)
+    return 0
