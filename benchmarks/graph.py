@@ -42,7 +42,7 @@ def _cpu_seconds(pid: int) -> float | None:
 
 
 def _start(exe: str, log: Path, params: dict[str, object]) -> subprocess.Popen:
-    from tv_bringup.launch import param_args
+    from tv_bringup.supervisor import param_args
 
     return subprocess.Popen([exe, "--ros-args", *param_args(params)], stdout=log.open("w"),
                             stderr=subprocess.STDOUT)
@@ -98,7 +98,7 @@ def run_graph(mode: str, duration: float, workdir: Path) -> dict:
         if time.monotonic() - t0 > duration * 3 + 120:
             break
     wall = time.monotonic() - t0
-    from tv_bringup.launch import stop_process
+    from tv_bringup.supervisor import stop_process
 
     for p in procs.values():
         stop_process(p, 10.0)
@@ -135,7 +135,7 @@ def timer_baseline(seconds: float, period: float = 0.01) -> dict:
 
 def main(args: argparse.Namespace) -> int:
     workdir = Path(tempfile.mkdtemp(prefix="tv-bench-graph-"))
-    from tv_bringup.launch import graph_environment
+    from tv_bringup.supervisor import graph_environment
 
     os.environ.update(graph_environment())  # LOCALHOST, a fresh domain unless one is set
     env_note = {"ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"], "cpus": os.cpu_count()}

@@ -27,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tv_bringup.launch import stop_process
+from tv_bringup.supervisor import stop_process
 
 DEFAULT_RATES = (1000, 2000, 5000, 10000, 15000, 20000, 30000, 40000)
 TARGET_RATE = 10000

@@ -50,7 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 # ----------------------------------------------------------------------------- ours
 def bench_ours(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
-    from tv_rl_tuner.training.online import default_config, evaluate_returns, greedy, train
+    from tv_rl_tuner.training.online import default_config, train
+    from tv_rl_tuner.training.returns import evaluate_returns, greedy
 
     t0 = time.perf_counter()
     res = train(default_config(), episodes, seed)
@@ -121,7 +122,8 @@ def bench_sb3(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
     from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
     from tv_rl_tuner.env.spaces import scale_observation
-    from tv_rl_tuner.training.online import default_config, evaluate_returns
+    from tv_rl_tuner.training.online import default_config
+    from tv_rl_tuner.training.returns import evaluate_returns
 
     c = default_config()
     counters = {"sim_s": 0.0, "learn_s": 0.0}
@@ -203,7 +205,7 @@ def bench_sb3(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
 
 
 def manual_reference(conditions: list) -> dict[str, Any]:
-    from tv_rl_tuner.training.online import evaluate_returns
+    from tv_rl_tuner.training.returns import evaluate_returns
     from tv_rl_tuner.tuners import MANUAL_W_DF
 
     w = np.asarray(MANUAL_W_DF)
@@ -216,7 +218,9 @@ def main(args: argparse.Namespace) -> int:
     import torch
 
     from tv_rl_tuner.rl.ddpg import configure_torch
-    from tv_rl_tuner.training.online import default_config, evaluation_conditions, git_revision
+    from tv_rl_tuner.training.artefacts import git_revision
+    from tv_rl_tuner.training.online import default_config
+    from tv_rl_tuner.training.returns import evaluation_conditions
 
     configure_torch(1)
     conditions = evaluation_conditions(args.eval_episodes)

@@ -1,4 +1,4 @@
-"""Pure parts of tv_rl_tuner.bag (no ROS graph): schemas, writer, QoS text, recovery."""
+"""Pure parts of tv_bag (no ROS graph): schemas, writer, QoS text, recovery."""
 
 from __future__ import annotations
 

@@ -14,6 +14,8 @@ import pytest
 from mcap.reader import make_reader
 
 from tv_common import topics
+from tv_common.units import kmh_to_mps
+from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 
 PER_STEP = (topics.CLOCK, topics.DRIVER_INPUT, topics.VEHICLE_STATE, topics.WHEEL_TORQUES,
             topics.CG_FORCES)
@@ -157,7 +159,7 @@ def test_bag_info(recorded) -> None:
 
 def test_dataset_equals_in_process_transitions(recorded, tmp_path: Path) -> None:
     from tv_controller.closed_loop import ClosedLoop
-    from tv_rl_tuner.env.environment import reward
+    from tv_rl_tuner.env.reward import reward
     from tv_rl_tuner.node import RandomTuner
 
     out = tmp_path / "data.npz"
@@ -165,10 +167,10 @@ def test_dataset_equals_in_process_transitions(recorded, tmp_path: Path) -> None
     d = np.load(out)
     n = d["obs"].shape[0]
     assert n == 6 and d["action_constant"].all()
-    tuner = RandomTuner(3, (40.0, 1000.0))  # what the tuner drew, period by period
+    tuner = RandomTuner(3, (W_MIN, W_MAX))  # what the tuner drew, period by period
     np.testing.assert_array_equal(d["action"], [tuner(np.zeros(9)) for _ in range(n)])
     cl = ClosedLoop()
-    obs = cl.reset(0.4, 100 / 3.6, "paper", duration=3.0)
+    obs = cl.reset(0.4, kmh_to_mps(100), "paper", duration=3.0)
     for j in range(n):
         np.testing.assert_allclose(d["obs"][j], obs, rtol=1e-9, atol=1e-6)
         res = cl.run_agent_period(d["action"][j])

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from tv_bringup.launch import stop_process
+from tv_bringup.supervisor import stop_process
 from tv_common import topics
 
 

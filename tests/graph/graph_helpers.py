@@ -12,7 +12,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from tv_bringup.launch import param_args, stop_process
+from tv_bringup.supervisor import param_args, stop_process
 
 
 def start_node(exe: str, log: Path, **params: object) -> subprocess.Popen:

@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
+from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 from tv_rl_tuner.node import SHIPPED_POLICY, RandomTuner
 from tv_rl_tuner.tuners import PolicyTuner
 
@@ -32,7 +34,7 @@ def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
 
 
 def _assert_same(graph: dict, schedule: object):
-    trace, metrics = ClosedLoop().run(mu=0.4, v0=100 / 3.6, scenario="paper", w_df=schedule)
+    trace, metrics = ClosedLoop().run(mu=0.4, v0=kmh_to_mps(100), scenario="paper", w_df=schedule)
     states = np.vstack([trace.state[:, :6], trace.x_final[None, :6]])
     assert graph["state"].shape == states.shape, "the graph lost or added steps"
     np.testing.assert_array_equal(graph["state_step"], np.arange(states.shape[0]))
@@ -49,7 +51,7 @@ def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> 
     if weights == "manual":
         schedule = np.full((30, 4), 100.0)
     elif weights == "random":  # the tuner draws once per agent period, from step 0
-        tuner = RandomTuner(seed, (40.0, 1000.0))
+        tuner = RandomTuner(seed, (W_MIN, W_MAX))
         schedule = np.array([tuner(np.zeros(9)) for _ in range(30)])
         assert np.ptp(schedule) > 100.0
     else:  # the shipped DDPG actor on the observation the tuner node builds from the topics

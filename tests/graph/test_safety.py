@@ -18,10 +18,11 @@ from rclpy.serialization import serialize_message
 
 from tv_common import topics
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState
+from tv_rl_tuner.tuners import MANUAL_W_DF
 
 from .graph_helpers import Collector, start_node, stop
 
-MANUAL = [100.0] * 4
+MANUAL = list(MANUAL_W_DF)
 
 
 def _latest_diag(col: Collector, node: str) -> dict[str, str]:

@@ -26,6 +26,7 @@ from tv_rl_tuner.rl.networks import (
     mlp_input_grad,
     mlp_param_grads,
 )
+from tv_rl_tuner.rl.reference_update import reference_update
 from tv_rl_tuner.rl.replay import Batch, ReplayBuffer
 
 
@@ -211,7 +212,7 @@ def test_same_seed_identical_and_different_seed_differs():
     assert not all(torch.equal(params_a[k], params_c[k]) for k in params_a)
 
 
-# --- hand-written update vs the autograd / torch.optim formulation ---------------------------
+# --- hand-written update vs the autograd reference (tv_rl_tuner.rl.reference_update) -------
 
 
 def test_hand_written_mlp_gradients_match_autograd():
@@ -259,38 +260,18 @@ def test_adam_kernel_refuses_unsupported_variants():
         kernel.step([torch.zeros_like(p) for p in critic.parameters()])
 
 
-def autograd_update(agent: DDPGAgent) -> tuple[float, float]:
-    """The update written with autograd and ``Optimizer.step`` (the reference semantics)."""
-    c = agent.config
-    batch = agent.buffer.sample(c.batch_size)
-    y = bootstrapped_target(batch, agent.actor_target, agent.critic_target, c.gamma)
-    critic_loss = 0.5 * (agent.critic(batch.obs, batch.action) - y).square().mean()
-    agent.critic_optim.zero_grad()
-    critic_loss.backward()
-    agent.critic_optim.step()
-    actor_loss = -agent.critic(batch.obs, agent.actor(batch.obs)).mean()
-    agent.actor_optim.zero_grad()
-    actor_loss.backward(inputs=list(agent.actor.parameters()))
-    agent.actor_optim.step()
-    soft_update(
-        [*agent.actor_target.parameters(), *agent.critic_target.parameters()],
-        [*agent.actor.parameters(), *agent.critic.parameters()],
-        c.tau,
-    )
-    return critic_loss.item(), actor_loss.item()
-
-
 def test_update_matches_autograd_reference():
     agent = filled_agent(seed=5, n=300)
     reference = copy.deepcopy(agent)
     for _ in range(30):
         fast_losses = agent.update()
-        ref_losses = autograd_update(reference)
+        ref_losses = reference_update(reference)
         assert fast_losses == pytest.approx(ref_losses, rel=1e-5)
     for key in ("actor", "critic", "actor_target", "critic_target"):
         got, want = getattr(agent, key).state_dict(), getattr(reference, key).state_dict()
         for name in want:
             torch.testing.assert_close(got[name], want[name], rtol=1e-5, atol=1e-7)
+    assert reference.updates == agent.updates
 
 
 def test_deep_copied_agent_updates_its_own_networks():

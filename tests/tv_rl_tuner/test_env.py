@@ -6,17 +6,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_rl_tuner.env.environment import (
     MU_RANGE,
     V0_KMH_RANGE,
     BatchTorqueVectoringEnv,
     TorqueVectoringEnv,
-    batch_reward_terms,
-    period_cost,
-    reward,
-    reward_terms,
 )
+from tv_rl_tuner.env.reward import batch_reward_terms, period_cost, reward, reward_terms
 
 MSQ = (100.0, 400.0, 4.0)  # cost 0.01 (10·100 + 5·400 + 5·4) = 30.2
 
@@ -114,7 +112,7 @@ def test_conditions_drawn_inside_training_ranges():
     # spread over the whole range (a constant or a narrow draw fails)
     assert mus.min() < 0.42 and mus.max() > 0.58
     assert v0s.min() < 85 and v0s.max() > 125
-    assert env.loop.v0 == pytest.approx(v0s[-1] / 3.6)
+    assert env.loop.v0 == pytest.approx(kmh_to_mps(v0s[-1]))
 
 
 def test_options_fix_the_condition():
@@ -161,7 +159,7 @@ def test_constant_wdf_episode_reproduces_closed_loop_run():
     w = np.array([300.0, 120.0, 800.0, 60.0])
     env = TorqueVectoringEnv()
     _episode(env, 0, actions=w, options={"mu": 0.42, "v0_kmh": 118.0})
-    _, ref = ClosedLoop().run(0.42, 118.0 / 3.6, "paper", w_df=w)
+    _, ref = ClosedLoop().run(0.42, kmh_to_mps(118.0), "paper", w_df=w)
     assert env.loop.metrics() == ref
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tv_bringup.commands import evaluate as eval_cli
+from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_rl_tuner.evaluation.evaluate import ROW_KEYS, evaluate, format_tables, make_grid, run_tuner
 from tv_rl_tuner.evaluation.plots import moving_average, plot_reward_curve
@@ -87,7 +88,7 @@ def test_tv_eval_tiny_grid_writes_json_tables_and_pngs(tmp_path, checkpoint, ga_
         assert label in text
     # the GA row is the GA result's constant W_df
     ga_row = next(r for r in rows if r["tuner"] == "GA" and r["v0_kmh"] == 80.0)
-    _, ref = ClosedLoop().run(0.4, 80.0 / 3.6, "paper", w_df=GA_W)
+    _, ref = ClosedLoop().run(0.4, kmh_to_mps(80.0), "paper", w_df=GA_W)
     assert ga_row["max_abs_ex"] == ref.max_abs_ex and ga_row["mean_P"] == ref.mean_P
 
 
@@ -129,7 +130,7 @@ def test_policy_tuner_deterministic_bounded_and_applied_per_agent_step(checkpoin
     loop = ClosedLoop()
     cond = make_grid("tiny").base()
     trace, _ = run_tuner(loop, tuner, cond)
-    obs0 = ClosedLoop().reset(cond.mu, cond.v0_kmh / 3.6, "paper")
+    obs0 = ClosedLoop().reset(cond.mu, kmh_to_mps(cond.v0_kmh), "paper")
     np.testing.assert_allclose(trace.w_df[0], tuner(obs0))
     per = loop.steps_per_agent
     assert np.all(trace.w_df[:per] == trace.w_df[0])  # held over the agent period

@@ -17,10 +17,9 @@ from tv_bag.evaluate import RunCollector
 from tv_bringup.cli import main as tv_main
 from tv_bringup.commands import ga as ga_cli
 from tv_rl_tuner.baselines.ga import Condition, EpisodeCost, GAConfig
-from tv_rl_tuner.env.environment import (
+from tv_rl_tuner.env.environment import BatchTorqueVectoringEnv, TorqueVectoringEnv
+from tv_rl_tuner.env.reward import (
     ERROR_WEIGHTS,
-    BatchTorqueVectoringEnv,
-    TorqueVectoringEnv,
     batch_reward_terms,
     check_error_weights,
     parse_error_weights,

@@ -12,16 +12,13 @@ from tv_bringup.cli import main as tv_main
 from tv_bringup.commands import train as train_cli
 from tv_bringup.commands.bench import load_benchmark
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
+from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 from tv_rl_tuner.rl.checkpoint import CheckpointError, load_actor, load_checkpoint
 from tv_rl_tuner.training import online as train_mod
-from tv_rl_tuner.training.online import (
-    CSV_COLUMNS,
-    default_config,
-    evaluate_returns,
-    train,
-    train_offline,
-    write_outputs,
-)
+from tv_rl_tuner.training.artefacts import write_outputs
+from tv_rl_tuner.training.offline import DATASET_KEYS, train_offline
+from tv_rl_tuner.training.online import CSV_COLUMNS, default_config, train
+from tv_rl_tuner.training.returns import evaluate_returns
 from tv_rl_tuner.tuners import PolicyTuner
 
 SHORT = {"duration": 1.5}  # 3 agent steps per episode
@@ -103,7 +100,7 @@ def test_tv_train_writes_loadable_outputs(tmp_path):
     w_pol = PolicyTuner.from_checkpoint(out / "policy.pt")(obs)
     np.testing.assert_array_equal(w_ck, w_pol)
     np.testing.assert_allclose(load_actor(out / "policy.pt")(obs), w_pol, rtol=1e-12)
-    assert np.all((w_pol >= 40.0) & (w_pol <= 1000.0))
+    assert np.all((w_pol >= W_MIN) & (w_pol <= W_MAX))
     assert (out / "policy.pt").stat().st_size < 300_000
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["ddpg"]["reward_scale"] == default_config().reward_scale
@@ -134,14 +131,14 @@ def random_weights_dataset(episodes=8, duration=3.0, seed=0):
     """Transitions of the env driven by uniformly random W_df (the bag dataset format)."""
     env = TorqueVectoringEnv(duration=duration)
     rng = np.random.default_rng(seed)
-    rows = {k: [] for k in train_mod.DATASET_KEYS}
+    rows = {k: [] for k in DATASET_KEYS}
     for i in range(episodes):
         obs, _ = env.reset(seed=seed if i == 0 else None)
         done = False
         while not done:
-            w = rng.uniform(40.0, 1000.0, 4)
+            w = rng.uniform(W_MIN, W_MAX, 4)
             nxt, r, term, trunc, _ = env.step(w)
-            for k, v in zip(train_mod.DATASET_KEYS, (obs, w, r, nxt, term, trunc), strict=True):
+            for k, v in zip(DATASET_KEYS, (obs, w, r, nxt, term, trunc), strict=True):
                 rows[k].append(v)
             obs, done = nxt, term or trunc
     return {k: np.asarray(v) for k, v in rows.items()}

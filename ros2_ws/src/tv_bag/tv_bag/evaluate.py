@@ -1,11 +1,10 @@
 """SPEC §7 metrics of a run from its messages: the one function behind the recorder's ``summary``
-metadata, ``tv bag eval`` and (through the same ``metrics_from_arrays``) the live summary of
-``tv launch``.
+metadata, ``tv bag eval`` and the live summary of ``tv launch``.
 
 :class:`RunCollector` takes decoded messages (rclpy messages in the recorder, ``mcap_ros2``
 objects when reading a file: both have the same attributes) and keeps, per control step, what the
 metrics and the offline dataset need. :meth:`RunCollector.arrays` builds the same per-step arrays
-as ``tv_rl_tuner.launch.Monitor.arrays``: every state received (the last one is the final state),
+as ``tv_bringup.monitor.Monitor.arrays``: every state received (the last one is the final state),
 and the C.G. forces of the control steps run, i.e. the steps before the final state.
 """
 
@@ -114,6 +113,13 @@ def controller_array_for(vehicle: str = "paper", preset: str = "paper") -> np.nd
     return controller_array(load_params(vehicle), load_controller_params(preset))
 
 
+def controller_array_of(controller_parameters: dict) -> np.ndarray:
+    """The controller array ``c`` of the ``vehicle`` and ``preset`` parameters a ``tv_controller``
+    node ran with (``paper`` where absent)."""
+    return controller_array_for(str(controller_parameters.get("vehicle", "paper")),
+                                str(controller_parameters.get("preset", "paper")))
+
+
 def summary_from_arrays(data: dict[str, np.ndarray], c: np.ndarray | None = None) -> dict:
     """``{control_steps, lost_states, <Metrics>}`` exactly as ``tv launch`` computes them."""
     from tv_controller.metrics import metrics_from_arrays
@@ -139,9 +145,7 @@ def evaluate_file(path: str, c: np.ndarray | None = None) -> dict:
     meta = reader.read_metadata(path)
     params = reader.recorded_parameters(meta)
     if c is None:
-        ctrl = params.get("tv_controller", {})
-        c = controller_array_for(str(ctrl.get("vehicle", "paper")),
-                                 str(ctrl.get("preset", "paper")))
+        c = controller_array_of(params.get("tv_controller", {}))
     run = reader.read_run(path, full=False)
     out: dict = {"path": str(path), **run_facts(params)}
     out.update(run_summary(run, c))

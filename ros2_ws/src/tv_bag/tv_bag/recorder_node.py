@@ -24,7 +24,7 @@ Metadata records: ``parameters`` — the recorder fetches every parameter of the
 answer (one key per node, the value a JSON object ``{name: value}``; its own parameters under
 ``tv_recorder``) — and, at shutdown, ``summary`` — the SPEC §7 metrics computed from the recorded
 ``/tv/vehicle_state`` and ``/tv/cg_forces`` with the function ``tv bag eval`` uses
-(:func:`tv_rl_tuner.bag.evaluate.run_summary`), so the two agree by construction. Each summary
+(:func:`tv_bag.evaluate.run_summary`), so the two agree by construction. Each summary
 value is JSON text.
 
 The file is finalised (last chunk, summary, statistics, footer) in ``shutdown()``, which
@@ -44,7 +44,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 
 from tv_bag import schema as sch
-from tv_bag.evaluate import RunCollector, controller_array_for, run_facts, run_summary
+from tv_bag.evaluate import RunCollector, controller_array_of, run_facts, run_summary
 from tv_bag.reader import PARAMETERS, SUMMARY
 from tv_bag.writer import BagWriter, cdr_stamp_ns, qos_profile_yaml
 from tv_common import topics
@@ -102,7 +102,7 @@ def _received(info: dict | None) -> int:
 
 
 class RecorderNode(Node):
-    """Raw subscriptions → :class:`~tv_rl_tuner.bag.writer.BagWriter`."""
+    """Raw subscriptions → :class:`~tv_bag.writer.BagWriter`."""
 
     def __init__(self) -> None:
         super().__init__("tv_recorder")
@@ -294,9 +294,7 @@ class RecorderNode(Node):
         """The run's metrics from what was recorded (None without a state)."""
         if not self.run.states:
             return None
-        ctrl = self.node_params.get("tv_controller", {})
-        c = controller_array_for(str(ctrl.get("vehicle", "paper")),
-                                 str(ctrl.get("preset", "paper")))
+        c = controller_array_of(self.node_params.get("tv_controller", {}))
         return {**run_facts(self.node_params), **run_summary(self.run, c)}
 
     def shutdown(self) -> None:

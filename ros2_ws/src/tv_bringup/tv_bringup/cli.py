@@ -15,7 +15,7 @@ from importlib import metadata
 # name -> (module, one-line help). Order is the order shown by ``tv --help``.
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("tv_bringup.commands.run", "run one scenario in-process (plant + CIM + allocator)"),
-    "launch": ("tv_bringup.launch", "start the ROS 2 node graph and run a scenario"),
+    "launch": ("tv_bringup.commands.launch", "start the ROS 2 node graph and run a scenario"),
     "train": ("tv_bringup.commands.train", "train the DDPG tuner"),
     "ga": ("tv_bringup.commands.ga", "tune constant weights with the genetic-algorithm baseline"),
     "eval": ("tv_bringup.commands.evaluate",

@@ -30,14 +30,21 @@ from tv_controller.allocation import cg_forces
 from tv_controller.cim import desired_forces
 from tv_controller.params import controller_array, load_controller_params, validate_w_df
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
-from tv_rl_tuner.tuners import ConstantTuner, ManualTuner, PolicyTuner, Tuner, load_ga_result
+from tv_rl_tuner.tuners import (
+    MANUAL_W_DF,
+    ConstantTuner,
+    ManualTuner,
+    PolicyTuner,
+    Tuner,
+    load_ga_result,
+)
 from tv_sim.params import load_params
 
 MODES = ("manual", "ga", "policy", "random")
 
 PARAMS = [
     Param("mode", "manual", "where W_df comes from", choices=MODES),
-    Param("manual_w_df", [100.0, 100.0, 100.0, 100.0], "manual W_df diagonal FL, FR, RL, RR"),
+    Param("manual_w_df", list(MANUAL_W_DF), "manual W_df diagonal FL, FR, RL, RR"),
     Param("ga_path", "", "tv ga result JSON (mode ga)"),
     Param("policy_path", "", "tv train checkpoint (mode policy); empty: the shipped policy"),
     Param("seed", 0, "seed of mode random", 0, 2**31 - 1),

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tv_controller.params import ControllerParams
 from tv_rl_tuner.env.spaces import (
     OBS_OFFSET,
     OBS_SCALE,
@@ -29,7 +30,8 @@ from tv_rl_tuner.env.spaces import (
     scale_observation,
 )
 
-MANUAL_W_DF = (100.0, 100.0, 100.0, 100.0)
+#: The paper's manual tuning diag(100, 100, 100, 100): the controller's default (``paper`` preset).
+MANUAL_W_DF = ControllerParams().w_df_manual
 
 
 class GAResultError(ValueError):

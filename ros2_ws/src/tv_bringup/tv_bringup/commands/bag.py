@@ -15,11 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-
-def _weights(text: str):
-    from tv_rl_tuner.env.environment import error_weights_arg
-
-    return error_weights_arg(text)
+from tv_bringup.arguments import error_weights_arg
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -56,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("dataset", help="agent-period transitions for offline training")
     p.add_argument("bags", type=Path, nargs="+", metavar="RUN.mcap")
     p.add_argument("--out", type=Path, required=True, metavar="data.npz")
-    p.add_argument("--reward-weights", type=_weights, default=None, metavar="WX,WY,WMZ",
+    p.add_argument("--reward-weights", type=error_weights_arg, default=None, metavar="WX,WY,WMZ",
                    help="error weights of the reward (default 10,5,5 = the paper's; beyond "
                         "the paper: docs/beyond_paper.md)")
 

@@ -14,8 +14,9 @@ import json
 import sys
 from pathlib import Path
 
+from tv_bringup.arguments import error_weights_arg
 from tv_rl_tuner.baselines.ga import TERMINATION_PENALTY, GAConfig, format_cost, run_ga
-from tv_rl_tuner.env.environment import ERROR_WEIGHTS, error_weights_arg
+from tv_rl_tuner.env.reward import ERROR_WEIGHTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

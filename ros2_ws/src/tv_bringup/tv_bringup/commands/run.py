@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from tv_common.units import kmh_to_mps, mps_to_kmh
+
 
 def _weights(text: str) -> list[float]:
     try:
@@ -168,13 +170,13 @@ def main(args: argparse.Namespace) -> int:
             print(f"warning: {n_clip} W_df value(s) clipped to [{cp.w_df_min:g}, "
                   f"{cp.w_df_max:g}]: {w_arr.tolist()}", file=sys.stderr)
         cl = ClosedLoop(vp, cp, tv_enabled=not args.no_tv)
-        v0 = None if args.v0 is None else args.v0 / 3.6
+        v0 = None if args.v0 is None else kmh_to_mps(args.v0)
         trace, m = cl.run(args.mu, v0, args.scenario, w_df=w_arr, duration=args.duration)
     except (ValueError, FileNotFoundError) as exc:
         print(f"tv run: error: {exc}", file=sys.stderr)
         return 2
     sc = cl.scenario
-    v0_kmh = trace.v0 * 3.6
+    v0_kmh = mps_to_kmh(trace.v0)
     tv = "off" if args.no_tv else "on"
     head = (f"scenario {sc.name}  mu {trace.mu:g}  v0 {v0_kmh:.1f} km/h  "
             f"duration {cl.duration:g} s  TV {tv}  W_df {w_arr.tolist()}")

@@ -28,6 +28,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from tv_bringup.arguments import error_weights_arg
 from tv_rl_tuner.rl.ddpg import DDPGConfig
 
 
@@ -36,12 +37,6 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
 
     return default_config() if args.reward_scale is None else default_config(
         reward_scale=args.reward_scale)
-
-
-def _weights(text: str):
-    from tv_rl_tuner.env.environment import error_weights_arg
-
-    return error_weights_arg(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,9 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="episode length in s (default 15 s = 30 agent steps; for tests)")
     parser.add_argument("--reward-scale", type=float, default=None,
                         help="learner-internal reward scale (default "
-                             "train.DEFAULT_REWARD_SCALE = 1e-5; returns are always reported "
+                             "online.DEFAULT_REWARD_SCALE = 1e-5; returns are always reported "
                              "in paper units)")
-    parser.add_argument("--reward-weights", type=_weights, default=None, metavar="WX,WY,WMZ",
+    parser.add_argument("--reward-weights", type=error_weights_arg, default=None,
+                        metavar="WX,WY,WMZ",
                         help="error weights of the reward (default 10,5,5 = the paper's; "
                              "beyond the paper: docs/beyond_paper.md)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -93,7 +89,9 @@ def main(args: argparse.Namespace) -> int:
 def _online(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from tv_rl_tuner.training.online import load_agent, train, write_outputs
+    from tv_rl_tuner.training.artefacts import write_outputs
+    from tv_rl_tuner.training.offline import load_agent
+    from tv_rl_tuner.training.online import train
 
     agent = None
     if args.init is not None:
@@ -147,13 +145,8 @@ def _reseeded(agent, seed: int):
 
 def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.rl.checkpoint import save_actor, save_checkpoint
-    from tv_rl_tuner.training.online import (
-        git_revision,
-        load_agent,
-        load_dataset,
-        train_offline,
-        write_json,
-    )
+    from tv_rl_tuner.training.artefacts import git_revision, write_json
+    from tv_rl_tuner.training.offline import load_agent, load_dataset, train_offline
 
     try:
         data = load_dataset(args.offline)

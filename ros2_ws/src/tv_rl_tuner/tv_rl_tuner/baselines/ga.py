@@ -6,11 +6,11 @@ training distribution (μ ~ U[0.4, 0.6], v0 ~ U[80, 130] km/h, manoeuvre ``paper
 
     J = Σ_periods 0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²)  [+ P_term (1 + n_lost / n_periods)]
 
-i.e. exactly the environment's per-period cost (`tv_rl_tuner.env.period_cost`, ē² the mean of
-the squared error over each 0.5 s agent period) summed over the episode, plus, for an episode
-that terminated (|β| > 8°), a large penalty P_term (default 1e9, orders of magnitude above any
-surviving episode's cost) that grows with the number of agent periods n_lost the episode
-did not reach, so that surviving longer still ranks better among terminated episodes.
+i.e. exactly the environment's per-period cost (`tv_rl_tuner.env.reward.period_cost`, ē² the
+mean of the squared error over each 0.5 s agent period) summed over the episode, plus, for an
+episode that terminated (|β| > 8°), a large penalty P_term (default 1e9, orders of magnitude
+above any surviving episode's cost) that grows with the number of agent periods n_lost the
+episode did not reach, so that surviving longer still ranks better among terminated episodes.
 ``GAConfig.cost_weights`` (``tv ga --cost-weights WX,WY,WMZ``) replaces the paper's error weights
 (10, 5, 5) for the experiment beyond the paper (docs/beyond_paper.md).
 
@@ -38,18 +38,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import T_ERR, BatchClosedLoop
 from tv_controller.params import ControllerParams
 from tv_rl_tuner.env.environment import (
     EPISODE_DURATION_S,
-    ERROR_WEIGHTS,
     MU_RANGE,
     TRAIN_SCENARIO,
     V0_KMH_RANGE,
-    check_error_weights,
-    period_cost,
 )
+from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights, period_cost
 from tv_rl_tuner.env.spaces import W_MAX, W_MIN
+from tv_rl_tuner.tuners import MANUAL_W_DF
 from tv_sim.params import SimConfig
 
 TERMINATION_PENALTY = 1e9
@@ -134,7 +134,7 @@ class EpisodeCost:
         self.loop = BatchClosedLoop(controller_params=controller_params, sim_config=sim_config,
                                     parallel=parallel)
         self.mu = np.array([c.mu for c in conditions])
-        self.v0 = np.array([c.v0_kmh for c in conditions]) / 3.6
+        self.v0 = kmh_to_mps(np.array([c.v0_kmh for c in conditions]))
         self.n_evaluations = 0
 
     def costs(self, w_df: ArrayLike) -> NDArray[np.float64]:
@@ -190,7 +190,7 @@ class GAResult:
             "best_w_df": self.best_w_df,
             "best_cost": self.best_cost,
             "initial_best_cost": self.initial_best_cost,
-            "manual_w_df": [100.0, 100.0, 100.0, 100.0],
+            "manual_w_df": list(MANUAL_W_DF),
             "manual_cost": self.manual_cost,
             "cost": "mean over conditions of sum over agent periods of "
                     f"0.01 ({wx:g} mean(e_x^2) + {wy:g} mean(e_y^2) + {wz:g} mean(e_Mz^2)) "
@@ -256,7 +256,7 @@ def run_ga(config: GAConfig | None = None,
     history = [-float(f) for f in ga.best_solutions_fitness[: cfg.generations + 1]]
     best = np.clip(np.asarray(best, dtype=np.float64), W_MIN, W_MAX)
     per_cond = cost.costs(best[None, :])[0]
-    manual = float(cost.mean_cost(np.full((1, 4), 100.0))[0])
+    manual = float(cost.mean_cost(np.array([MANUAL_W_DF]))[0])
     n_term = int(np.sum(per_cond >= cfg.termination_penalty))
     return GAResult(
         best_w_df=[float(v) for v in best],

@@ -1,6 +1,8 @@
 """Fixed affine scalings between physical units and the networks' units (SPEC §5).
 
-All constants live here so the training code, the checkpoint and the deployed tuner agree.
+All scaling constants live here so the training code, the checkpoint and the deployed tuner
+agree. The W_df bounds are the controller's (`tv_controller.params.ControllerParams`, the
+``paper`` preset) and the observation names the closed loop's (`tv_controller.closed_loop`).
 
 * Actions: the actor's tanh output ``a ∈ [-1, 1]^4`` maps affinely onto the four diagonal
   entries of W_df in ``[W_MIN, W_MAX]^4 = [40, 1000]^4`` (dimensionless weights):
@@ -16,11 +18,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-ACTION_DIM = 4
-W_MIN = 40.0
-W_MAX = 1000.0
+from tv_controller.closed_loop import OBS_NAMES
+from tv_controller.params import ControllerParams
 
-OBS_NAMES = ("e_x", "e_y", "e_Mz", "vx", "vy", "psi", "r", "X", "Y")
+ACTION_DIM = 4
+#: W_df bounds of the actions: the controller's defaults (the ``paper`` preset).
+W_MIN = ControllerParams().w_df_min
+W_MAX = ControllerParams().w_df_max
+
 OBS_UNITS = ("N", "N", "N*m", "m/s", "m/s", "rad", "rad/s", "m", "m")
 OBS_SCALE = (1e3, 1e3, 1e3, 30.0, 30.0, 1.0, 1.0, 500.0, 500.0)
 OBS_OFFSET = (0.0,) * 9

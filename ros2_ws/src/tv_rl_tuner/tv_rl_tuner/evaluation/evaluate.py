@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop, Metrics, Trace
 from tv_rl_tuner.tuners import Tuner
 from tv_sim.manoeuvres import SCENARIOS
@@ -126,7 +127,7 @@ def run_tuner(loop: ClosedLoop, tuner: Tuner, cond: EvalCondition) -> tuple[Trac
     else:
         def w(_j: int, obs: np.ndarray) -> np.ndarray:
             return tuner(obs)
-    return loop.run(cond.mu, cond.v0_kmh / 3.6, cond.scenario, w_df=w)
+    return loop.run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario, w_df=w)
 
 
 @dataclass

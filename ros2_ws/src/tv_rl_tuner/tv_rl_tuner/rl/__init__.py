@@ -1,1 +1,2 @@
-"""The DDPG learner: networks, OU noise, replay buffer, agent update and checkpoints."""
+"""The DDPG learner: networks, OU noise, replay buffer, agent update (with its autograd
+reference) and checkpoints."""

@@ -22,9 +22,11 @@ The gradient step does not use autograd or ``Optimizer.step``: at batch 70 and 1
 their Python/bookkeeping overhead (~170 µs per ``Adam.step``, ~10 µs per autograd op) dominated
 the arithmetic. It computes the same losses' gradients by hand (:mod:`tv_rl_tuner.rl.networks`) and
 applies the same fused Adam kernel to the optimisers' own state (:class:`AdamKernel`), so
-``actor_optim``/``critic_optim`` state dicts and checkpoints are unchanged. The results may
-differ from the autograd formulation by float32 rounding (order of the backward products); on
-our machine they were bit-identical (2000 updates; the 650-episode paper training).
+``actor_optim``/``critic_optim`` state dicts and checkpoints are unchanged. The autograd
+formulation stays in the source as the documented reference
+(:mod:`tv_rl_tuner.rl.reference_update`; the tests compare the two step by step). The results
+may differ from it by float32 rounding (order of the backward products); on our machine they
+were bit-identical (2000 updates; the 650-episode paper training).
 """
 
 from __future__ import annotations

@@ -8,9 +8,9 @@ For agent period j of a run (control steps k0 = j·n … k1 − 1, n = agent_per
   step, the state from ``/tv/vehicle_state`` of that step (SI units, as the environment);
 - a  = the W_df the controller applied in the period (``/tv/cg_forces`` ``w_df`` of step k0; the
   ``action_constant`` flag says whether it was the same for every step of the period);
-- r  = ``tv_rl_tuner.env.reward`` of the period's mean squared and max absolute errors and its
-  termination — the environment's own reward function (error weights (10, 5, 5) = the paper's,
-  or ``reward_weights`` / ``tv bag dataset --reward-weights``: docs/beyond_paper.md);
+- r  = ``tv_rl_tuner.env.reward.reward`` of the period's mean squared and max absolute errors
+  and its termination — the environment's own reward function (error weights (10, 5, 5) = the
+  paper's, or ``reward_weights`` / ``tv bag dataset --reward-weights``: docs/beyond_paper.md);
 - s' = the observation at k1: from the messages of step k1 when it is a control step, else (the
   final state) with the controller's CIM (``tv_controller.cim.desired_forces``) and C.G. forces
   (``tv_controller.allocation.cg_forces``) from the final VehicleState and DriverInput, since no
@@ -59,7 +59,7 @@ def transitions(run: RunCollector, steps_per_agent: int = 50, c: np.ndarray | No
                 episode: int = 0, reward_weights=None) -> dict[str, np.ndarray]:
     """The transitions of one collected run (``full=True``); raises :class:`IncompleteRun`.
     ``reward_weights``: error weights of the reward (None: the paper's (10, 5, 5))."""
-    from tv_rl_tuner.env.environment import ERROR_WEIGHTS, check_error_weights, reward
+    from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights, reward
 
     weights = check_error_weights(ERROR_WEIGHTS if reward_weights is None else reward_weights)
     c = controller_array_for() if c is None else c
@@ -126,7 +126,7 @@ def dataset_from_files(paths: list[str | Path], reward_weights=None
     ``reward_weights`` used, None → the paper's); plus one error line per recording that could
     not be used."""
     from tv_bag import reader
-    from tv_rl_tuner.env.environment import ERROR_WEIGHTS, check_error_weights
+    from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights
 
     weights = check_error_weights(ERROR_WEIGHTS if reward_weights is None else reward_weights)
 
