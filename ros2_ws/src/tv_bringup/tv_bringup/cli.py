@@ -20,6 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "ga": ("tv_bringup.commands.ga", "tune constant weights with the genetic-algorithm baseline"),
     "eval": ("tv_bringup.commands.evaluate",
              "evaluate DDPG, GA and manual tuners (paper tables, figures)"),
+    "handling": ("tv_bringup.commands.handling",
+                 "handling suite: FMVSS 126, ISO 7401, paper conditions, no TV vs TV"),
     "bag": ("tv_bringup.commands.bag", "MCAP recordings: info, play, eval, dataset, recover"),
     "bench": ("tv_bringup.commands.bench", "benchmarks that print JSON"),
 }

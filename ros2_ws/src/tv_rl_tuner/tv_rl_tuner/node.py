@@ -30,6 +30,7 @@ from tv_controller.allocation import cg_forces
 from tv_controller.cim import desired_forces
 from tv_controller.params import controller_array, load_controller_params, validate_w_df
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
+from tv_rl_tuner.shipped import SHIPPED_POLICY
 from tv_rl_tuner.tuners import (
     MANUAL_W_DF,
     ConstantTuner,
@@ -58,7 +59,6 @@ PARAMS = [
 ]
 
 
-SHIPPED_POLICY = Path(__file__).with_name("policies") / "ddpg_default.pt"
 
 
 class RandomTuner(Tuner):

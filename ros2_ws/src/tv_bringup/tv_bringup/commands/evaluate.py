@@ -19,9 +19,10 @@ import time
 from pathlib import Path
 
 from tv_rl_tuner.evaluation.evaluate import GRIDS, evaluate, format_tables
+from tv_rl_tuner.shipped import SHIPPED_POLICY
 from tv_rl_tuner.tuners import GAResultError, ManualTuner, PolicyTuner, Tuner, load_ga_result
 
-DEFAULT_POLICY = Path(__file__).resolve().parent / "policies" / "ddpg_default.pt"
+DEFAULT_POLICY = SHIPPED_POLICY
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
