@@ -137,3 +137,49 @@ def desired_forces(
         float(delta), np.ascontiguousarray(tff, dtype=np.float64), float(vx), float(r), c, out
     )
     return out, float(r_d)
+
+
+class CommandInterpreter:
+    """The CIM of one vehicle with its state (the envelope's friction estimate): what the
+    controller computes each step, for nodes and tools that need the desired forces without
+    running the controller (the tuner's observation, datasets from recordings).
+
+    `step` must see every control step in order (it updates the estimate); `peek` does not
+    change the state."""
+
+    def __init__(self, c: np.ndarray) -> None:
+        from tv_controller.params import initial_estimate
+
+        self.c = c
+        self.est = initial_estimate(c)
+        self._initial = self.est.copy()
+
+    def reset(self) -> None:
+        """Back to the start of a run (μ̂ = μ_nom)."""
+        self.est[:] = self._initial
+
+    @property
+    def mu_hat(self) -> float:
+        """The current friction estimate (μ_nom for the paper's CIM)."""
+        from tv_controller.params import E_MU
+
+        return float(self.est[E_MU])
+
+    def _run(self, est: np.ndarray, delta: float, tff: np.ndarray, vx: float, vy: float,
+             r: float, actual: np.ndarray, t_act: np.ndarray) -> tuple[np.ndarray, float]:
+        out = np.empty(3)
+        r_d = cim_step_nb(float(delta), np.ascontiguousarray(tff, dtype=np.float64), float(vx),
+                          float(vy), float(r), np.ascontiguousarray(actual, dtype=np.float64),
+                          np.ascontiguousarray(t_act, dtype=np.float64), est, self.c, out)
+        return out, float(r_d)
+
+    def step(self, delta: float, tff: np.ndarray, vx: float, vy: float, r: float,
+             actual: np.ndarray, t_act: np.ndarray) -> tuple[np.ndarray, float]:
+        """Desired C.G. forces (3,) and r_d of this control step; updates the estimate.
+        actual: measured C.G. forces (3,) N, N, N m; t_act: delivered wheel torques (4,) N m."""
+        return self._run(self.est, delta, tff, vx, vy, r, actual, t_act)
+
+    def peek(self, delta: float, tff: np.ndarray, vx: float, vy: float, r: float,
+             actual: np.ndarray, t_act: np.ndarray) -> tuple[np.ndarray, float]:
+        """As `step` without changing the estimate."""
+        return self._run(self.est.copy(), delta, tff, vx, vy, r, actual, t_act)

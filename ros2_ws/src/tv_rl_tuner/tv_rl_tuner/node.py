@@ -7,9 +7,11 @@ training).
 
 The observation of SPEC.md §5, s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y], is built from
 ``/tv/vehicle_state`` and ``/tv/driver_input`` with the controller's own CIM (the node never reads
-the ground-truth μ). Triggers: ``timer`` publishes every ``agent_period`` on the node clock (a
-deployment next to another vehicle stack); ``state`` publishes when a VehicleState starts an
-agent period (step % (agent_period / control_period) == 0), so a lockstep run is deterministic.
+the ground-truth μ). The node follows every state/input pair in order through a
+`CommandInterpreter`, so the ``envelope`` CIM's friction estimate is the controller's. Triggers:
+``timer`` publishes every ``agent_period`` on the node clock (a deployment next to another vehicle
+stack); ``state`` publishes when a VehicleState starts an agent period (step % (agent_period /
+control_period) == 0), so a lockstep run is deterministic.
 When the state is older than ``state_timeout`` the node publishes the manual weights with source
 ``fallback``.
 """
@@ -27,7 +29,7 @@ from tv_common import topics
 from tv_common.diagnostics import Diagnostics
 from tv_common.ros_params import Param, declare, run_node
 from tv_controller.allocation import cg_forces
-from tv_controller.cim import desired_forces
+from tv_controller.cim import CommandInterpreter
 from tv_controller.params import controller_array, load_controller_params, validate_w_df
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
 from tv_rl_tuner.shipped import SHIPPED_POLICY
@@ -98,7 +100,10 @@ class TunerNode(Node):
         cfg = declare(self, PARAMS)
         self.cfg = cfg
         cparams = load_controller_params(cfg["preset"])
-        self.c = controller_array(load_params(cfg["vehicle"]), cparams)
+        self.c = controller_array(load_params(cfg["vehicle"]), cparams, cfg["control_period"])
+        self.cim = CommandInterpreter(self.c)
+        self.tracked: tuple[int, np.ndarray] | None = None  # (step, observation) last followed
+        self.unpaired: dict[int, VehicleState] = {}  # states waiting for their DriverInput
         self.manual, _ = validate_w_df(np.array(cfg["manual_w_df"], dtype=np.float64),
                                        cparams.w_df_min, cparams.w_df_max)
         self.tuner = make_tuner(cfg["mode"], manual=self.manual,
@@ -110,6 +115,7 @@ class TunerNode(Node):
                        "random": "random"}[cfg["mode"]]
         self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
         obs = self.observation(VehicleState(vx=20.0), None)  # compiles the CIM kernels now
+        self.cim.reset()
         if cfg["mode"] == "policy":
             self.tuner(obs)  # and the actor (a random tuner must not draw here: determinism)
         self.state: VehicleState | None = None
@@ -142,14 +148,29 @@ class TunerNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_input(self, msg: DriverInput) -> None:
         self.inputs.add(msg)
+        st = self.unpaired.pop(msg.step, None)
+        if st is not None:
+            self._track(st, msg)
         if self.pending is not None and self.pending.step == msg.step:
             self._publish_for(self.pending, msg)
+
+    def _track(self, st: VehicleState, di: DriverInput) -> None:
+        """Follow one state/input pair through the CIM (in step order, as the controller)."""
+        if self.tracked is not None and st.step <= self.tracked[0]:
+            return  # a repeated or late state: the estimate has moved past it
+        self.tracked = (st.step, self.observation(st, di, update=True))
 
     def _on_state(self, msg: VehicleState) -> None:
         self.state = msg
         self.state_received = self.get_clock().now().nanoseconds * 1e-9
+        di = self.inputs.get(msg.step)
+        if di is None:
+            self.unpaired[msg.step] = msg
+            while len(self.unpaired) > 10:
+                self.unpaired.pop(min(self.unpaired))
+        else:
+            self._track(msg, di)
         if self.cfg["trigger"] == "state" and msg.step % self.n_agent == 0:
-            di = self.inputs.get(msg.step)
             if di is None:
                 self.pending = msg  # answered when its DriverInput arrives
             else:
@@ -169,12 +190,18 @@ class TunerNode(Node):
         self._publish_for(st, di, self.agent_step)
 
     # ------------------------------------------------------------------ output
-    def observation(self, st: VehicleState, di: DriverInput | None) -> np.ndarray:
-        """s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] (SI) from a state and its driver input."""
+    def observation(self, st: VehicleState, di: DriverInput | None,
+                    update: bool = False) -> np.ndarray:
+        """s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] (SI) from a state and its driver input
+        (``update``: this pair is the next control step, the CIM's estimate follows it)."""
+        if not update and self.tracked is not None and self.tracked[0] == st.step:
+            return self.tracked[1]
         delta = st.steering_angle if di is None else di.steering_angle
         tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
-        desired, _ = desired_forces(delta, tff, st.vx, st.yaw_rate, self.c)
         actual = cg_forces(np.asarray(st.tire_fx), np.asarray(st.tire_fy), delta, self.c)
+        cim = self.cim.step if update else self.cim.peek
+        desired, _ = cim(delta, tff, st.vx, st.vy, st.yaw_rate, actual,
+                         np.asarray(st.wheel_torque, dtype=np.float64))
         err = desired - actual
         return np.array([*err, st.vx, st.vy, st.yaw, st.yaw_rate, st.x, st.y])
 

@@ -33,6 +33,7 @@ The ``torque`` keyword of ``step_steer``, ``sine_with_dwell`` and ``constant`` i
 from __future__ import annotations
 
 import csv
+import inspect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -54,6 +55,8 @@ __all__ = [
     "Scenario",
     "make_manoeuvre",
     "make_scenario",
+    "manoeuvre_parameters",
+    "parse_manoeuvre_args",
 ]
 
 PAPER_TORQUE_POINTS: tuple[tuple[float, float], ...] = (
@@ -298,6 +301,59 @@ MANOEUVRES: dict[str, Callable[..., Manoeuvre]] = {
     "constant": constant,
     "csv": CsvManoeuvre,
 }
+
+
+def manoeuvre_parameters(name: str) -> dict[str, object]:
+    """Keyword parameters of manoeuvre ``name`` and their defaults."""
+    try:
+        factory = MANOEUVRES[name]
+    except KeyError:
+        raise ValueError(f"unknown manoeuvre {name!r}; known: {sorted(MANOEUVRES)}") from None
+    return {k: v.default for k, v in inspect.signature(factory).parameters.items()
+            if v.kind in (v.POSITIONAL_OR_KEYWORD, v.KEYWORD_ONLY)}
+
+
+def _arg_value(name: str, key: str, text: str, default: object) -> object:
+    text = text.strip()
+    if key == "torque":  # 0 / a number / FL,FR,RL,RR / "paper"
+        if text == "paper":
+            return text
+        try:
+            vals = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise ValueError(f"manoeuvre {name}: torque={text!r} is not a number, four "
+                             "comma-separated numbers or 'paper'") from None
+        if len(vals) not in (1, 4) or not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"manoeuvre {name}: torque={text!r} needs 1 or 4 finite numbers")
+        return vals[0] if len(vals) == 1 else vals
+    if isinstance(default, int | float) and not isinstance(default, bool):
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"manoeuvre {name}: {key}={text!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ValueError(f"manoeuvre {name}: {key}={text!r} must be finite")
+        return value
+    if not text:
+        raise ValueError(f"manoeuvre {name}: {key} is empty")
+    return text
+
+
+def parse_manoeuvre_args(name: str, items: Sequence[str]) -> dict[str, object]:
+    """``["KEY=VALUE", …]`` → keyword arguments of manoeuvre ``name``; a clear ValueError for
+    a missing '=', an unknown key (the known ones listed) or a value that is not a number."""
+    known = manoeuvre_parameters(name)
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"manoeuvre {name}: {item!r} is not KEY=VALUE")
+        if key not in known:
+            raise ValueError(f"manoeuvre {name}: unknown parameter {key!r} "
+                             f"(known: {', '.join(known)})")
+        out[key] = _arg_value(name, key, value, known[key])
+    return out
 
 
 def make_manoeuvre(name: str, **kwargs: object) -> Manoeuvre:

@@ -30,7 +30,7 @@ from tv_common.ros_params import Param, declare, run_node
 from tv_msgs.msg import DriverInput, VehicleState, WheelTorques
 from tv_sim.command_hold import CommandHold
 from tv_sim.integrate import advance_nb
-from tv_sim.manoeuvres import SCENARIOS, make_manoeuvre, make_scenario
+from tv_sim.manoeuvres import SCENARIOS, make_manoeuvre, make_scenario, parse_manoeuvre_args
 from tv_sim.params import SimConfig, load_params
 from tv_sim.vehicle import S_TACT, is_terminated_nb, sideslip_nb, tyre_forces_nb
 
@@ -42,6 +42,8 @@ PARAMS = [
           "sine_with_dwell, constant, csv (empty: the scenario's)"),
     Param("manoeuvre_csv", "", "CSV file (t, delta, tff_fl, tff_fr, tff_rl, tff_rr) for "
           "manoeuvre:=csv"),
+    Param("manoeuvre_args", "", "parameters of the manoeuvre, 'KEY=VALUE;KEY=VALUE' (e.g. "
+          "'amplitude_deg=180;t0=1.0'; tv launch --manoeuvre-arg)"),
     Param("mu", 0.0, "road friction; 0 = the scenario's [-]", 0.0, 1.5),
     Param("v0_kmh", 0.0, "initial speed; 0 = the scenario's [km/h]", 0.0, 400.0),
     Param("duration", 0.0, "simulated time; 0 = the scenario's [s]", 0.0, 3600.0),
@@ -74,8 +76,13 @@ class SimNode(Node):
                                  v0_kmh=cfg["v0_kmh"] or None, duration=cfg["duration"] or None)
         if cfg["manoeuvre"]:
             kwargs = {"path": cfg["manoeuvre_csv"]} if cfg["manoeuvre"] == "csv" else {}
+            items = [s for s in cfg["manoeuvre_args"].split(";") if s.strip()]
+            kwargs.update(parse_manoeuvre_args(cfg["manoeuvre"], items))
             self.manoeuvre = make_manoeuvre(cfg["manoeuvre"], **kwargs)
         else:
+            if cfg["manoeuvre_args"].strip():
+                raise ValueError("manoeuvre_args needs manoeuvre (the scenario's own manoeuvre "
+                                 "takes no arguments)")
             self.manoeuvre = scenario.manoeuvre
         self.scenario = scenario
         self.timing = SimConfig(dt_physics=cfg["dt_physics"], dt_control=cfg["dt_control"])

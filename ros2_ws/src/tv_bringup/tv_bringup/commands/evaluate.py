@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plots", type=Path, default=None, help="write the PNG figures here")
     parser.add_argument("--reward-csv", type=Path, default=None,
                         help="training returns CSV: also plot the reward curve")
+    parser.add_argument("--controller-params", default="paper", metavar="NAME",
+                        help="controller preset (paper, envelope, …) or YAML path of every run "
+                        "(default: paper)")
     parser.add_argument("--grid", choices=GRIDS, default="paper",
                         help="paper: all SPEC §7 conditions; tiny: one μ and one v0 (tests)")
 
@@ -69,8 +72,16 @@ def main(args: argparse.Namespace) -> int:
     except (CheckpointError, GAResultError) as exc:
         print(f"tv eval: {exc}", file=sys.stderr)
         return 2
+    from tv_controller.closed_loop import ClosedLoop
+    from tv_controller.params import load_controller_params
+
+    try:
+        cp = load_controller_params(args.controller_params)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"tv eval: --controller-params: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
-    ev = evaluate(tuners, args.grid)
+    ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp))
     wall = time.perf_counter() - t0
     print(format_tables(ev))
     print(f"\n{len(ev.runs)} runs ({', '.join(ev.tuners)}) in {wall:.1f} s", file=sys.stderr)
@@ -78,6 +89,7 @@ def main(args: argparse.Namespace) -> int:
         data = {
             "conditions": ev.rows(),
             "grid": args.grid,
+            "controller_params": args.controller_params,
             "tuners": [t.describe() for t in tuners],
             "git_revision": _git_revision(),
             "wall_time_s": wall,

@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the paper: docs/beyond_paper.md)")
     parser.add_argument("--serial", action="store_true",
                         help="one thread (default: numba threads over all cores; same result)")
+    parser.add_argument("--controller-params", default="paper", metavar="NAME",
+                        help="controller preset (paper, envelope, …) or YAML path the weights "
+                        "are tuned for (default: paper)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -54,8 +57,12 @@ def main(args: argparse.Namespace) -> int:
             termination_penalty=args.termination_penalty,
             parallel=not args.serial,
             cost_weights=args.cost_weights,
+            controller_params=args.controller_params,
         )
-    except ValueError as exc:
+        from tv_controller.params import load_controller_params
+
+        load_controller_params(args.controller_params)
+    except (ValueError, FileNotFoundError) as exc:
         print(f"tv ga: {exc}", file=sys.stderr)
         return 2
     from tqdm import tqdm

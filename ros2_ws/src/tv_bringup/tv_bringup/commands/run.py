@@ -54,9 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="run length, s (default: the scenario's, 15 s)")
     parser.add_argument("--vehicle-params", default="paper",
                         help="vehicle parameter set name or YAML path (default: paper)")
+    parser.add_argument("--manoeuvre-arg", action="append", default=[], metavar="KEY=VALUE",
+                        help="a parameter of the manoeuvre (repeatable), e.g. --scenario "
+                        "sine_with_dwell --manoeuvre-arg amplitude_deg=180")
     parser.add_argument("--controller-params", default="paper",
-                        help="controller parameter preset (paper, paper_16k) or YAML path "
-                        "(default: paper)")
+                        help="controller parameter preset (paper, envelope, paper_16k) or YAML "
+                        "path (default: paper)")
     parser.add_argument("--traces", type=Path, default=None, metavar="PATH",
                         help="write per-control-step traces (.csv, or .parquet with pyarrow)")
     parser.add_argument("--plot", type=Path, default=None, metavar="PATH",
@@ -144,6 +147,31 @@ def format_metrics(m: Any) -> str:
     return "\n".join(f"  {k:<12} {v}" for k, v in rows)
 
 
+def scenario_with_args(name: str, items: list[str]) -> Any:
+    """The scenario name, or the manoeuvre ``name`` built with ``--manoeuvre-arg`` items (for
+    ``paper``, which is also a scenario preset, with the preset's μ, v0 and duration);
+    ValueError for an unknown key or bad value, or arguments to a preset without a manoeuvre
+    of that name."""
+    if not items:
+        return name
+    from tv_sim.manoeuvres import (
+        MANOEUVRES,
+        SCENARIOS,
+        Scenario,
+        make_manoeuvre,
+        parse_manoeuvre_args,
+    )
+
+    if name not in MANOEUVRES:
+        raise ValueError(f"--manoeuvre-arg needs a manoeuvre ({', '.join(MANOEUVRES)}) as "
+                         f"--scenario, got {name!r}")
+    man = make_manoeuvre(name, **parse_manoeuvre_args(name, items))
+    if name in SCENARIOS:
+        base = SCENARIOS[name]
+        return Scenario(base.name, man, base.mu, base.v0_kmh, base.duration)
+    return man
+
+
 def main(args: argparse.Namespace) -> int:
     """Run one scenario; returns a process exit code (0 ok, 2 bad input / output error)."""
     from tv_controller.closed_loop import ClosedLoop
@@ -171,7 +199,8 @@ def main(args: argparse.Namespace) -> int:
                   f"{cp.w_df_max:g}]: {w_arr.tolist()}", file=sys.stderr)
         cl = ClosedLoop(vp, cp, tv_enabled=not args.no_tv)
         v0 = None if args.v0 is None else kmh_to_mps(args.v0)
-        trace, m = cl.run(args.mu, v0, args.scenario, w_df=w_arr, duration=args.duration)
+        trace, m = cl.run(args.mu, v0, scenario_with_args(args.scenario, args.manoeuvre_arg),
+                          w_df=w_arr, duration=args.duration)
     except (ValueError, FileNotFoundError) as exc:
         print(f"tv run: error: {exc}", file=sys.stderr)
         return 2

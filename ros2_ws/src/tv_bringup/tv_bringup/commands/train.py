@@ -62,6 +62,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="WX,WY,WMZ",
                         help="error weights of the reward (default 10,5,5 = the paper's; "
                              "beyond the paper: docs/beyond_paper.md)")
+    parser.add_argument("--controller-params", default="paper", metavar="NAME",
+                        help="controller preset (paper, envelope, …) or YAML path the agent is "
+                        "trained with (default: paper)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -76,6 +79,13 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --reward-weights does not apply to --offline (the rewards come from the "
               "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
+    from tv_controller.params import load_controller_params
+
+    try:
+        load_controller_params(args.controller_params)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"tv train: --controller-params: {exc}", file=sys.stderr)
+        return 2
     configure_torch(args.threads)
     try:
         if args.offline is not None:
@@ -89,6 +99,7 @@ def main(args: argparse.Namespace) -> int:
 def _online(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from tv_controller.params import load_controller_params
     from tv_rl_tuner.training.artefacts import write_outputs
     from tv_rl_tuner.training.offline import load_agent
     from tv_rl_tuner.training.online import train
@@ -98,6 +109,7 @@ def _online(args: argparse.Namespace) -> int:
         agent = load_agent(args.init)
         agent = _reseeded(agent, args.seed)
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
+    env_kwargs["controller_params"] = load_controller_params(args.controller_params)
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
@@ -117,6 +129,7 @@ def _online(args: argparse.Namespace) -> int:
         bar.close()
     init = str(args.init) if args.init is not None else None
     paths = write_outputs(args.out, result, threads=args.threads, init=init,
+                          controller_params=args.controller_params,
                           command="tv train " + " ".join(sys.argv[2:]) if sys.argv else "")
     t = result.timing
     n = len(result.records)

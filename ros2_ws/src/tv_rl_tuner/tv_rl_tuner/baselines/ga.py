@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import T_ERR, BatchClosedLoop
-from tv_controller.params import ControllerParams
+from tv_controller.params import ControllerParams, load_controller_params
 from tv_rl_tuner.env.environment import (
     EPISODE_DURATION_S,
     MU_RANGE,
@@ -75,6 +75,7 @@ class GAConfig:
     duration: float = EPISODE_DURATION_S
     parallel: bool = True  # numba threads over the batch's vehicles
     cost_weights: tuple[float, float, float] = ERROR_WEIGHTS  # (w_x, w_y, w_Mz); paper: 10, 5, 5
+    controller_params: str = "paper"  # controller preset name or YAML path
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "cost_weights", check_error_weights(self.cost_weights))
@@ -220,7 +221,8 @@ def run_ga(config: GAConfig | None = None,
     t0 = time.perf_counter()
     conds = conditions or draw_conditions(cfg.conditions, cfg.seed, cfg.scenario)
     cost = EpisodeCost(conds, cfg.termination_penalty, cfg.duration, cfg.parallel,
-                       weights=cfg.cost_weights)
+                       weights=cfg.cost_weights,
+                       controller_params=load_controller_params(cfg.controller_params))
 
     def fitness(_ga: Any, solutions: NDArray, _idx: Any) -> NDArray[np.float64]:
         return -cost.mean_cost(solutions)

@@ -40,19 +40,27 @@ class IncompleteRun(ValueError):
 
 def final_observation(run: RunCollector, step: int, c: np.ndarray) -> np.ndarray:
     """Observation of state ``step`` computed with the CIM from its VehicleState and
-    DriverInput (the controller's functions, as the tuner node does)."""
+    DriverInput (the controller's functions, as the tuner node does); the CIM follows every
+    recorded step up to ``step`` in order, so the envelope's friction estimate is the
+    controller's."""
     from tv_controller.allocation import cg_forces
-    from tv_controller.cim import desired_forces
+    from tv_controller.cim import CommandInterpreter
 
-    st = run.states[step]
-    _t, _beta, _term, x6, _wt, fx, fy, steer, _mu = st
-    di = run.inputs.get(step)
-    delta = steer if di is None else di[0]
-    tff = np.zeros(4) if di is None else np.asarray(di[1], dtype=np.float64)
-    desired, _ = desired_forces(delta, tff, x6[0], x6[3], c)
-    actual = cg_forces(np.asarray(fx, dtype=np.float64), np.asarray(fy, dtype=np.float64),
-                       delta, c)
-    return np.concatenate([desired - actual, np.asarray(x6, dtype=np.float64)])
+    cim = CommandInterpreter(c)
+    obs = None
+    for k in range(step + 1):
+        _t, _beta, _term, x6, wt, fx, fy, steer, _mu = run.states[k]
+        di = run.inputs.get(k)
+        delta = steer if di is None else di[0]
+        tff = np.zeros(4) if di is None else np.asarray(di[1], dtype=np.float64)
+        actual = cg_forces(np.asarray(fx, dtype=np.float64), np.asarray(fy, dtype=np.float64),
+                           delta, c)
+        vy = x6[1]
+        desired, _ = cim.step(delta, tff, x6[0], vy, x6[3], actual,
+                              np.asarray(wt, dtype=np.float64))
+        obs = np.concatenate([desired - actual, np.asarray(x6, dtype=np.float64)])
+    assert obs is not None
+    return obs
 
 
 def transitions(run: RunCollector, steps_per_agent: int = 50, c: np.ndarray | None = None,
