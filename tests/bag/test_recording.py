@@ -17,6 +17,8 @@ from tv_common import topics
 from tv_common.units import kmh_to_mps
 from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 
+pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
+
 PER_STEP = (topics.CLOCK, topics.DRIVER_INPUT, topics.VEHICLE_STATE, topics.WHEEL_TORQUES,
             topics.CG_FORCES)
 METRICS = ("control_steps", "lost_states", "max_abs_ex", "rms_ex", "rms_ey", "rms_emz",

@@ -9,9 +9,12 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from tv_bringup.supervisor import stop_process
 from tv_common import topics
+
+pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
 
 
 class Collector:

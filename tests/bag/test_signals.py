@@ -12,10 +12,13 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 
 from tv_bringup.commands.bench import load_benchmark
 from tv_common import topics
+
+pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
 
 
 def _recorder(out: Path, log: Path, *params: str) -> subprocess.Popen:

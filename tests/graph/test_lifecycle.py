@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
+
 
 def _children(pid: int) -> dict[int, str]:
     """Direct child processes of ``pid``: {pid: name of the tv executable it runs}."""

@@ -22,6 +22,8 @@ from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 from tv_rl_tuner.node import SHIPPED_POLICY, RandomTuner
 from tv_rl_tuner.tuners import PolicyTuner
 
+pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
+
 
 def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import serialize_message
 
@@ -21,6 +22,8 @@ from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState
 from tv_rl_tuner.tuners import MANUAL_W_DF
 
 from .graph_helpers import Collector, start_node, stop
+
+pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
 
 MANUAL = list(MANUAL_W_DF)
 

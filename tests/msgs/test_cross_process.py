@@ -7,6 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
+
 PEER = Path(__file__).with_name("pubsub_peer.py")
 N, RATE = 200, 100.0  # 2 s at 100 Hz
 

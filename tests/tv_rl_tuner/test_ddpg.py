@@ -30,14 +30,6 @@ from tv_rl_tuner.rl.reference_update import reference_update
 from tv_rl_tuner.rl.replay import Batch, ReplayBuffer
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def synthetic_obs(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
     shape = (9,) if n is None else (n, 9)
     return rng.standard_normal(shape) * np.array(OBS_SCALE)

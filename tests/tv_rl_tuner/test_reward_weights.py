@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 from tv_bag.evaluate import RunCollector
 from tv_bringup.cli import main as tv_main
@@ -34,14 +33,6 @@ CTRL = (10.0, 0.0, 5.0)
 BAD_WEIGHTS = [(1.0, 2.0), (1.0, 2.0, 3.0, 4.0), (1.0, -1.0, 0.0), (math.nan, 1.0, 1.0),
                (math.inf, 1.0, 1.0), (0.0, 0.0, 0.0), "abc", None]
 BAD_TEXT = ["1,2", "1,2,3,4", "a,b,c", "1,,2", "", "1,-1,0", "nan,1,1", "inf,1,1", "0,0,0"]
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def formula(msq, mabs, terminated, w):

@@ -24,14 +24,6 @@ from tv_rl_tuner.tuners import PolicyTuner
 SHORT = {"duration": 1.5}  # 3 agent steps per episode
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def small_config(**kw):
     """Paper networks, but learning starts after 4 transitions with batches of 8."""
     return default_config(batch_size=8, learning_starts=4, buffer_size=1000, **kw)
