@@ -12,6 +12,7 @@
   <exec_depend>tv_controller</exec_depend>
   <exec_depend>tv_bag</exec_depend>
   <exec_depend>tv_rl_tuner</exec_depend>
+  <exec_depend>tv_foxglove</exec_depend>
   <exec_depend>tv_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <test_depend>python3-pytest</test_depend>

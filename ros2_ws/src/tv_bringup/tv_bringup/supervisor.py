@@ -108,10 +108,13 @@ def file_parameters(path: str | os.PathLike[str], node: str) -> dict[str, object
 
 def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
     """The graph's processes for ``tv launch`` options ``args``: sim (first), controller, tuner
-    and, with ``--record``, the recorder; their output goes to ``log_dir/<name>.log``."""
+    and, with ``--record``, the recorder, with ``--foxglove`` the Foxglove bridge; their output
+    goes to ``log_dir/<name>.log``. The sim waits for every one of them to subscribe."""
     lockstep = args.mode == "lockstep"
+    foxglove = getattr(args, "foxglove", None)
     sim_params: dict[str, object] = {"mode": args.mode, "scenario": args.scenario,
-                                     "min_subscribers": 3 + (args.record is not None)}
+                                     "min_subscribers": 3 + (args.record is not None)
+                                     + (foxglove is not None)}
     for key, value in (("mu", args.mu), ("v0_kmh", args.v0), ("duration", args.duration)):
         if value is not None:
             sim_params[key] = float(value)
@@ -131,6 +134,9 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
     if args.record is not None:
         specs.append(("recorder", "tv_recorder", "tv_bag", "recorder.yaml",
                       {**common, "output": str(args.record.resolve())}))
+    if foxglove is not None:
+        specs.append(("foxglove", "tv_foxglove", "tv_foxglove", "foxglove.yaml",
+                      {**common, "port": foxglove, "host": args.foxglove_host}))
     children = []
     for name, exe, package, config, params in specs:
         path = config_path(package, config)

@@ -12,6 +12,7 @@ tv_foxglove:
              "/tv/w_df", "/clock", "/tv/w_df_applied", "/diagnostics"]
     discover: true                 # also bridge any other /tv/* topic that appears
     queue_size: 2000               # forwarding queue; when full the oldest message is dropped (counted)
-    depth: 10                      # history of each best-effort subscription
+    depth: 100                     # history of each best-effort subscription (bursts)
     message_backlog: 1024          # per-client SDK buffer; a slow client loses its oldest messages
+    poll_interval: 0.01            # [s] take what arrived this often (one wake-up per period)
     use_clock: true                # Foxglove time and log times from /clock (sim time); false: wall time

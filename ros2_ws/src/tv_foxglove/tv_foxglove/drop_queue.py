@@ -1,6 +1,6 @@
 """A bounded, thread-safe FIFO that never blocks its producer: when full, the oldest item goes.
 
-The bridge's subscription callbacks only :meth:`DropOldestQueue.put` into it (constant time, no
+The bridge's ROS side only puts messages into it (:meth:`DropOldestQueue.put`: constant time, no
 waiting on a slow client), and a separate thread takes batches out for the WebSocket server. A
 live view prefers the newest samples, so an overflow discards the oldest one and counts it.
 """

@@ -3,11 +3,12 @@
 :class:`Forwarder` owns a foxglove-sdk WebSocket server (subprotocol ``foxglove.sdk.v1``) on its
 own SDK :class:`foxglove.Context`, one channel per :class:`~tv_foxglove.channels.ChannelSpec`
 (schema encoding ``ros2msg``, message encoding ``cdr``) and a thread that takes the raw CDR
-messages out of a :class:`~tv_foxglove.drop_queue.DropOldestQueue` and logs them on their
-channels. :meth:`Forwarder.submit` — what the ROS subscription callbacks call — only appends to
-that queue, so a slow or stalled client can never hold up the ROS executor (and, the bridge
-being a process of its own, never the control loop): the queue drops its oldest message instead
-and counts it; the SDK's per-client backlog likewise drops a slow client's oldest data.
+messages out of a :class:`~tv_foxglove.drop_queue.DropOldestQueue` in batches and logs them on
+their channels. :meth:`Forwarder.submit` — what the ROS side calls for each message — only
+appends to that queue, so a slow or stalled client can never
+hold up the ROS executor (and, the bridge being a process of its own, never the control loop):
+the queue drops its oldest message instead and counts it; the SDK's per-client backlog likewise
+drops a slow client's oldest data.
 
 Time (:class:`LogTime`): with ``use_clock`` every ``/clock`` message sets the server time
 (Foxglove's *time* capability, ``broadcast_time``) and the log time of every message is the

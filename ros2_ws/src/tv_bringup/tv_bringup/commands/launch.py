@@ -58,6 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed for --weights random")
     parser.add_argument("--record", type=Path, default=None, metavar="RUN.mcap",
                         help="record every /tv topic and /clock to an MCAP file")
+    parser.add_argument("--foxglove", type=_port, nargs="?", const=8765, default=None,
+                        metavar="PORT", help="also start the Foxglove bridge (tv_foxglove): watch "
+                        "live at ws://HOST:PORT (default port 8765), layout docs/foxglove/tv.json")
+    parser.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST",
+                        help="address the bridge listens on (default: %(default)s; 0.0.0.0: "
+                             "every interface)")
     parser.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
                         help="write the run's metrics as JSON")
     parser.add_argument("--trace", type=Path, default=None, metavar="PATH.npz",
@@ -67,6 +73,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=600.0, metavar="S",
                         help="wall-clock limit of the whole run (default: %(default)s)")
     parser.add_argument("--verbose", action="store_true", help="echo the nodes' output")
+
+
+def _port(text: str) -> int:
+    """A TCP port number for ``--foxglove``."""
+    port = int(text)
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
+    return port
 
 
 def check_inputs(args: argparse.Namespace) -> str | None:
@@ -133,6 +147,9 @@ def main(args: argparse.Namespace) -> int:
     monitor = Monitor()
     print(f"tv launch: {args.mode} {args.scenario}, weights {args.weights}, "
           f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {log_dir}", file=sys.stderr)
+    if args.foxglove is not None:
+        print(f"tv launch: Foxglove WebSocket on ws://{args.foxglove_host}:{args.foxglove}",
+              file=sys.stderr)
     failed, wall, exit_codes, data = run_graph(children, env, monitor, signals, args.timeout)
     report_failures(failed, children, args.verbose)
     if args.trace is not None:
