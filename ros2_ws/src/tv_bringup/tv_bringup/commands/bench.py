@@ -8,6 +8,7 @@ Each benchmark is a script in the repository's top-level ``benchmarks/`` folder 
 - ``graph``: the ROS node graph, realtime latency and lockstep speed;
 - ``train``: the full DDPG training, against Stable-Baselines3;
 - ``record``: the MCAP recorder's sustained rate.
+- ``sweep``: ``tv sweep`` on a local Ray runtime against the same trainings in sequence.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ BENCHMARKS = {
     "graph": "the ROS node graph: realtime latency, lockstep speed",
     "train": "the paper's DDPG training, against Stable-Baselines3",
     "record": "the MCAP recorder's sustained rate and file size",
+    "sweep": "tv sweep on Ray: 4 trainings in parallel against one after another",
 }
 PASS_THROUGH = True  # `tv bench plant --json X`: the benchmark parses its own options
 
