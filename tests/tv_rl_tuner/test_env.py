@@ -132,7 +132,8 @@ def test_options_fix_the_condition():
 
 def test_truncation_after_30_steps_and_info():
     obs, rewards, infos, term, trunc = _episode(
-        TorqueVectoringEnv(), 0, actions=np.full(4, 100.0), options={"mu": 0.6, "v0_kmh": 80.0}
+        TorqueVectoringEnv(objective="paper"), 0, actions=np.full(4, 100.0),
+        options={"mu": 0.6, "v0_kmh": 80.0}
     )
     assert len(rewards) == 30 and trunc and not term
     last = infos[-1]
@@ -144,7 +145,7 @@ def test_truncation_after_30_steps_and_info():
 
 
 def test_termination_when_sideslip_exceeds_8_deg():
-    env = TorqueVectoringEnv()
+    env = TorqueVectoringEnv(objective="paper")
     obs, rewards, infos, term, trunc = _episode(
         env, 0, actions=np.full(4, 100.0), options={"scenario": "ood", "mu": 0.3, "v0_kmh": 80.0}
     )

@@ -61,12 +61,21 @@ def test_tv_eval_tiny_grid_writes_json_tables_and_pngs(tmp_path, checkpoint, ga_
     )
     assert eval_cli.main(args) == 0
     rows = json.loads(out.read_text())["conditions"]
-    # tiny grid: (0.4, 100) [μ table], (0.4, 80) [v0 table], OOD — × DDPG, GA, manual
-    assert len(rows) == 9
+    # tiny grid: (0.4, 100) [μ table], (0.4, 80) [v0 table], OOD — × DDPG, GA, manual, no TV
+    assert len(rows) == 12
     for row in rows:
         assert tuple(row) == ROW_KEYS
-        assert isinstance(row["terminated"], bool) and row["tuner"] in ("DDPG", "GA", "manual")
-        assert all(row[k] is not None for k in ROW_KEYS)
+        assert isinstance(row["terminated"], bool)
+        assert row["tuner"] in ("DDPG", "GA", "manual", "no_tv")
+        assert row["objective_name"] == "relative"
+        assert all(row[k] is not None for k in ROW_KEYS) or (
+            row["terminated"] and row["objective"] is not None)
+    # the relative objective of the manual run is its e_x term alone: Σ_j (max_j|e_x| / M_x)²,
+    # at most one per period and exactly one in the period of the episode's peak (+ 50 for the
+    # period in which it spins)
+    for row in rows:
+        if row["tuner"] == "manual":
+            assert 1.0 <= row["objective"] - 50.0 * row["terminated"] <= 30.0
     conds = {(r["mu"], r["v0_kmh"], r["scenario"]) for r in rows}
     assert conds == {(0.4, 100.0, "paper"), (0.4, 80.0, "paper"), (0.3, 80.0, "ood")}
     pngs = sorted(figs.glob("*.png"))
@@ -100,12 +109,16 @@ def test_tv_eval_without_policy_and_bad_inputs(tmp_path, ga_json, capsys):
         )
         == 0
     )
-    assert {r["tuner"] for r in json.loads(out.read_text())["conditions"]} == {"GA", "manual"}
+    assert {r["tuner"] for r in json.loads(out.read_text())["conditions"]} == {
+        "GA", "manual", "no_tv"}
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
-    assert eval_cli.main(_parse(["--policy", str(bad), "--grid", "tiny"])) == 2
-    assert eval_cli.main(_parse(["--no-policy", "--ga", str(tmp_path / "nope.json")])) == 2
-    assert "not found" in capsys.readouterr().err
+    from tv_bringup.cli import main as tv  # bad input: exit 2, one line (tests/cli has them all)
+
+    assert tv(["eval", "--policy", str(bad), "--grid", "tiny"]) == 2
+    assert "not a tv checkpoint" in capsys.readouterr().err
+    assert tv(["eval", "--no-policy", "--ga", str(tmp_path / "nope.json")]) == 2
+    assert "no such file" in capsys.readouterr().err
 
 
 def test_tables_ratios_match_rows(ga_json):

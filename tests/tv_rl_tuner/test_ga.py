@@ -31,7 +31,7 @@ def test_conditions_seeded_and_in_training_ranges():
 def test_episode_cost_equals_env_period_costs():
     w = np.array([250.0, 700.0, 90.0, 400.0])
     cond = Condition(0.47, 104.0)
-    env = TorqueVectoringEnv()
+    env = TorqueVectoringEnv(objective="paper")
     env.reset(options={"mu": cond.mu, "v0_kmh": cond.v0_kmh})
     total, done = 0.0, False
     while not done:
@@ -39,14 +39,14 @@ def test_episode_cost_equals_env_period_costs():
         total += info["cost"]
         done = term or trunc
     assert not term
-    cost = EpisodeCost([cond]).costs(w[None, :])
+    cost = EpisodeCost([cond], objective="paper").costs(w[None, :])
     assert cost.shape == (1, 1)
     assert cost[0, 0] == pytest.approx(total, rel=1e-12)
 
 
 def test_termination_is_penalised_and_shapes():
     conds = [Condition(0.6, 90.0), Condition(0.3, 150.0)]  # the second one terminates
-    ec = EpisodeCost(conds, termination_penalty=TERMINATION_PENALTY)
+    ec = EpisodeCost(conds, termination_penalty=TERMINATION_PENALTY, objective="paper")
     c = ec.costs(np.array([[100.0] * 4, [900.0] * 4, [50.0] * 4]))
     assert c.shape == (3, 2)
     assert np.all(c[:, 0] < 1e8) and np.all(c[:, 1] > TERMINATION_PENALTY)

@@ -90,7 +90,7 @@ def test_default_is_the_paper_bit_for_bit():
 
 
 def test_env_rewards_use_the_weights():
-    kw = {"duration": 3.0}  # the steering starts at 1 s
+    kw = {"duration": 3.0, "objective": "paper"}  # the steering starts at 1 s
     paper, ctrl = TorqueVectoringEnv(**kw), TorqueVectoringEnv(reward_weights=CTRL, **kw)
     explicit = TorqueVectoringEnv(reward_weights=(10, 5, 5), **kw)
     batch = BatchTorqueVectoringEnv(2, reward_weights=CTRL, **kw)
@@ -141,7 +141,8 @@ def test_cli_rejects_invalid_weights(tmp_path, capsys):
     assert exc.value.code == 2
     assert "--reward-weights" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
-        tv_main(["ga", "--out", str(tmp_path / "g.json"), "--cost-weights", "0,0,0"])
+        tv_main(["ga", "--out", str(tmp_path / "g.json"), "--objective", "paper",
+                 "--cost-weights", "0,0,0"])
     assert exc.value.code == 2
     assert "not all be zero" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
@@ -150,8 +151,11 @@ def test_cli_rejects_invalid_weights(tmp_path, capsys):
     assert ">= 0" in capsys.readouterr().err
     # offline training takes its rewards from the dataset: the option is refused
     assert tv_main(["train", "--offline", str(tmp_path / "d.npz"), "--out", str(tmp_path / "o"),
-                    "--reward-weights", "10,0,5"]) == 2
+                    "--objective", "paper", "--reward-weights", "10,0,5"]) == 2
     assert "tv bag dataset --reward-weights" in capsys.readouterr().err
+    # the weights are those of the paper's reward: refused with another objective
+    assert tv_main(["train", "--out", str(tmp_path / "r"), "--reward-weights", "10,0,5"]) == 2
+    assert "--objective paper" in capsys.readouterr().err
 
 
 # --- tv train / tv ga / tv bag dataset record the weights ------------------------------------
@@ -162,7 +166,7 @@ def test_tv_train_records_reward_weights(tmp_path):
     for name, extra in (("paper", []), ("ctrl", ["--reward-weights", "10,0,5"])):
         out = tmp_path / name
         assert tv_main(["train", "--episodes", "2", "--seed", "5", "--out", str(out), "--quiet",
-                        "--duration", "1.5", *extra]) == 0
+                        "--duration", "1.5", "--objective", "paper", *extra]) == 0
         runs[name] = out
     for name, w in (("paper", [10.0, 5.0, 5.0]), ("ctrl", [10.0, 0.0, 5.0])):
         out = runs[name]
@@ -184,19 +188,20 @@ def test_tv_ga_records_and_uses_cost_weights(tmp_path):
     out = tmp_path / "ga.json"
     args = parser.parse_args(["--seed", "1", "--out", str(out), "--generations", "2",
                               "--population", "4", "--conditions", "1", "--quiet", "--serial",
-                              "--cost-weights", "10,0,5"])
+                              "--objective", "paper", "--cost-weights", "10,0,5"])
     assert ga_cli.main(args) == 0
     data = json.loads(out.read_text())
     assert data["cost_weights"] == [10.0, 0.0, 5.0]
     assert data["settings"]["cost_weights"] == [10.0, 0.0, 5.0]
     assert "0.01 (10 mean(e_x^2) + 0 mean(e_y^2) + 5 mean(e_Mz^2))" in data["cost"]
     conds = [Condition(**c) for c in data["conditions"]]
-    ec = EpisodeCost(conds, weights=CTRL)
+    ec = EpisodeCost(conds, weights=CTRL, objective="paper")
     assert data["best_cost"] == pytest.approx(ec.mean_cost([data["best_w_df"]])[0], rel=1e-12)
     assert data["manual_cost"] == pytest.approx(ec.mean_cost([[100.0] * 4])[0], rel=1e-12)
     # the default records the paper's weights and its cost text
     args = parser.parse_args(["--seed", "1", "--out", str(out), "--generations", "1",
-                              "--population", "4", "--conditions", "1", "--quiet", "--serial"])
+                              "--population", "4", "--conditions", "1", "--quiet", "--serial",
+                              "--objective", "paper"])
     assert ga_cli.main(args) == 0
     data = json.loads(out.read_text())
     assert data["cost_weights"] == [10.0, 5.0, 5.0]

@@ -38,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the paper: docs/beyond_paper.md)")
     parser.add_argument("--serial", action="store_true",
                         help="one thread (default: numba threads over all cores; same result)")
+    parser.add_argument("--objective", choices=("relative", "paper"), default="relative",
+                        help="the cost: relative (improvement over manual, docs/design.md) or "
+                        "paper (the paper's cost; --cost-weights apply to it) "
+                        "(default: %(default)s)")
     parser.add_argument("--controller-params", default="paper", metavar="NAME",
                         help="controller preset (paper, envelope, …) or YAML path the weights "
                         "are tuned for (default: paper)")
@@ -45,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.objective != "paper" and tuple(args.cost_weights) != tuple(ERROR_WEIGHTS):
+        print("tv ga: --cost-weights applies to --objective paper only", file=sys.stderr)
+        return 2
     try:
         cfg = GAConfig(
             seed=args.seed,
@@ -58,6 +65,7 @@ def main(args: argparse.Namespace) -> int:
             parallel=not args.serial,
             cost_weights=args.cost_weights,
             controller_params=args.controller_params,
+            objective=args.objective,
         )
         from tv_controller.params import load_controller_params
 

@@ -29,14 +29,17 @@ import sys
 from pathlib import Path
 
 from tv_bringup.arguments import error_weights_arg
+from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
 from tv_rl_tuner.rl.ddpg import DDPGConfig
 
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
     from tv_rl_tuner.training.online import default_config
 
-    return default_config() if args.reward_scale is None else default_config(
-        reward_scale=args.reward_scale)
+    overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
+                                   ("noise_sigma", args.noise_sigma),
+                                   ("noise_sigma_decay", args.noise_decay)) if v is not None}
+    return default_config(args.objective, **overrides)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +65,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="WX,WY,WMZ",
                         help="error weights of the reward (default 10,5,5 = the paper's; "
                              "beyond the paper: docs/beyond_paper.md)")
+    parser.add_argument("--objective", choices=OBJECTIVES, default=DEFAULT_OBJECTIVE,
+                        help="what the agent is rewarded for: relative (improvement over the "
+                        "manual tuning, docs/design.md) or paper (the paper's reward) "
+                        "(default: %(default)s)")
+    parser.add_argument("--noise-sigma", type=float, default=None, metavar="W",
+                        help="initial OU exploration σ in W_df units (default 30, the paper's)")
+    parser.add_argument("--noise-decay", type=float, default=None, metavar="RATE",
+                        help="σ decay per agent step (default 1e-3, the paper's)")
     parser.add_argument("--controller-params", default="paper", metavar="NAME",
                         help="controller preset (paper, envelope, …) or YAML path the agent is "
                         "trained with (default: paper)")
@@ -74,6 +85,9 @@ def main(args: argparse.Namespace) -> int:
 
     if args.threads < 1 or args.episodes < 0 or args.updates < 0:
         print("tv train: --threads must be >= 1, --episodes and --updates >= 0", file=sys.stderr)
+        return 2
+    if args.reward_weights is not None and args.objective != "paper":
+        print("tv train: --reward-weights applies to --objective paper only", file=sys.stderr)
         return 2
     if args.offline is not None and args.reward_weights is not None:
         print("tv train: --reward-weights does not apply to --offline (the rewards come from the "
@@ -110,6 +124,7 @@ def _online(args: argparse.Namespace) -> int:
         agent = _reseeded(agent, args.seed)
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["controller_params"] = load_controller_params(args.controller_params)
+    env_kwargs["objective"] = args.objective
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,

@@ -47,6 +47,7 @@ from tv_rl_tuner.env.environment import (
     TRAIN_SCENARIO,
     V0_KMH_RANGE,
 )
+from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, Reference, make_objective, trace_periods
 from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights, period_cost
 from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 from tv_rl_tuner.tuners import MANUAL_W_DF
@@ -76,6 +77,7 @@ class GAConfig:
     parallel: bool = True  # numba threads over the batch's vehicles
     cost_weights: tuple[float, float, float] = ERROR_WEIGHTS  # (w_x, w_y, w_Mz); paper: 10, 5, 5
     controller_params: str = "paper"  # controller preset name or YAML path
+    objective: str = DEFAULT_OBJECTIVE  # the cost: "relative" or "paper" (env.objective)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "cost_weights", check_error_weights(self.cost_weights))
@@ -121,7 +123,8 @@ class EpisodeCost:
                  TERMINATION_PENALTY, duration: float = EPISODE_DURATION_S,
                  parallel: bool = False, controller_params: ControllerParams | None = None,
                  sim_config: SimConfig | None = None,
-                 weights: ArrayLike = ERROR_WEIGHTS) -> None:
+                 weights: ArrayLike = ERROR_WEIGHTS,
+                 objective: str = DEFAULT_OBJECTIVE) -> None:
         if not conditions:
             raise ValueError("at least one condition is required")
         scenarios = {c.scenario for c in conditions}
@@ -137,15 +140,28 @@ class EpisodeCost:
         self.mu = np.array([c.mu for c in conditions])
         self.v0 = kmh_to_mps(np.array([c.v0_kmh for c in conditions]))
         self.n_evaluations = 0
+        self.objective = make_objective(objective, self.weights)
+        self.refs: list[Reference] | None = None
+        if self.objective.needs_reference:  # the manual run of every condition, once
+            traces, _ = self.loop.run(self.mu, self.v0, self.scenario, w_df=None,
+                                      duration=self.duration)
+            self.refs = [Reference.from_periods(*trace_periods(tr, self.loop.steps_per_agent))
+                         for tr in traces]
 
     def costs(self, w_df: ArrayLike) -> NDArray[np.float64]:
-        """(S, C) episode costs J of the S candidate W_df rows on the C conditions."""
+        """(S, C) episode costs J of the S candidate W_df rows on the C conditions: the
+        ``paper`` cost (module docstring) or the ``relative`` objective's −Σ r_j."""
         w = np.atleast_2d(np.asarray(w_df, dtype=np.float64))
         s, c = w.shape[0], len(self.conditions)
         loop = self.loop
-        loop.run(np.tile(self.mu, s), np.tile(self.v0, s), self.scenario,
-                 w_df=np.repeat(w, c, axis=0), duration=self.duration)
+        traces, _ = loop.run(np.tile(self.mu, s), np.tile(self.v0, s), self.scenario,
+                             w_df=np.repeat(w, c, axis=0), duration=self.duration)
         self.n_evaluations += s
+        if self.refs is not None:
+            per = loop.steps_per_agent
+            return np.array([self.objective.episode_objective(
+                trace_periods(tr, per)[0], self.refs[i % c])
+                for i, tr in enumerate(traces)]).reshape(s, c)
         per = loop.steps_per_agent
         n_periods = loop.n_agent_steps
         out = np.empty(s * c)
@@ -193,9 +209,13 @@ class GAResult:
             "initial_best_cost": self.initial_best_cost,
             "manual_w_df": list(MANUAL_W_DF),
             "manual_cost": self.manual_cost,
-            "cost": "mean over conditions of sum over agent periods of "
-                    f"0.01 ({wx:g} mean(e_x^2) + {wy:g} mean(e_y^2) + {wz:g} mean(e_Mz^2)) "
-                    "+ termination_penalty (1 + lost_periods / periods) if terminated",
+            "cost": ("mean over conditions of sum over agent periods of "
+                     f"0.01 ({wx:g} mean(e_x^2) + {wy:g} mean(e_y^2) + {wz:g} mean(e_Mz^2)) "
+                     "+ termination_penalty (1 + lost_periods / periods) if terminated")
+            if self.config.objective == "paper" else
+            "mean over conditions of the relative objective -sum_j r_j "
+            "(tv_rl_tuner.env.objective)",
+            "objective": self.config.objective,
             "cost_weights": list(self.config.cost_weights),
             "best_condition_costs": self.best_condition_costs,
             "best_terminated": self.best_terminated,
@@ -222,7 +242,8 @@ def run_ga(config: GAConfig | None = None,
     conds = conditions or draw_conditions(cfg.conditions, cfg.seed, cfg.scenario)
     cost = EpisodeCost(conds, cfg.termination_penalty, cfg.duration, cfg.parallel,
                        weights=cfg.cost_weights,
-                       controller_params=load_controller_params(cfg.controller_params))
+                       controller_params=load_controller_params(cfg.controller_params),
+                       objective=cfg.objective)
 
     def fitness(_ga: Any, solutions: NDArray, _idx: Any) -> NDArray[np.float64]:
         return -cost.mean_cost(solutions)

@@ -10,10 +10,11 @@ One `step` is one agent period (Ts = 0.5 s = 50 control steps of the in-process 
 * **Observation** — ``Box(-inf, inf, (9,), float64)``: the raw ``[e_x, e_y, e_Mz, vx, vy, ψ, r,
   X, Y]`` in SI units (N, N, N m, m/s, m/s, rad, rad/s, m, m) at the agent step; the agent scales
   it (`tv_rl_tuner.env.spaces.scale_observation`). Both spaces are float64, as the plant.
-* **Reward** — paper units, `tv_rl_tuner.env.reward.reward_terms`: ``r = −0.01 (10 ē_x² +
-  5 ē_y² + 5 ē_Mz²) + 6 M + N`` (see that module); both environments take other
-  ``reward_weights`` (w_x, w_y, w_Mz) for the experiment beyond the paper
-  (docs/beyond_paper.md).
+* **Reward** — the ``objective`` (`tv_rl_tuner.env.objective`): ``relative`` (the default: the
+  improvement over the manual tuning of the same episode, whose reference run is made at every
+  reset) or ``paper`` (paper units, `tv_rl_tuner.env.reward.reward_terms`: ``r = −0.01 (10 ē_x²
+  + 5 ē_y² + 5 ē_Mz²) + 6 M + N``, with other ``reward_weights`` (w_x, w_y, w_Mz) for the
+  experiment of docs/beyond_paper.md).
 * **Termination** when |β| > 8° (or a non-finite state); **truncation** after the episode's
   duration (15 s = 30 agent steps).
 * **Conditions** — per episode μ ~ U[0.4, 0.6] and v0 ~ U[80, 130] km/h from ``self.np_random``
@@ -38,6 +39,14 @@ from numpy.typing import ArrayLike, NDArray
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import N_OBS, BatchClosedLoop, ClosedLoop
 from tv_controller.params import ControllerParams
+from tv_rl_tuner.env.objective import (
+    DEFAULT_OBJECTIVE,
+    Objective,
+    PeriodStats,
+    Reference,
+    make_objective,
+    reference_run,
+)
 from tv_rl_tuner.env.reward import (
     ERROR_WEIGHTS,
     batch_reward_terms,
@@ -87,8 +96,13 @@ class _Common:
     """Shared construction of the single and batched environments."""
 
     def _init_common(self, vehicle_params, controller_params, sim_config, scenario, mu_range,
-                     v0_kmh_range, duration, reward_weights=ERROR_WEIGHTS) -> None:
+                     v0_kmh_range, duration, reward_weights=ERROR_WEIGHTS,
+                     objective: str | Objective = DEFAULT_OBJECTIVE) -> None:
         self.reward_weights = check_error_weights(reward_weights)
+        self.objective = objective if isinstance(objective, Objective) else \
+            make_objective(objective, self.reward_weights)
+        if self.objective.name != "paper" and self.reward_weights != ERROR_WEIGHTS:
+            raise ValueError("reward_weights apply to the paper objective only")
         self.controller_params = controller_params or ControllerParams()
         self.sim_config = sim_config or SimConfig()
         self.vehicle_params = vehicle_params
@@ -98,6 +112,14 @@ class _Common:
         self.duration = float(duration)
         steps = self.duration / self.sim_config.dt_agent
         self.max_episode_steps = int(np.ceil(steps - 1e-9))
+        self.ref_loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config) \
+            if self.objective.needs_reference else None
+
+    def _reference(self, mu: float, v0_kmh: float, scenario: Any) -> Reference | None:
+        """The manual run of this episode (``relative`` objective), else None."""
+        if self.ref_loop is None:
+            return None
+        return reference_run(self.ref_loop, mu, kmh_to_mps(v0_kmh), scenario, self.duration)
 
     def _draw(self, rng: np.random.Generator, n: int | None) -> tuple[Any, Any]:
         mu = rng.uniform(*self.mu_range, size=n)
@@ -116,8 +138,9 @@ class TorqueVectoringEnv(_Common, gym.Env):
         scenario: default manoeuvre/scenario name (``paper``).
         mu_range, v0_kmh_range: training distribution of μ (-) and v0 (km/h).
         duration: episode length, s (15 s = 30 agent steps).
-        reward_weights: error weights (w_x, w_y, w_Mz) of the reward; default (10, 5, 5) = the
-            paper's (other values: docs/beyond_paper.md).
+        reward_weights: error weights (w_x, w_y, w_Mz) of the paper objective's reward; default
+            (10, 5, 5) = the paper's (other values: docs/beyond_paper.md).
+        objective: ``relative`` (default) or ``paper`` (`tv_rl_tuner.env.objective`).
     """
 
     metadata = {"render_modes": []}
@@ -132,10 +155,11 @@ class TorqueVectoringEnv(_Common, gym.Env):
         v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
         duration: float = EPISODE_DURATION_S,
         reward_weights: ArrayLike = ERROR_WEIGHTS,
+        objective: str | Objective = DEFAULT_OBJECTIVE,
     ) -> None:
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration, reward_weights)
+                          v0_kmh_range, duration, reward_weights, objective)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
         self.observation_space = _observation_space()
         self.action_space = _action_space(self.controller_params)
@@ -154,6 +178,7 @@ class TorqueVectoringEnv(_Common, gym.Env):
         self.episode_scenario = options.get("scenario", self.scenario)
         obs = self.loop.reset(self.mu, kmh_to_mps(self.v0_kmh), self.episode_scenario,
                               self.duration)
+        self.ref = self._reference(self.mu, self.v0_kmh, self.episode_scenario)
         self._over = False
         return obs.astype(DTYPE), self._info_base()
 
@@ -161,8 +186,14 @@ class TorqueVectoringEnv(_Common, gym.Env):
         if self._over:
             raise RuntimeError("episode is over; call reset()")
         res = self.loop.run_agent_period(np.asarray(action, dtype=np.float64))
-        terms = reward_terms(res.mean_sq_error, res.max_abs_error, res.terminated,
-                             self.reward_weights)
+        if self.objective.name == "paper":
+            terms = reward_terms(res.mean_sq_error, res.max_abs_error, res.terminated,
+                                 self.reward_weights).as_dict()
+        else:
+            stats = PeriodStats(res.mean_sq_error, res.max_abs_error, res.max_abs_beta,
+                                bool(res.terminated))
+            r = self.objective.period_reward(stats, int(res.agent_step), self.ref)
+            terms = {"reward": r, "cost": -r}
         terminated, truncated = bool(res.terminated), bool(res.truncated)
         self._over = terminated or truncated or self.loop.done
         info = self._info_base()
@@ -172,9 +203,10 @@ class TorqueVectoringEnv(_Common, gym.Env):
             mean_sq_error=np.asarray(res.mean_sq_error),
             max_abs_error=np.asarray(res.max_abs_error),
             n_clipped=int(res.n_clipped),
-            **terms.as_dict(),
+            max_abs_beta=float(res.max_abs_beta),
+            **terms,
         )
-        return res.observation.astype(DTYPE), terms.reward, terminated, truncated, info
+        return res.observation.astype(DTYPE), terms["reward"], terminated, truncated, info
 
     def _info_base(self) -> dict[str, Any]:
         return {"mu": self.mu, "v0_kmh": self.v0_kmh, "scenario": self.episode_scenario}
@@ -212,12 +244,13 @@ class BatchTorqueVectoringEnv(_Common):
         duration: float = EPISODE_DURATION_S,
         parallel: bool = False,
         reward_weights: ArrayLike = ERROR_WEIGHTS,
+        objective: str | Objective = DEFAULT_OBJECTIVE,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration, reward_weights)
+                          v0_kmh_range, duration, reward_weights, objective)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
         self.single_observation_space = _observation_space()
@@ -250,6 +283,8 @@ class BatchTorqueVectoringEnv(_Common):
         self.episode_scenario = options.get("scenario", self.scenario)
         obs = self.loop.reset(self.mu, kmh_to_mps(self.v0_kmh), self.episode_scenario,
                               self.duration)
+        self.refs = [self._reference(float(m), float(v), self.episode_scenario)
+                     for m, v in zip(self.mu, self.v0_kmh, strict=True)]
         self.active = np.ones(n, dtype=bool)
         return obs.astype(DTYPE), self._info_base()
 
@@ -263,8 +298,16 @@ class BatchTorqueVectoringEnv(_Common):
         res = self.loop.run_agent_period(w)
         terminated = np.asarray(res.terminated, dtype=bool) & active
         truncated = np.asarray(res.truncated, dtype=bool) & active
-        terms = batch_reward_terms(res.mean_sq_error, res.max_abs_error, terminated, active,
-                                   self.reward_weights)
+        if self.objective.name == "paper":
+            terms = batch_reward_terms(res.mean_sq_error, res.max_abs_error, terminated, active,
+                                       self.reward_weights)
+        else:
+            rew = np.zeros(self.num_envs)
+            for i in np.flatnonzero(active):
+                stats = PeriodStats(res.mean_sq_error[i], res.max_abs_error[i],
+                                    float(res.max_abs_beta[i]), bool(terminated[i]))
+                rew[i] = self.objective.period_reward(stats, int(res.agent_step), self.refs[i])
+            terms = {"reward": rew, "cost": -rew}
         self.active = active & ~terminated & ~truncated
         info = self._info_base()
         info.update(

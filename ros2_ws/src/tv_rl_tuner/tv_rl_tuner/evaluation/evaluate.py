@@ -6,7 +6,10 @@ the out-of-distribution case (tv_sim scenario ``ood``: μ 0.3, 80 km/h, steering
 ``grid="tiny"`` keeps one μ (0.4 at 100 km/h) and one v0 (80 km/h at μ 0.4) for tests.
 
 Each run is one 15 s closed-loop episode (`ClosedLoop.run`); a constant tuner takes the
-one-kernel fast path, the DDPG tuner picks W_df from the observation at every agent step.
+one-kernel fast path, the DDPG tuner picks W_df from the observation at every agent step. Every
+condition also gets a row ``no_tv`` (torque vectoring off), and every row the episode's value
+under the objective in use (``objective_name``, ``objective``: lower is better; the ``relative``
+objective's reference is the manual run of the same condition, `tv_rl_tuner.env.objective`).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import numpy as np
 
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop, Metrics, Trace
+from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, Reference, make_objective, trace_periods
 from tv_rl_tuner.tuners import Tuner
 from tv_sim.manoeuvres import SCENARIOS
 
@@ -33,7 +37,8 @@ GRIDS = ("paper", "tiny")
 
 #: Keys of every row of eval.json, in order.
 ROW_KEYS = ("mu", "v0_kmh", "scenario", "tuner", "max_abs_ex", "rms_ex", "rms_ey", "rms_emz",
-            "max_abs_beta_deg", "terminated", "t_end", "mean_P")
+            "max_abs_beta_deg", "terminated", "t_end", "mean_P", "objective_name", "objective")
+NO_TV = "no_tv"
 #: The two figure cases: the base condition and the OOD case.
 FIGURE_CASES = ("mu0.4_v100", "ood")
 
@@ -93,6 +98,8 @@ class Run:
     tuner: str
     metrics: Metrics
     trace: Trace
+    objective_name: str = ""
+    objective: float = float("nan")
 
     def row(self) -> dict[str, Any]:
         m = self.metrics
@@ -109,6 +116,8 @@ class Run:
             "terminated": bool(m.terminated),
             "t_end": m.t_end,
             "mean_P": m.mean_P,
+            "objective_name": self.objective_name,
+            "objective": self.objective,
         }
         return {k: _json_safe(vals[k]) for k in ROW_KEYS}
 
@@ -152,18 +161,30 @@ class Evaluation:
 
 
 def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
-             loop: ClosedLoop | None = None) -> Evaluation:
-    """Run every tuner on every condition of the grid."""
+             loop: ClosedLoop | None = None, objective: str = DEFAULT_OBJECTIVE) -> Evaluation:
+    """Run every tuner and no TV on every condition of the grid; each run's episode value under
+    ``objective`` (the ``relative`` objective's reference: the manual run of the condition)."""
     grid = make_grid(grid) if isinstance(grid, str) else grid
     names = [t.name for t in tuners]
-    if len(set(names)) != len(names):
-        raise ValueError(f"tuner names must be unique, got {names}")
+    if len(set(names + [NO_TV])) != len(names) + 1:
+        raise ValueError(f"tuner names must be unique and not {NO_TV!r}, got {names}")
     loop = loop or ClosedLoop()
-    ev = Evaluation(grid, names)
+    no_tv = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
+                       tv_enabled=False)
+    obj = make_objective(objective)
+    ev = Evaluation(grid, [*names, NO_TV])
+    per = loop.steps_per_agent
     for cond in grid.conditions():
-        for tuner in tuners:
-            trace, metrics = run_tuner(loop, tuner, cond)
-            ev.runs.append(Run(cond, tuner.name, metrics, trace))
+        v0 = kmh_to_mps(cond.v0_kmh)
+        ref = None
+        if obj.needs_reference:
+            ref = Reference.from_periods(*trace_periods(
+                loop.run(cond.mu, v0, cond.scenario, w_df=None)[0], per))
+        runs = [(t.name, *run_tuner(loop, t, cond)) for t in tuners]
+        runs.append((NO_TV, *no_tv.run(cond.mu, v0, cond.scenario)))
+        for name, trace, metrics in runs:
+            value = obj.episode_objective(trace_periods(trace, per)[0], ref)
+            ev.runs.append(Run(cond, name, metrics, trace, obj.name, value))
     return ev
 
 

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
+from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, make_objective
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig, Losses, Transition
 
 #: Columns of returns.csv, in order (wall_s: cumulative wall time at the episode's end).
@@ -47,10 +48,13 @@ CSV_COLUMNS = ("episode", "return", "sigma", "terminated", "steps", "wall_s", "m
 DEFAULT_REWARD_SCALE = 1e-5
 
 
-def default_config(**overrides: Any) -> DDPGConfig:
-    """The DDPG configuration of ``tv train``: the paper's (`DDPGConfig`) with
-    ``reward_scale = DEFAULT_REWARD_SCALE``; ``overrides`` replace any field."""
-    return DDPGConfig(**{"reward_scale": DEFAULT_REWARD_SCALE, **overrides})
+def default_config(objective: str = DEFAULT_OBJECTIVE, **overrides: Any) -> DDPGConfig:
+    """The DDPG configuration of ``tv train`` for ``objective``: the paper's (`DDPGConfig`) with
+    the objective's learner reward scale (``paper``: ``DEFAULT_REWARD_SCALE``); ``overrides``
+    replace any field."""
+    scale = DEFAULT_REWARD_SCALE if objective == "paper" else \
+        make_objective(objective).learner_reward_scale
+    return DDPGConfig(**{"reward_scale": scale, **overrides})
 
 
 # ----------------------------------------------------------------------------- records
@@ -131,7 +135,7 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
     return {"scenario": env.scenario, "mu_range": list(env.mu_range),
             "v0_kmh_range": list(env.v0_kmh_range), "duration_s": env.duration,
             "max_episode_steps": env.max_episode_steps,
-            "reward_weights": list(env.reward_weights)}
+            "reward_weights": list(env.reward_weights), "objective": env.objective.name}
 
 
 def train(
@@ -154,9 +158,10 @@ def train(
     """
     if episodes < 0:
         raise ValueError(f"episodes must be >= 0, got {episodes}")
-    if agent is None:
-        agent = DDPGAgent(dataclasses.replace(config or default_config(), seed=seed))
     env = env if env is not None else make_env(env_kwargs)
+    if agent is None:
+        config = config or default_config(env.objective.name)
+        agent = DDPGAgent(dataclasses.replace(config, seed=seed))
     result = TrainResult(agent, seed, episodes, env_settings=env_settings(env))
     t_start = time.perf_counter()
     try:

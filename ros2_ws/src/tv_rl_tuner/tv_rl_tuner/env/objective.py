@@ -1,0 +1,145 @@
+"""Objectives of the W_df tuning problem: the per-period reward of the MDP, the episode cost the GA
+minimises and the ``objective`` column of `tv eval` (lower is better), as named presets.
+
+``paper`` — the paper's reward (`tv_rl_tuner.env.reward`, bit-identical):
+``r_j = −0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²) + 6 M + N``; the GA's episode cost is its own
+``Σ 0.01 (…) + termination penalty`` (`tv_rl_tuner.baselines.ga`), and the episode objective
+of `tv eval` is −Σ r_j.
+
+``relative`` (beyond the paper; the default; docs/design.md) — the improvement over the manual
+tuning on the same episode. A reference run with the manual W_df (same condition, same controller
+preset: one in-process run, ~10 ms) gives the scales M_x = max |e_x|, B = max |β| and
+Y = mean ē_y² of the episode and ē_y,j² of each period j; then
+
+    c_j = (max_j |e_x| / M_x)²                                  what W_df moves: the paper's metric
+        + λ_β · max(0, max_j |β| − B) / B                       never more sideslip than manual
+        + λ_y · max(0, ē_y,j² − ē_y,j²,ref) / Y                 never more lateral error
+        + C_term · [terminated in period j]
+    r_j = −c_j ,   λ_β = λ_y = 100,  C_term = 50.
+
+The e_x term rewards every reduction of the force-error peaks (normalised, so every condition
+counts alike); the hinges cost nothing as long as the policy is no worse than manual on β and
+e_y — the paper's reward is 99.9 % ē_y², a term W_df barely moves, which is why a policy trained
+on it trades e_x for a sliver of e_y (docs/results.md). At the manual weights c_j is the e_x
+term alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights, reward_terms
+
+OBJECTIVES = ("relative", "paper")
+DEFAULT_OBJECTIVE = "relative"
+HINGE_WEIGHT = 100.0
+TERMINATION_COST = 50.0
+
+
+@dataclass(frozen=True)
+class PeriodStats:
+    """What one agent period produced: mean squared errors (3,), max absolute errors (3,),
+    max |β| (rad), termination in the period."""
+
+    mean_sq_error: NDArray[np.float64]
+    max_abs_error: NDArray[np.float64]
+    max_abs_beta: float
+    terminated: bool
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The manual run of the same episode: per-period stats and the episode scales."""
+
+    periods: list[PeriodStats]
+    max_abs_ex: float  # M_x, N
+    max_abs_beta: float  # B, rad
+    mean_sq_ey: float  # Y, N²
+
+    @classmethod
+    def from_periods(cls, periods: list[PeriodStats], n_steps: list[int]) -> Reference:
+        w = np.asarray(n_steps, dtype=np.float64)
+        msq_y = np.array([p.mean_sq_error[1] for p in periods])
+        return cls(periods,
+                   max(float(max(p.max_abs_error[0] for p in periods)), 1e-9),
+                   max(float(max(p.max_abs_beta for p in periods)), 1e-9),
+                   max(float(np.sum(msq_y * w) / np.sum(w)), 1e-9))
+
+
+@dataclass(frozen=True)
+class Objective:
+    """A named objective; ``error_weights`` only for ``paper`` (its reward's (10, 5, 5))."""
+
+    name: str
+    error_weights: tuple[float, float, float] = field(default=ERROR_WEIGHTS)
+
+    def __post_init__(self) -> None:
+        if self.name not in OBJECTIVES:
+            raise ValueError(f"unknown objective {self.name!r}; known: {', '.join(OBJECTIVES)}")
+        object.__setattr__(self, "error_weights", check_error_weights(self.error_weights))
+
+    @property
+    def needs_reference(self) -> bool:
+        """Whether the reward needs the manual reference run of the episode."""
+        return self.name == "relative"
+
+    @property
+    def learner_reward_scale(self) -> float:
+        """The factor that brings this objective's rewards to O(1) for the learner."""
+        return 1e-5 if self.name == "paper" else 1.0
+
+    def period_reward(self, stats: PeriodStats, j: int, ref: Reference | None) -> float:
+        """Reward r_j of agent period j (paper units for ``paper``)."""
+        if self.name == "paper":
+            return reward_terms(stats.mean_sq_error, stats.max_abs_error, stats.terminated,
+                                self.error_weights).reward
+        return -self.period_cost(stats, j, ref)
+
+    def period_cost(self, stats: PeriodStats, j: int, ref: Reference | None) -> float:
+        """c_j of the ``relative`` objective (module docstring)."""
+        if ref is None:
+            raise ValueError("the relative objective needs the episode's manual reference run")
+        r = ref.periods[min(j, len(ref.periods) - 1)]
+        cost = (stats.max_abs_error[0] / ref.max_abs_ex) ** 2
+        cost += HINGE_WEIGHT * max(0.0, stats.max_abs_beta - ref.max_abs_beta) / ref.max_abs_beta
+        cost += HINGE_WEIGHT * max(0.0, stats.mean_sq_error[1] - r.mean_sq_error[1]) \
+            / ref.mean_sq_ey
+        if stats.terminated:
+            cost += TERMINATION_COST
+        return float(cost)
+
+    def episode_objective(self, periods: list[PeriodStats], ref: Reference | None) -> float:
+        """The episode's value under this objective, lower is better: −Σ r_j."""
+        return float(-sum(self.period_reward(p, j, ref) for j, p in enumerate(periods)))
+
+
+def make_objective(name: str = DEFAULT_OBJECTIVE,
+                   error_weights: ArrayLike = ERROR_WEIGHTS) -> Objective:
+    """The objective ``name`` (``relative`` or ``paper``)."""
+    return Objective(str(name), tuple(np.asarray(error_weights, dtype=np.float64).tolist()))
+
+
+def trace_periods(trace, steps_per_agent: int) -> tuple[list[PeriodStats], list[int]]:
+    """The agent periods of a finished run (a `tv_controller.trace.Trace`): stats and lengths."""
+    out, lengths = [], []
+    n = len(trace)
+    for k0 in range(0, n, steps_per_agent):
+        k1 = min(k0 + steps_per_agent, n)
+        e = trace.error[k0:k1]
+        last = k1 == n
+        out.append(PeriodStats(np.mean(e**2, axis=0), np.max(np.abs(e), axis=0),
+                               float(np.max(np.abs(trace.beta[k0:k1]))),
+                               bool(trace.terminated and last)))
+        lengths.append(k1 - k0)
+    return out, lengths
+
+
+def reference_run(loop, mu: float, v0: float, scenario, duration: float) -> Reference:
+    """The manual run of an episode on ``loop`` (a ClosedLoop with the episode's controller
+    preset; v0 in m/s) as a `Reference`."""
+    trace, _ = loop.run(mu, v0, scenario, w_df=None, duration=duration)
+    periods, lengths = trace_periods(trace, loop.steps_per_agent)
+    return Reference.from_periods(periods, lengths)

@@ -1,0 +1,88 @@
+"""Objectives: the relative objective's terms against a hand computation and an independent
+manual run; the environment, the GA and `tv eval` agree on it; the paper's reward unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tv_common.units import kmh_to_mps
+from tv_controller.closed_loop import ClosedLoop
+from tv_rl_tuner.baselines.ga import Condition, EpisodeCost
+from tv_rl_tuner.env.environment import TorqueVectoringEnv
+from tv_rl_tuner.env.objective import (
+    HINGE_WEIGHT,
+    TERMINATION_COST,
+    PeriodStats,
+    Reference,
+    make_objective,
+)
+from tv_rl_tuner.env.reward import reward_terms
+
+
+def _stats(ex, ey2, beta, term=False):
+    return PeriodStats(np.array([1.0, ey2, 1.0]), np.array([ex, 10.0, 1.0]), beta, term)
+
+
+def test_relative_cost_terms_by_hand():
+    ref = Reference([_stats(100.0, 4.0e6, 0.02), _stats(200.0, 1.0e6, 0.03)],
+                    max_abs_ex=200.0, max_abs_beta=0.03, mean_sq_ey=2.5e6)
+    obj = make_objective("relative")
+    # better than manual everywhere: only the e_x term, (150/200)²
+    assert obj.period_cost(_stats(150.0, 0.5e6, 0.029), 1, ref) == pytest.approx(0.5625)
+    # β above the manual's max by 0.003 rad and ē_y² above period 0's by 1e6
+    c = obj.period_cost(_stats(100.0, 5.0e6, 0.033), 0, ref)
+    want = 0.25 + HINGE_WEIGHT * 0.003 / 0.03 + HINGE_WEIGHT * 1.0e6 / 2.5e6
+    assert c == pytest.approx(want, rel=1e-12)
+    assert obj.period_cost(_stats(0.0, 0.0, 0.0, term=True), 1, ref) == TERMINATION_COST
+    assert obj.period_reward(_stats(150.0, 0.5e6, 0.029), 1, ref) == pytest.approx(-0.5625)
+    with pytest.raises(ValueError, match="reference"):
+        obj.period_cost(_stats(1.0, 1.0, 0.0), 0, None)
+
+
+def test_unknown_objective_is_refused():
+    with pytest.raises(ValueError, match="unknown objective"):
+        make_objective("nope")
+    with pytest.raises(ValueError, match="paper objective"):
+        TorqueVectoringEnv(objective="relative", reward_weights=(1, 0, 0))
+
+
+def test_manual_weights_earn_the_e_x_term_alone():
+    """With the manual W_df the episode is its own reference: every hinge is 0 and
+    r_j = −(max_j |e_x| / max |e_x|)², with max |e_x| from an independent manual run."""
+    env = TorqueVectoringEnv(objective="relative")
+    cond = {"mu": 0.47, "v0_kmh": 112.0}
+    env.reset(options=cond)
+    trace, metrics = ClosedLoop().run(0.47, kmh_to_mps(112.0), "paper")
+    rewards, done = [], False
+    while not done:
+        _, r, term, trunc, info = env.step(np.full(4, 100.0))
+        rewards.append((r, info["max_abs_error"][0]))
+        done = term or trunc
+    assert len(rewards) == 30
+    for r, mx in rewards:
+        assert r == pytest.approx(-((mx / metrics.max_abs_ex) ** 2), rel=1e-12)
+    assert min(r for r, _ in rewards) == pytest.approx(-1.0, rel=1e-12)  # the peak's period
+
+
+def test_ga_relative_cost_equals_the_env_return():
+    w = np.array([40.0, 300.0, 1000.0, 100.0])
+    cond = Condition(0.52, 97.0)
+    cost = EpisodeCost([cond], objective="relative").costs(w[None, :])[0, 0]
+    env = TorqueVectoringEnv(objective="relative")
+    env.reset(options={"mu": 0.52, "v0_kmh": 97.0})
+    ret, done = 0.0, False
+    while not done:
+        _, r, term, trunc, _ = env.step(w)
+        ret += r
+        done = term or trunc
+    assert cost == pytest.approx(-ret, rel=1e-12)
+
+
+def test_paper_objective_is_the_paper_reward():
+    env = TorqueVectoringEnv(objective="paper", duration=3.0)
+    env.reset(options={"mu": 0.45, "v0_kmh": 110.0})
+    for _ in range(6):
+        _, r, _, _, info = env.step(np.full(4, 250.0))
+        want = reward_terms(info["mean_sq_error"], info["max_abs_error"], False).reward
+        assert r == want
