@@ -20,7 +20,7 @@ from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 from tv_rl_tuner.node import SHIPPED_POLICY, RandomTuner
-from tv_rl_tuner.tuners import PolicyTuner
+from tv_rl_tuner.tuners import DeployedPolicyTuner
 
 pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
 
@@ -56,8 +56,10 @@ def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> 
         tuner = RandomTuner(seed, (W_MIN, W_MAX))
         schedule = np.array([tuner(np.zeros(9)) for _ in range(30)])
         assert np.ptp(schedule) > 100.0
-    else:  # the shipped DDPG actor on the observation the tuner node builds from the topics
-        policy = PolicyTuner.from_checkpoint(SHIPPED_POLICY)
+    else:  # the shipped DDPG actor on the observation the tuner node builds from the topics,
+        # run as the node runs it (numpy, no torch; equal to the torch actor to ~1e-7:
+        # tests/tv_rl_tuner/test_numpy_actor.py)
+        policy = DeployedPolicyTuner.from_checkpoint(SHIPPED_POLICY)
 
         def schedule(_j: int, obs: np.ndarray) -> np.ndarray:
             return policy(obs)

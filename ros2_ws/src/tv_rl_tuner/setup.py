@@ -28,7 +28,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "tv_tuner = tv_rl_tuner.node:main",
+            "tv_tuner = tv_rl_tuner.tuner_main:main",
         ]
     },
 )

@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from tv_common.jit import njit
 from tv_controller.params import C_LF, C_LR, C_TF, C_TR, C_WEMZ, C_WEX, C_WEY
 
 

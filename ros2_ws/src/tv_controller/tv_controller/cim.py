@@ -32,8 +32,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from tv_common.jit import njit
 from tv_controller.friction import estimate_friction_nb
 from tv_controller.params import (
     C_BGUARD,

@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from tv_common.jit import njit
 from tv_controller.params import (
     C_BF,
     C_BR,

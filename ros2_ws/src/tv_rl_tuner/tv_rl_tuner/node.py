@@ -1,9 +1,9 @@
 """``tv_tuner`` node: publishes the control weights W_df on ``/tv/w_df`` every agent period.
 
 Modes: ``manual`` (the paper's diag(100, 100, 100, 100)), ``ga`` (the constant weights of a
-``tv ga`` result), ``policy`` (a trained DDPG actor; only the actor is loaded: no replay buffer,
-critic or optimiser) and ``random`` (uniform in the bounds, seeded: exploration data for offline
-training).
+``tv ga`` result), ``policy`` (a trained DDPG actor; only the actor is loaded and run with
+numpy: no torch, replay buffer, critic or optimiser) and ``random`` (uniform in the bounds,
+seeded: exploration data for offline training).
 
 The observation of SPEC.md §5, s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y], is built from
 ``/tv/vehicle_state`` and ``/tv/driver_input`` with the controller's own CIM (the node never reads
@@ -36,8 +36,8 @@ from tv_rl_tuner.shipped import SHIPPED_POLICY
 from tv_rl_tuner.tuners import (
     MANUAL_W_DF,
     ConstantTuner,
+    DeployedPolicyTuner,
     ManualTuner,
-    PolicyTuner,
     Tuner,
     load_ga_result,
 )
@@ -86,7 +86,8 @@ def make_tuner(mode: str, manual: np.ndarray, ga_path: Path | None, policy_path:
             raise ValueError("mode ga needs ga_path (a 'tv ga' result JSON)")
         return load_ga_result(ga_path)
     if mode == "policy":
-        return PolicyTuner.from_checkpoint(policy_path or SHIPPED_POLICY)
+        # numpy forward pass from the checkpoint's weights: no torch in this process
+        return DeployedPolicyTuner.from_checkpoint(policy_path or SHIPPED_POLICY, bounds)
     if mode == "random":
         return RandomTuner(seed, bounds)
     return ConstantTuner(manual)  # unreachable: the parameter's choices are checked

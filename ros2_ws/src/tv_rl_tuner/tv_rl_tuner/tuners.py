@@ -2,7 +2,10 @@
 
 * `ManualTuner` — the paper's hand-tuned diag(100, 100, 100, 100);
 * `ConstantTuner` — one fixed W_df, e.g. the GA result (`load_ga_result`);
-* `PolicyTuner` — a DDPG actor, deterministic (no exploration noise), under ``torch.no_grad``.
+* `PolicyTuner` — a DDPG actor, deterministic (no exploration noise), under ``torch.no_grad``;
+* `DeployedPolicyTuner` — the same actor as the tuner node runs it: a numpy forward pass
+  (`tv_rl_tuner.rl.numpy_actor`), no torch in the process; equal to `PolicyTuner` to ~1e-7 in
+  the normalised action (not bit for bit).
 
 Every tuner has ``name``, ``constant`` (True when W_df does not depend on the observation, so a
 run can take the closed loop's one-call fast path), ``__call__(obs) -> (4,)`` for one
@@ -22,6 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from tv_controller.params import ControllerParams
 from tv_rl_tuner.env.spaces import (
+    ACTION_DIM,
+    OBS_DIM,
     OBS_OFFSET,
     OBS_SCALE,
     W_MAX,
@@ -121,6 +126,35 @@ class PolicyTuner(Tuner):
         with torch.no_grad():
             a = self.actor(x).numpy().astype(np.float64)
         return np.clip(action_to_weights(a, self.low, self.high), self.low, self.high)
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "policy": self.source}
+
+
+class DeployedPolicyTuner(Tuner):
+    """A DDPG actor without torch (`tv_rl_tuner.rl.numpy_actor.NumpyPolicy`): what the tuner
+    node deploys, and the in-process reference the lockstep graph is compared with."""
+
+    name = "DDPG"
+
+    def __init__(self, policy: Any, source: str | None = None) -> None:
+        self.policy = policy
+        self.source = source
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike[str],
+                        bounds: tuple[float, float] = (W_MIN, W_MAX)) -> DeployedPolicyTuner:
+        """Load the actor of a `tv train` checkpoint without torch; raises
+        `numpy_actor.PolicyFileError` (one line) for a bad file or one whose observation/action
+        sizes or scalings are not this code's (`env.spaces`) with the W_df ``bounds``."""
+        from tv_rl_tuner.rl.numpy_actor import PolicySpec, load_policy
+
+        expected = PolicySpec(OBS_DIM, ACTION_DIM, tuple(OBS_SCALE), tuple(OBS_OFFSET),
+                              float(bounds[0]), float(bounds[1]))
+        return cls(load_policy(path, expected), source=str(path))
+
+    def batch(self, obs: ArrayLike) -> NDArray[np.float64]:
+        return self.policy(np.asarray(obs, dtype=np.float64))
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "policy": self.source}

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tv_controller.closed_loop import OBS_NAMES
+from tv_controller.observation import OBS_NAMES
 from tv_controller.params import ControllerParams
 
 ACTION_DIM = 4
