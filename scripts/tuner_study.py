@@ -1,0 +1,127 @@
+#!/usr/bin/env python3
+"""Validation of trained tuners against the manual tuning (issue 13): the measurement that chooses
+the learner settings and the shipped policy — never the paper's 14 test conditions.
+
+For every run folder of one or more ``tv sweep`` outputs (or ``tv train`` folders), the policy
+runs with the controller preset it was trained with on the **validation conditions** — the
+``tv bench train`` evaluation conditions (10 draws from the training distribution, seed 12345)
+plus 10 more (seed 54321), all disjoint from the test table — next to the manual weights. Per
+condition: the ratios to manual of max |e_x|, the change of max |β| (°) and of RMS e_y (N), and a
+"win without a trade" when max |e_x| ≤ manual, max |β| ≤ manual and RMS e_y ≤ manual.
+
+Per setting (over seeds): median and spread (min … max) of the wins and of the mean e_x ratio.
+The shipped policy of a preset is the run with the most wins, then the lowest mean e_x ratio.
+
+Usage: ``python scripts/tuner_study.py runs/sweep-envelope runs/sweep-paper --json out.json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from tv_common.units import kmh_to_mps
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner
+from tv_rl_tuner.training.returns import evaluation_conditions
+from tv_rl_tuner.tuners import PolicyTuner
+
+
+def validation_conditions() -> list[EvalCondition]:
+    """20 (μ, v0) pairs from the training distribution, fixed seeds, disjoint from the test grid."""
+    pairs = evaluation_conditions(10, 12_345) + evaluation_conditions(10, 54_321)
+    return [EvalCondition(mu, v0) for mu, v0 in pairs]
+
+
+def validate(policy_path: Path, preset: str, conditions: list[EvalCondition]) -> dict:
+    """The policy against manual on ``conditions`` with controller preset ``preset``."""
+    loop = ClosedLoop(controller_params=load_controller_params(preset))
+    tuner = PolicyTuner.from_checkpoint(policy_path)
+    rows = []
+    for cond in conditions:
+        _, m = run_tuner(loop, tuner, cond)
+        _, ref = loop.run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario)
+        ex = m.max_abs_ex / ref.max_abs_ex
+        dbeta = m.max_abs_beta_deg - ref.max_abs_beta_deg
+        dey = m.rms_ey - ref.rms_ey
+        rows.append({"mu": cond.mu, "v0_kmh": cond.v0_kmh, "ex_ratio": ex, "dbeta_deg": dbeta,
+                     "drms_ey": dey, "terminated": m.terminated and not ref.terminated,
+                     "win": bool(ex <= 1.0 and dbeta <= 0.0 and dey <= 0.0
+                                 and not m.terminated)})
+    return {"wins": sum(r["win"] for r in rows), "n": len(rows),
+            "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),
+            "worst_dbeta_deg": float(max(r["dbeta_deg"] for r in rows)),
+            "worst_drms_ey": float(max(r["drms_ey"] for r in rows)),
+            "spins": sum(r["terminated"] for r in rows), "rows": rows}
+
+
+def runs_of(folder: Path) -> list[Path]:
+    """Every trained run below ``folder`` (a folder holding policy.pt and config.json)."""
+    return sorted(p.parent for p in folder.rglob("policy.pt")
+                  if (p.parent / "config.json").is_file())
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folders", type=Path, nargs="+", help="tv sweep / tv train output folders")
+    ap.add_argument("--json", type=Path, default=None, help="write the study here")
+    args = ap.parse_args()
+    conditions = validation_conditions()
+    runs = [r for f in args.folders for r in runs_of(f)]
+    if not runs:
+        ap.error("no trained runs (policy.pt + config.json) below the given folders")
+    results = []
+    for run in tqdm(runs, desc="validation", unit="run"):
+        cfg = json.loads((run / "config.json").read_text())
+        preset = str(cfg.get("controller_params") or "paper")
+        objective = str((cfg.get("env") or {}).get("objective") or "paper")
+        setting = {"controller_params": preset, "objective": objective,
+                   "reward_scale": cfg["ddpg"]["reward_scale"],
+                   "noise_sigma": cfg["ddpg"]["noise_sigma"],
+                   "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"]}
+        v = validate(run / "policy.pt", preset, conditions)
+        results.append({"run": str(run), "seed": cfg.get("seed"), "setting": setting, **v})
+    groups: dict[str, list[dict]] = {}
+    for r in results:
+        groups.setdefault(json.dumps(r["setting"], sort_keys=True), []).append(r)
+    summary = []
+    for key, rs in groups.items():
+        wins = [r["wins"] for r in rs]
+        ratio = [r["mean_ex_ratio"] for r in rs]
+        summary.append({"setting": json.loads(key), "n_seeds": len(rs),
+                        "wins_median": statistics.median(wins), "wins_min": min(wins),
+                        "wins_max": max(wins), "mean_ex_ratio_median": statistics.median(ratio),
+                        "mean_ex_ratio_min": min(ratio), "mean_ex_ratio_max": max(ratio),
+                        "spins": sum(r["spins"] for r in rs)})
+        print(f"{json.loads(key)}: {len(rs)} seeds, wins median {statistics.median(wins)} "
+              f"[{min(wins)}…{max(wins)}] of {rs[0]['n']}, mean e_x ratio median "
+              f"{statistics.median(ratio):.3f} [{min(ratio):.3f}…{max(ratio):.3f}], "
+              f"spins {sum(r['spins'] for r in rs)}")
+    best = {}
+    for r in results:
+        p = r["setting"]["controller_params"]
+        key = (r["wins"], -r["mean_ex_ratio"])
+        if p not in best or key > best[p][0]:
+            best[p] = (key, r)
+    for p, (_, r) in best.items():
+        print(f"best {p}: {r['run']} (wins {r['wins']}/{r['n']}, mean e_x ratio "
+              f"{r['mean_ex_ratio']:.3f}, worst Δβ {r['worst_dbeta_deg']:+.3f}°, "
+              f"worst ΔRMS e_y {r['worst_drms_ey']:+.1f} N)")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({
+            "validation_conditions": [{"mu": c.mu, "v0_kmh": c.v0_kmh} for c in conditions],
+            "settings": summary, "runs": results,
+            "best": {p: r["run"] for p, (_, r) in best.items()}}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
