@@ -61,8 +61,9 @@ def test_live_realtime_run_in_a_foxglove_client(tmp_path: Path) -> None:
             assert "time" in client.got.server_info["capabilities"]
             client.subscribe(STATE)
             client.get_parameters()
-            assert client.wait_for(lambda g: len(client.payloads(STATE)) >= 50, 30.0), \
-                f"{len(client.payloads(STATE))} states received"
+            assert client.wait_for(lambda g: len(client.payloads(STATE)) >= 50
+                                   and len(g.times) >= 50, 30.0), \
+                f"{len(client.payloads(STATE))} states, {len(client.got.times)} times received"
             assert client.got.parameters is not None
             params = {p["name"]: p["value"] for p in client.got.parameters}
             assert (params["port"], params["host"]) == (port, "127.0.0.1")
