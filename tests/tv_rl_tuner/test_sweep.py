@@ -275,6 +275,10 @@ def test_tiny_sweep_writes_every_summary_key(tiny):
                      "train.log", "result.json"):
             assert (d / name).is_file(), name
         assert len(train_returns(d)) == 3
+        rows = json.loads((d / "eval.json").read_text())["conditions"]
+        policy_rows = [r for r in rows if r["tuner"] == "DDPG"]
+        assert len(policy_rows) == 14 and len(rows) > 14  # evaluate adds reference rows
+        assert sorted(r["max_abs_ex"] for r in policy_rows) == sorted(run["max_abs_ex"].values())
         assert read_progress(d)["episode"] == 3  # the last episode reached the progress file
         assert json.loads((d / "config.json").read_text())["command"].startswith(
             "tv train --episodes 3 --reward-scale=")

@@ -8,10 +8,11 @@ Examples::
 
 One Ray task per (setting, seed) runs ``tv train`` with the setting's options (and every other
 ``tv train`` option given here, the same for all runs), then evaluates the trained policy:
-``eval_return`` (mean return, paper units, on the 10 fixed conditions of ``tv bench train``) and
-max |e_x| (N) on the paper's 14 conditions. Each run has its folder ``OUT/<setting>/seed-<s>/``
-(tv train's files, train.log, eval.json, result.json); ``OUT/summary.json`` holds every run and
-per setting the median, mean and standard deviation over seeds, printed as a table.
+``eval_return`` (mean return under the run's objective on the 10 fixed conditions of ``tv bench
+train``) and max |e_x| (N) on the paper's 14 conditions. Each run has its folder
+``OUT/<setting>/seed-<s>/`` (tv train's files, train.log, eval.json, result.json);
+``OUT/summary.json`` holds every run and per setting the median, mean and standard deviation over
+seeds, printed as a table.
 
 ``--grid KEY=V1,V2``: KEY is a ``tv train`` option (``reward_scale``, ``reward-scale`` or
 ``--reward-scale``), values are separated by commas, or by semicolons when a value holds commas
@@ -64,10 +65,11 @@ _RESERVED_WHY = {
     "help": "not a setting",
 }
 EVAL_DESCRIPTION = {
-    "eval_return": "mean episode return (paper units) of the greedy policy on the 10 fixed "
-                   "conditions of tv bench train (evaluation_conditions, seed 12345), paper "
-                   "reward weights and 15 s episodes",
-    "max_abs_ex": "max |e_x| in N per condition of the paper grid (14 conditions, tv eval)",
+    "eval_return": "mean episode return of the greedy policy on the 10 fixed conditions of "
+                   "tv bench train (evaluation_conditions, seed 12345), 15 s episodes, under "
+                   "the run's objective and controller parameters",
+    "max_abs_ex": "the policy's max |e_x| in N per condition of the paper grid (14 "
+                  "conditions, tv eval)",
     "eval_return_std": "sample standard deviation over the ok seeds (ddof 1)",
 }
 

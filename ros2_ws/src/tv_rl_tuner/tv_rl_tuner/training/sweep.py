@@ -5,16 +5,16 @@ A sweep is a grid of *settings* (each an ordered set of ``tv train`` options, e.
 with the setting's options, ``--seed SEED --out DIR/<setting>/seed-<SEED>/``, then the evaluation
 of the trained policy:
 
-- ``eval_return``: the mean episode return (paper units: the reward
-  −0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²) + 6 M + N summed over the 30 agent steps of a 15 s episode)
-  of the greedy policy on the 10 fixed training-distribution conditions ``tv bench train`` uses
-  (`tv_rl_tuner.training.returns.evaluation_conditions`, seed 12 345). It is always the paper's
-  reward and episode length, whatever the run trained with, so settings compare on one scale
-  (the controller is the run's own, ``--controller-params``);
-- ``max_abs_ex``: max |e_x| in N on each of the paper's 14 conditions (`evaluation.evaluate`,
-  grid ``paper``: μ 0.4 … 0.7 at 100 km/h, v0 70 … 130 km/h at μ 0.4, the shared condition once,
-  and the out-of-distribution case), keyed ``mu0.4_v100``, ``mu0.45_v100``, …, ``mu0.4_v130``,
-  ``ood``.
+- ``eval_return``: the mean episode return of the greedy policy on the 10 fixed
+  training-distribution conditions ``tv bench train`` uses
+  (`tv_rl_tuner.training.returns.evaluation_conditions`, seed 12 345), 15 s episodes, under the
+  run's objective (``tv train --objective``, as ``tv bench train`` reports it) with the default
+  reward weights and the run's controller parameters (``--controller-params``). Returns of
+  different objectives are on different scales; compare such settings by ``max_abs_ex``;
+- ``max_abs_ex``: max |e_x| in N of the policy (not of the manual or no-TV rows that
+  `evaluation.evaluate` adds) on each of the paper's 14 conditions (grid ``paper``: μ 0.4 … 0.7
+  at 100 km/h, v0 70 … 130 km/h at μ 0.4, the shared condition once, and the out-of-distribution
+  case), keyed ``mu0.4_v100``, ``mu0.45_v100``, …, ``mu0.4_v130``, ``ood``.
 
 A run folder holds ``tv train``'s files (checkpoint.pt, policy.pt, returns.csv, reward_curve.png,
 config.json), ``train.log`` (its output), ``progress.json`` (the last finished episode, updated
@@ -288,13 +288,13 @@ def condition_key(mu: float, v0_kmh: float, scenario: str) -> str:
 
 def evaluate_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """Evaluate the policy ``tv train`` left in ``run_dir`` (see the module docstring), with the
-    controller parameters it trained with (``controller_params`` of its config.json; ``paper``
-    if absent).
+    controller parameters and the objective it trained with (``controller_params`` and
+    ``env.objective`` of its config.json; ``paper`` if absent).
 
-    Returns ``{"eval_conditions": [{"mu", "v0_kmh"}], "eval_returns": [...], "eval_return": mean
-    (paper units), "max_abs_ex": {condition: N}, "grid": "paper", "controller_params": name,
-    "conditions": rows}`` (rows as in ``tv eval --json``). Raises `CheckpointError` for a
-    missing or bad checkpoint.
+    Returns ``{"eval_conditions": [{"mu", "v0_kmh"}], "eval_returns": [...], "eval_return": their
+    mean, "max_abs_ex": {condition: N}, "grid": "paper", "controller_params", "objective",
+    "conditions": rows}`` (rows as in ``tv eval --json``). Raises `CheckpointError` for a missing
+    or bad checkpoint.
     """
     import numpy as np
 
@@ -312,15 +312,16 @@ def evaluate_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     except (OSError, ValueError):
         trained = {}
     cp_name = str(trained.get("controller_params") or "paper")
+    objective = str((trained.get("env") or {}).get("objective") or "paper")
     cp = load_controller_params(cp_name)
     agent = load_agent(run_dir / "checkpoint.pt")
     conditions = evaluation_conditions()
     returns = evaluate_returns(greedy(agent), conditions,
-                               env=make_env({"controller_params": cp}))
-    ev = evaluate([PolicyTuner.from_checkpoint(run_dir / "policy.pt")], "paper",
-                  loop=ClosedLoop(controller_params=cp))
+                               env=make_env({"controller_params": cp, "objective": objective}))
+    policy = PolicyTuner.from_checkpoint(run_dir / "policy.pt")
+    ev = evaluate([policy], "paper", loop=ClosedLoop(controller_params=cp), objective=objective)
     max_abs_ex = {condition_key(r.condition.mu, r.condition.v0_kmh, r.condition.scenario):
-                  _finite(r.metrics.max_abs_ex) for r in ev.runs}
+                  _finite(r.metrics.max_abs_ex) for r in ev.runs if r.tuner == policy.name}
     return {
         "eval_conditions": [{"mu": m, "v0_kmh": v} for m, v in conditions],
         "eval_returns": [_finite(r) for r in returns],
@@ -328,6 +329,7 @@ def evaluate_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         "max_abs_ex": max_abs_ex,
         "grid": "paper",
         "controller_params": cp_name,
+        "objective": objective,
         "conditions": ev.rows(),
     }
 
