@@ -136,20 +136,23 @@ def test_invalid_weights_are_rejected():
 
 
 def test_cli_rejects_invalid_weights(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exc:
-        tv_main(["train", "--out", str(tmp_path / "t"), "--reward-weights", "1,2"])
-    assert exc.value.code == 2
+    assert tv_main(["train", "--out", str(tmp_path / "t"), "--reward-weights", "1,2"]) == 2
     assert "--reward-weights" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        tv_main(["ga", "--out", str(tmp_path / "g.json"), "--objective", "paper",
-                 "--cost-weights", "0,0,0"])
-    assert exc.value.code == 2
+    assert tv_main(["ga", "--out", str(tmp_path / "g.json"), "--objective", "paper",
+                    "--cost-weights", "0,0,0"]) == 2
     assert "not all be zero" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        tv_main(["bag", "dataset", "x.mcap", "--out", "d.npz", "--reward-weights", "1,-1,0"])
-    assert exc.value.code == 2
+    from mcap.writer import Writer
+
+    bag = tmp_path / "x.mcap"
+    with open(bag, "wb") as fh:  # a valid, empty recording: only the weights are wrong
+        w = Writer(fh)
+        w.start()
+        w.finish()
+    assert tv_main(["bag", "dataset", str(bag), "--out", str(tmp_path / "d.npz"),
+                    "--reward-weights", "1,-1,0"]) == 2
     assert ">= 0" in capsys.readouterr().err
     # offline training takes its rewards from the dataset: the option is refused
+    np.savez(tmp_path / "d.npz", obs=np.zeros((1, 9)))
     assert tv_main(["train", "--offline", str(tmp_path / "d.npz"), "--out", str(tmp_path / "o"),
                     "--objective", "paper", "--reward-weights", "10,0,5"]) == 2
     assert "tv bag dataset --reward-weights" in capsys.readouterr().err

@@ -92,6 +92,10 @@ class DDPGConfig:
     noise_sigma_decay: float = 1e-3  # per agent step
     noise_sigma_min: float = 0.0
     num_envs: int = 1  # rows of the noise state (parallel environments)
+    # beyond the paper: start the actor at this W_df (all four entries; e.g. 100 = the manual
+    # tuning): output layer U(±3e-3) and bias atanh of the action (Lillicrap et al. 2016's
+    # final-layer init); None = torch's default init (the paper's behaviour)
+    initial_action: float | None = None
     seed: int = 0
     flush_denormal: bool = True  # set torch.set_flush_denormal(True) at agent construction
 
@@ -125,6 +129,18 @@ class Losses(NamedTuple):
 
     critic: float  # 0.5 · mean (Q(s, a) − y)²
     actor: float  # −mean Q(s, μ(s))
+
+
+def start_actor_at(actor: Actor, w_df: float, low: float, high: float) -> None:
+    """Make ``actor`` start near the constant action ``w_df`` (W_df units, in (low, high)):
+    output-layer weights U(±3e-3), bias atanh of the normalised action."""
+    a = (float(w_df) - 0.5 * (low + high)) / (0.5 * (high - low))
+    if not -1.0 < a < 1.0:
+        raise ValueError(f"initial_action must lie inside ({low}, {high}), got {w_df}")
+    last = actor.net[-1]
+    with torch.no_grad():
+        last.weight.uniform_(-3e-3, 3e-3)
+        last.bias.fill_(float(np.arctanh(a)))
 
 
 def configure_torch(num_threads: int = 1, flush_denormal: bool = True) -> None:
@@ -281,6 +297,8 @@ class DDPGAgent:
             torch.manual_seed(c.seed)
             self.actor = Actor(c.obs_dim, c.action_dim, c.hidden)
             self.critic = Critic(c.obs_dim, c.action_dim, c.hidden)
+            if c.initial_action is not None:
+                start_actor_at(self.actor, c.initial_action, c.action_low, c.action_high)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optim = make_adam(self.actor, c.actor_lr, c.weight_decay)
