@@ -54,23 +54,29 @@ from tv_controller.params import (
 
 
 @njit(cache=True)
+def steady_state_yaw_rate_nb(delta, v, c):
+    """r_ss = v δ / (L + K_us v²) of the linear single-track reference (rad/s) at speed v > 0
+    (already guarded by v_min), with the denominator held at 1e-3 L above a critical speed."""
+    L = c[C_LF] + c[C_LR]
+    den = L + c[C_KUS] * v * v
+    if den < 1e-3 * L:
+        den = 1e-3 * L
+    return v * delta / den
+
+
+@njit(cache=True)
 def desired_forces_nb(delta, tff, vx, r, c, out):
     """Desired C.G. forces into out[3] = (Fx* N, Fy* N, Gz* N m); returns r_d (rad/s).
 
     delta: road-wheel steer (rad); tff: driver torque per wheel (4,) N m; vx: m/s; r: rad/s;
     c: controller array (`params.controller_array`).
     """
-    reff = c[C_REFF]
     m = c[C_M]
     g = c[C_G]
     mu = c[C_MUNOM]
-    L = c[C_LF] + c[C_LR]
-    out[0] = (tff[0] + tff[1] + tff[2] + tff[3]) / reff
+    out[0] = (tff[0] + tff[1] + tff[2] + tff[3]) / c[C_REFF]
     v = max(vx, c[C_VMIN])
-    den = L + c[C_KUS] * v * v
-    if den < 1e-3 * L:
-        den = 1e-3 * L
-    r_ss = v * delta / den
+    r_ss = steady_state_yaw_rate_nb(delta, v, c)
     r_lim = mu * g / v
     a = abs(r_ss)
     if a > r_lim:
@@ -91,16 +97,11 @@ def desired_forces_nb(delta, tff, vx, r, c, out):
 def desired_forces_envelope_nb(delta, tff, vx, vy, r, mu_hat, c, out):
     """Envelope CIM: desired C.G. forces into out[3] (N, N, N m) for friction estimate μ̂;
     returns r_d (rad/s). vy: lateral velocity, m/s (sideslip β = atan2(vy, vx))."""
-    reff = c[C_REFF]
     m = c[C_M]
     g = c[C_G]
-    L = c[C_LF] + c[C_LR]
-    out[0] = (tff[0] + tff[1] + tff[2] + tff[3]) / reff
+    out[0] = (tff[0] + tff[1] + tff[2] + tff[3]) / c[C_REFF]
     v = max(vx, c[C_VMIN])
-    den = L + c[C_KUS] * v * v
-    if den < 1e-3 * L:
-        den = 1e-3 * L
-    r_ss = v * delta / den
+    r_ss = steady_state_yaw_rate_nb(delta, v, c)
     a = min(abs(r_ss), c[C_KYAW] * mu_hat * g / v)
     beta_lim = math.atan(c[C_KBETA] * mu_hat * g)
     x = abs(math.atan2(vy, v)) / beta_lim
