@@ -32,7 +32,7 @@ from tv_controller.allocation import cg_forces
 from tv_controller.cim import CommandInterpreter
 from tv_controller.params import controller_array, load_controller_params, validate_w_df
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
-from tv_rl_tuner.shipped import SHIPPED_POLICY
+from tv_rl_tuner.shipped import SHIPPED_POLICY, shipped_ga, shipped_policy  # noqa: F401
 from tv_rl_tuner.tuners import (
     MANUAL_W_DF,
     ConstantTuner,
@@ -48,8 +48,9 @@ MODES = ("manual", "ga", "policy", "random")
 PARAMS = [
     Param("mode", "manual", "where W_df comes from", choices=MODES),
     Param("manual_w_df", list(MANUAL_W_DF), "manual W_df diagonal FL, FR, RL, RR"),
-    Param("ga_path", "", "tv ga result JSON (mode ga)"),
-    Param("policy_path", "", "tv train checkpoint (mode policy); empty: the shipped policy"),
+    Param("ga_path", "", "tv ga result JSON (mode ga); empty: the shipped result of the preset"),
+    Param("policy_path", "", "tv train checkpoint (mode policy); empty: the shipped policy of "
+          "the preset"),
     Param("seed", 0, "seed of mode random", 0, 2**31 - 1),
     Param("trigger", "timer", "when to publish", choices=("timer", "state")),
     Param("agent_period", 0.5, "agent period [s]", 0.01, 60.0),
@@ -77,17 +78,21 @@ class RandomTuner(Tuner):
 
 
 def make_tuner(mode: str, manual: np.ndarray, ga_path: Path | None, policy_path: Path | None,
-               seed: int, bounds: tuple[float, float]) -> Tuner:
-    """The tuner core of ``mode``; clear errors for a missing GA result or checkpoint."""
+               seed: int, bounds: tuple[float, float], preset: str = "paper") -> Tuner:
+    """The tuner core of ``mode``; clear errors for a missing GA result or checkpoint. Without
+    a path, ``ga`` and ``policy`` use the shipped result / policy of ``preset``."""
     if mode == "manual":
         return ManualTuner(manual)
     if mode == "ga":
+        ga_path = ga_path or shipped_ga(preset)
         if ga_path is None:
-            raise ValueError("mode ga needs ga_path (a 'tv ga' result JSON)")
+            raise ValueError(f"mode ga needs ga_path (a 'tv ga' result JSON): no GA result is "
+                             f"shipped for preset {preset!r}")
         return load_ga_result(ga_path)
     if mode == "policy":
         # numpy forward pass from the checkpoint's weights: no torch in this process
-        return DeployedPolicyTuner.from_checkpoint(policy_path or SHIPPED_POLICY, bounds)
+        return DeployedPolicyTuner.from_checkpoint(policy_path or shipped_policy(preset),
+                                                   bounds)
     if mode == "random":
         return RandomTuner(seed, bounds)
     return ConstantTuner(manual)  # unreachable: the parameter's choices are checked
@@ -111,7 +116,8 @@ class TunerNode(Node):
                                 ga_path=Path(cfg["ga_path"]) if cfg["ga_path"] else None,
                                 policy_path=Path(cfg["policy_path"]) if cfg["policy_path"]
                                 else None, seed=cfg["seed"],
-                                bounds=(cparams.w_df_min, cparams.w_df_max))
+                                bounds=(cparams.w_df_min, cparams.w_df_max),
+                                preset=cfg["preset"])
         self.source = {"manual": "manual", "ga": "ga", "policy": "ddpg",
                        "random": "random"}[cfg["mode"]]
         self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
@@ -133,9 +139,13 @@ class TunerNode(Node):
                                      topics.validate_vehicle_state, self._on_state, log)
         self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput,
                                      topics.validate_driver_input, self._on_input, log)
-        for inbox in (self.in_state, self.in_input):
-            self.create_subscription(inbox.msg_type, inbox.topic, inbox,
-                                     topics.qos_for(inbox.topic, cfg["control_period"]), raw=True)
+        for inbox in (self.in_input, self.in_state):  # the state last (see tv_sim's start)
+            # a deep reader history: the CIM must follow every step in order (the envelope's
+            # friction estimate), and nothing waits for this node between agent steps, so a
+            # moment of lag must queue states, not overwrite them (the publisher keeps 1)
+            qos = topics.qos_for(inbox.topic, cfg["control_period"])
+            qos.depth = 1000
+            self.create_subscription(inbox.msg_type, inbox.topic, inbox, qos, raw=True)
         if cfg["trigger"] == "timer":
             self.create_timer(cfg["agent_period"], self._on_timer)
         Diagnostics(self, lambda: {"mode": cfg["mode"], "published": self.published,
