@@ -54,10 +54,10 @@ def test_termination_is_penalised_and_shapes():
 
 
 def test_ga_improves_on_initial_population_and_is_deterministic():
-    cfg = GAConfig(seed=3, **SMALL)
+    cfg = GAConfig(seed=3, objective="paper", **SMALL)
     r1 = run_ga(cfg)
     r2 = run_ga(cfg)
-    cost = EpisodeCost(r1.conditions)
+    cost = EpisodeCost(r1.conditions, objective="paper")
     initial = cost.mean_cost(np.array(r1.initial_population))
     assert len(r1.initial_population) == 6
     assert r1.initial_best_cost == pytest.approx(initial.min(), rel=1e-12)
@@ -67,8 +67,19 @@ def test_ga_improves_on_initial_population_and_is_deterministic():
     assert all(b <= a for a, b in zip(r1.history, r1.history[1:], strict=False))  # elitism
     assert all(40.0 <= w <= 1000.0 for w in r1.best_w_df)
     assert r1.best_w_df == r2.best_w_df and r1.history == r2.history
-    r3 = run_ga(GAConfig(seed=4, **SMALL))
+    r3 = run_ga(GAConfig(seed=4, objective="paper", **SMALL))
     assert r3.best_w_df != r1.best_w_df
+
+
+def test_relative_ga_starts_from_the_manual_weights_and_never_ends_worse():
+    """With the relative objective the manual W_df is in the initial population (the paper's GA
+    is left as it was), so the result is never worse than manual on the GA's own conditions."""
+    r = run_ga(GAConfig(seed=3, objective="relative", **SMALL))
+    assert r.initial_population[0] == [100.0, 100.0, 100.0, 100.0]
+    assert r.best_cost <= r.manual_cost
+    assert r.initial_best_cost <= r.manual_cost
+    paper = run_ga(GAConfig(seed=3, objective="paper", **SMALL))
+    assert [100.0] * 4 not in paper.initial_population
 
 
 def test_ga_config_rejects_bad_settings():

@@ -78,6 +78,9 @@ class GAConfig:
     cost_weights: tuple[float, float, float] = ERROR_WEIGHTS  # (w_x, w_y, w_Mz); paper: 10, 5, 5
     controller_params: str = "paper"  # controller preset name or YAML path
     objective: str = DEFAULT_OBJECTIVE  # the cost: "relative" or "paper" (env.objective)
+    # beyond the paper: one member of the initial population is the manual W_df (the incumbent
+    # a tuning must beat); None = yes, except for the paper objective (its GA stays the paper's)
+    include_manual: bool | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "cost_weights", check_error_weights(self.cost_weights))
@@ -252,7 +255,14 @@ def run_ga(config: GAConfig | None = None,
         if on_generation is not None:
             on_generation(int(ga.generations_completed), -float(np.max(ga.last_generation_fitness)))
 
+    include_manual = cfg.objective != "paper" if cfg.include_manual is None else cfg.include_manual
+    extra: dict[str, Any] = {}
+    if include_manual:  # uniform population (seeded) with the manual weights as its first member
+        pop = np.random.default_rng(cfg.seed).uniform(W_MIN, W_MAX, size=(cfg.population, 4))
+        pop[0] = MANUAL_W_DF
+        extra["initial_population"] = pop
     ga = pygad.GA(
+        **extra,
         num_generations=cfg.generations,
         num_parents_mating=cfg.parents_mating,
         sol_per_pop=cfg.population,
