@@ -32,13 +32,15 @@ def test_run_writes_metrics_traces_plot(tmp_path, capsys):
 
 
 def test_bad_inputs_return_2(tmp_path, capsys):
-    assert run_cli.main(_parse(["--mu", "-1"])) == 2
-    assert run_cli.main(_parse(["--traces", str(tmp_path / "x.txt")])) == 2
+    from tv_bringup.cli import main as tv  # bad input: exit 2, one line (tests/cli has them all)
+
+    assert tv(["run", "--mu", "-1"]) == 2
+    assert tv(["run", "--traces", str(tmp_path / "x.txt")]) == 2
     if importlib.util.find_spec("pyarrow") is None:
-        assert run_cli.main(_parse(["--traces", str(tmp_path / "x.parquet")])) == 2
+        assert tv(["run", "--traces", str(tmp_path / "x.parquet")]) == 2
         assert "pyarrow" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        _parse(["--weights", "1,2,3"])
+    assert tv(["run", "--weights", "1,2,3"]) == 2
+    assert "--weights" in capsys.readouterr().err
 
 
 def test_no_tv_and_clipped_weights(capsys):

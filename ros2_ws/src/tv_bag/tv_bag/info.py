@@ -15,12 +15,10 @@ def bag_info(path: str | Path) -> dict:
     """File size, duration, start/end, message counts, per-topic type/count/rate/serialisation,
     and the recorded ``parameters``/``summary`` metadata."""
     path = Path(path)
+    reader.check_recording(path)  # RecordingError: not MCAP, or no summary (unfinished)
     with open(path, "rb") as f:
         header = make_reader(f).get_header()
     summary = reader.summary_or_none(path)
-    if summary is None or summary.statistics is None:
-        raise ValueError(f"{path} has no summary/statistics (unfinished recording?): "
-                         "run 'tv bag recover' on it")
     st = summary.statistics
     start, end = st.message_start_time, st.message_end_time
     duration = (end - start) * 1e-9 if st.message_count else 0.0

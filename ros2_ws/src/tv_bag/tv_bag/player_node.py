@@ -41,7 +41,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from tv_bag import schema as sch
-from tv_bag.reader import summary_or_none
+from tv_bag.reader import check_recording, summary_or_none
 from tv_bag.writer import INFINITE_NS, cdr_stamp_ns, parse_qos_yaml
 from tv_common import topics
 from tv_common.ros_params import Param, declare, run_node
@@ -130,10 +130,8 @@ class PlayerNode(Node):
         if not cfg["input"]:
             raise ValueError("parameter 'input' (the MCAP file) is required")
         self.path = Path(cfg["input"])
+        check_recording(self.path)  # RecordingError (a ValueError): not MCAP, unfinished
         summary = summary_or_none(self.path)
-        if summary is None:
-            raise ValueError(f"{self.path} has no summary (an unfinished recording?): "
-                             "run 'tv bag recover' on it first")
         wanted = set(cfg["topics"])
         play_all = "*" in wanted or not wanted
         self.channels = {}

@@ -20,6 +20,32 @@ from tv_bag.evaluate import TOPICS, RunCollector
 
 PARAMETERS = "parameters"  # metadata record: {node name: JSON object of its parameters}
 SUMMARY = "summary"        # metadata record: {metric: JSON value}
+MAGIC = b"\x89MCAP0\r\n"   # first (and last) bytes of every MCAP file
+NO_SUMMARY = "no summary (unfinished recording?): run 'tv bag recover' on it"
+
+
+class RecordingError(ValueError):
+    """A file that cannot be read as a (finished) tv recording; the message names it."""
+
+
+def check_recording(path: str | Path, finished: bool = True) -> None:
+    """Raise `RecordingError` unless ``path`` is a readable MCAP file and, with ``finished``, one
+    with a summary (the footer a recorder writes when it stops cleanly)."""
+    path = Path(path)
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, not an MCAP recording")
+    try:
+        with open(path, "rb") as f:
+            magic = f.read(len(MAGIC))
+    except OSError as exc:
+        raise RecordingError(f"{path}: {exc.strerror or exc}") from exc
+    if magic != MAGIC:
+        raise RecordingError(f"{path}: not an MCAP file (it does not start with the MCAP magic "
+                             "bytes)" if magic else f"{path}: empty file, not an MCAP recording")
+    if finished:
+        summary = summary_or_none(path)
+        if summary is None or summary.statistics is None:
+            raise RecordingError(f"{path}: {NO_SUMMARY}")
 
 
 @dataclass(frozen=True)

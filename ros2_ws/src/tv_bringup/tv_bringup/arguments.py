@@ -4,6 +4,9 @@ heavier than argparse imported until an option is parsed (``tv COMMAND --help`` 
 from __future__ import annotations
 
 import argparse
+import math
+import os
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -19,3 +22,167 @@ def error_weights_arg(text: str) -> ErrorWeights:
         return parse_error_weights(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+# ------------------------------------------------------------------ numbers and strings
+def _number(text: str, kind: type = float) -> float:
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """argparse ``type=``: a finite number (no NaN, no infinity)."""
+    return _number(text)
+
+
+def positive_float(text: str) -> float:
+    """argparse ``type=``: a finite number > 0."""
+    value = _number(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return value
+
+
+def nonnegative_float(text: str) -> float:
+    """argparse ``type=``: a finite number >= 0."""
+    value = _number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
+def probability(text: str) -> float:
+    """argparse ``type=``: a number in [0, 1]."""
+    value = _number(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not in [0, 1]")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse ``type=``: an integer >= 1."""
+    value = int(_number(text, int))
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """argparse ``type=``: an integer >= 0."""
+    value = int(_number(text, int))
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
+def nonempty(text: str) -> str:
+    """argparse ``type=``: a string that is not empty or blank."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return text
+
+
+# ------------------------------------------------------------------ paths
+def _path(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path")
+    return Path(text)
+
+
+def _file_in_the_way(path: Path) -> Path | None:
+    """The first existing ancestor of ``path`` that is a file, not a directory (None: none)."""
+    for parent in path.parents:
+        if parent.exists():
+            return parent if not parent.is_dir() else None
+    return None
+
+
+def input_file(text: str) -> Path:
+    """argparse ``type=``: an existing, readable file (not a directory)."""
+    path = _path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path}: is a directory, not a file")
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{path}: no such file")
+    if not os.access(path, os.R_OK):
+        raise argparse.ArgumentTypeError(f"{path}: not readable (permission denied)")
+    return path
+
+
+def input_dir(text: str) -> Path:
+    """argparse ``type=``: an existing directory."""
+    path = _path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path}: is a file, not a directory")
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{path}: no such directory")
+    return path
+
+
+def output_file(text: str) -> Path:
+    """argparse ``type=``: a file to write (missing folders are created): not a directory, and
+    no file where a folder of its path should be."""
+    path = _path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path}: is a directory, not a file")
+    blocker = _file_in_the_way(path)
+    if blocker is not None:
+        raise argparse.ArgumentTypeError(f"{path}: {blocker} is a file, not a directory")
+    return path
+
+
+def output_dir(text: str) -> Path:
+    """argparse ``type=``: a directory to write into (created if missing): not a file."""
+    path = _path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path}: is a file, not a directory")
+    blocker = _file_in_the_way(path)
+    if blocker is not None:
+        raise argparse.ArgumentTypeError(f"{path}: {blocker} is a file, not a directory")
+    return path
+
+
+def recording(text: str) -> Path:
+    """argparse ``type=``: a finished MCAP recording (`tv_bag.reader.check_recording`)."""
+    return _mcap(text, finished=True)
+
+
+def mcap_file(text: str) -> Path:
+    """argparse ``type=``: an MCAP file, finished or not (for ``tv bag recover``)."""
+    return _mcap(text, finished=False)
+
+
+def _mcap(text: str, finished: bool) -> Path:
+    from tv_bag.reader import RecordingError, check_recording
+
+    path = input_file(text)
+    try:
+        check_recording(path, finished=finished)
+    except RecordingError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return path
+
+
+# ------------------------------------------------------------------ checkpoints
+def load_policy(path: Path, controller_params: object = None, flag: str = "--policy") -> object:
+    """The `tv_rl_tuner.tuners.PolicyTuner` of checkpoint ``path``; a `CliError` naming ``flag``
+    for a file that is not a tv checkpoint, has the wrong shape, or was trained for W_df bounds
+    other than those of ``controller_params`` (a `ControllerParams`, None: not checked)."""
+    from tv_bringup.errors import CliError, reading
+    from tv_rl_tuner.tuners import PolicyTuner
+
+    with reading(path, flag):
+        tuner = PolicyTuner.from_checkpoint(path)
+    if controller_params is not None:
+        lo, hi = controller_params.w_df_min, controller_params.w_df_max
+        if (float(tuner.low), float(tuner.high)) != (float(lo), float(hi)):
+            raise CliError(f"{flag} {path}: the policy was trained for W_df in "
+                           f"[{tuner.low:g}, {tuner.high:g}], the controller preset bounds "
+                           f"W_df to [{lo:g}, {hi:g}]: train it with that preset")
+    return tuner

@@ -209,9 +209,14 @@ def load_controller_params(name_or_path: str | Path = "paper") -> ControllerPara
     if not p.is_file():
         avail = sorted(q.stem for q in PRESET_DIR.glob("*.yaml"))
         raise FileNotFoundError(f"controller parameter file {p} not found (presets: {avail})")
-    data = yaml.safe_load(p.read_text()) or {}
-    if "tv_controller" in data:
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{p}: not valid YAML: {' '.join(str(exc).split())}") from exc
+    if isinstance(data, dict) and "tv_controller" in data:
         data = data["tv_controller"]
+    if not isinstance(data, dict):
+        raise ValueError(f"{p}: expected a mapping of controller parameter names to values")
     return ControllerParams.from_dict(data)
 
 

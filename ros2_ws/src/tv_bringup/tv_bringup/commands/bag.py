@@ -15,50 +15,79 @@ import json
 import sys
 from pathlib import Path
 
-from tv_bringup.arguments import error_weights_arg
+from tv_bringup.arguments import (
+    error_weights_arg,
+    mcap_file,
+    nonempty,
+    nonnegative_float,
+    nonnegative_int,
+    output_file,
+    positive_float,
+    recording,
+)
+from tv_bringup.errors import CliError, reading
+
+EXAMPLES = {
+    "info": "tv bag info runs/main/run.mcap",
+    "play": "tv bag play runs/main/run.mcap --rate 2",
+    "eval": "tv bag eval runs/main/run.mcap --json runs/main/eval.json",
+    "dataset": "tv bag dataset runs/*/run.mcap --out runs/data.npz",
+    "recover": "tv bag recover runs/main/run.mcap -o runs/main/fixed.mcap",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Sub-commands of ``tv bag``."""
     sub = parser.add_subparsers(dest="bag_command", required=True, metavar="SUBCOMMAND")
-    p = sub.add_parser("info", help="topics, types, counts, rates, duration, parameters")
-    p.add_argument("bag", type=Path, metavar="RUN.mcap")
+    parser.epilog = "example:\n  " + EXAMPLES["info"]
+
+    def add(name: str, text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=text, description=text,
+                           epilog=f"example:\n  {EXAMPLES[name]}",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.set_defaults(prog=p.prog)  # errors are reported as 'tv bag NAME: …'
+        return p
+
+    p = add("info", "topics, types, counts, rates, duration, parameters")
+    p.add_argument("bag", type=recording, metavar="RUN.mcap")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
 
-    p = sub.add_parser("play", help="republish a recording with its original timing")
-    p.add_argument("bag", type=Path, metavar="RUN.mcap")
-    p.add_argument("--rate", type=float, default=1.0, help="speed factor (default: 1)")
-    p.add_argument("--topics", nargs="+", default=None, help="topics to play (default: all)")
+    p = add("play", "republish a recording with its original timing")
+    p.add_argument("bag", type=recording, metavar="RUN.mcap")
+    p.add_argument("--rate", type=positive_float, default=1.0, help="speed factor (default: 1)")
+    p.add_argument("--topics", type=nonempty, nargs="+", default=None,
+                   help="topics to play (default: all)")
     p.add_argument("--loop", action="store_true", help="start again at the end")
     p.add_argument("--timing", choices=("stamp", "log_time"), default="stamp",
                    help="stamp: by header stamps, a step's messages together (default); "
                         "log_time: recorded order at log times, as rosbag2")
     p.add_argument("--clock", action=argparse.BooleanOptionalAction, default=True,
                    help="publish /clock from the recording (default: on)")
-    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+    p.add_argument("--wait-subscribers", type=nonnegative_int, default=0, metavar="N",
                    help="wait for N subscribers on --wait-topic before starting")
-    p.add_argument("--wait-topic", default="/tv/vehicle_state")
+    p.add_argument("--wait-topic", type=nonempty, default="/tv/vehicle_state")
     p.add_argument("--answer-topic", default="", metavar="TOPIC",
                    help="lockstep replay: after each --wait-topic message wait for the answer "
                         "with the same step on TOPIC (e.g. /tv/wheel_torques)")
-    p.add_argument("--start-delay", type=float, default=0.5, metavar="S")
+    p.add_argument("--start-delay", type=nonnegative_float, default=0.5, metavar="S")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    help="further ROS arguments for the player node")
 
-    p = sub.add_parser("eval", help="SPEC §7 metrics from recordings")
-    p.add_argument("bags", type=Path, nargs="+", metavar="RUN.mcap")
-    p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write JSON here")
+    p = add("eval", "SPEC §7 metrics from recordings")
+    p.add_argument("bags", type=recording, nargs="+", metavar="RUN.mcap")
+    p.add_argument("--json", type=output_file, default=None, metavar="PATH",
+                   help="write JSON here")
 
-    p = sub.add_parser("dataset", help="agent-period transitions for offline training")
-    p.add_argument("bags", type=Path, nargs="+", metavar="RUN.mcap")
-    p.add_argument("--out", type=Path, required=True, metavar="data.npz")
+    p = add("dataset", "agent-period transitions for offline training")
+    p.add_argument("bags", type=recording, nargs="+", metavar="RUN.mcap")
+    p.add_argument("--out", type=output_file, required=True, metavar="data.npz")
     p.add_argument("--reward-weights", type=error_weights_arg, default=None, metavar="WX,WY,WMZ",
                    help="error weights of the reward (default 10,5,5 = the paper's; beyond "
                         "the paper: docs/beyond_paper.md)")
 
-    p = sub.add_parser("recover", help="complete a recording left without summary/footer")
-    p.add_argument("bag", type=Path, metavar="RUN.mcap")
-    p.add_argument("-o", "--output", type=Path, default=None, metavar="OUT.mcap",
+    p = add("recover", "complete a recording left without summary/footer")
+    p.add_argument("bag", type=mcap_file, metavar="RUN.mcap")
+    p.add_argument("-o", "--output", type=output_file, default=None, metavar="OUT.mcap",
                    help="default: RUN.recovered.mcap next to the input")
 
 
@@ -81,8 +110,9 @@ def play_argv(args: argparse.Namespace) -> list[str]:
             "-p", f"clock:={'true' if args.clock else 'false'}",
             "-p", f"min_subscribers:={int(args.wait_subscribers)}",
             "-p", f"wait_topic:={args.wait_topic}",
-            "-p", f"start_delay:={float(args.start_delay)}",
-            "-p", f"answer_topic:={args.answer_topic}"]
+            "-p", f"start_delay:={float(args.start_delay)}"]
+    if args.answer_topic:  # rcl refuses an empty '-p answer_topic:=' (the default is empty)
+        argv += ["-p", f"answer_topic:={args.answer_topic}"]
     if args.topics:
         argv += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
     return argv + list(args.ros_args or [])
@@ -91,9 +121,6 @@ def play_argv(args: argparse.Namespace) -> list[str]:
 def _play(args: argparse.Namespace) -> int:
     from tv_bag.player_node import main as player_main
 
-    if not args.bag.is_file():
-        print(f"tv bag play: no such file: {args.bag}", file=sys.stderr)
-        return 2
     return player_main(play_argv(args))
 
 
@@ -102,11 +129,11 @@ def _eval(args: argparse.Namespace) -> int:
 
     runs = []
     for path in args.bags:
-        try:
+        with reading(path):
             runs.append(evaluate_file(path))
-        except Exception as exc:  # noqa: BLE001 - one bad file must not hide the others
-            print(f"tv bag eval: {path}: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 1
+        if not runs[-1]["control_steps"]:
+            raise CliError(f"{path}: no control steps recorded (no /tv/vehicle_state and "
+                           "/tv/cg_forces messages): not a tv run")
     result = {"runs": runs, "mean": mean_summary(runs)}
     for run in runs:
         print(run["path"])
@@ -126,11 +153,11 @@ def _dataset(args: argparse.Namespace) -> int:
     from tv_rl_tuner.training.dataset import dataset_from_files
 
     data, errors = dataset_from_files(args.bags, reward_weights=args.reward_weights)
+    if not data:  # no usable recording: bad input
+        raise CliError(f"no transitions: {errors[0]}" if len(errors) == 1 else
+                       f"no transitions in {len(args.bags)} recordings ({errors[0]}; …)")
     for line in errors:
         print(f"tv bag dataset: skipped {line}", file=sys.stderr)
-    if not data:
-        print("tv bag dataset: no transitions", file=sys.stderr)
-        return 1
     args.out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(args.out, **data)
     n = data["obs"].shape[0]
@@ -162,6 +189,5 @@ def main(args: argparse.Namespace) -> int:
                "recover": _recover}[args.bag_command]
     try:
         return handler(args)
-    except (OSError, ValueError) as exc:
-        print(f"tv bag {args.bag_command}: {exc}", file=sys.stderr)
-        return 1
+    except ValueError as exc:  # e.g. recover's output = its input
+        raise CliError(str(exc)) from exc

@@ -20,6 +20,8 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from tv_bringup.errors import Parser
+
 BENCHMARKS = {
     "plant": "the vehicle plant: one vehicle and a batch, RK4 steps per second",
     "controller": "closed loop and one allocation step",
@@ -61,7 +63,9 @@ def main(args: argparse.Namespace) -> int:
     except FileNotFoundError as exc:
         print(f"tv bench {args.bench}: {exc}", file=sys.stderr)
         return 2
-    parser = argparse.ArgumentParser(prog=f"tv bench {args.bench}", description=module.__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog=f"tv bench {args.bench}", description=module.__doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)  # one-line errors
     module.add_arguments(parser)
+    if not parser.epilog:
+        parser.epilog = f"example:\n  tv bench {args.bench} --json runs/bench-{args.bench}.json"
     return int(module.main(parser.parse_args(args.rest)) or 0)

@@ -12,26 +12,36 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
-from tv_bringup.arguments import error_weights_arg
+from tv_bringup.arguments import (
+    error_weights_arg,
+    nonempty,
+    nonnegative_float,
+    nonnegative_int,
+    output_file,
+    positive_int,
+    probability,
+)
 from tv_rl_tuner.baselines.ga import TERMINATION_PENALTY, GAConfig, format_cost, run_ga
 from tv_rl_tuner.env.reward import ERROR_WEIGHTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     d = GAConfig()
-    parser.add_argument("--seed", type=int, default=d.seed, help="GA and conditions seed")
-    parser.add_argument("--out", type=Path, required=True, help="result JSON path")
-    parser.add_argument("--generations", type=int, default=d.generations)
-    parser.add_argument("--population", type=int, default=d.population)
-    parser.add_argument("--conditions", type=int, default=d.conditions,
+    parser.add_argument("--seed", type=nonnegative_int, default=d.seed,
+                        help="GA and conditions seed")
+    parser.add_argument("--out", type=output_file, required=True, help="result JSON path")
+    parser.add_argument("--generations", type=positive_int, default=d.generations)
+    parser.add_argument("--population", type=positive_int, default=d.population)
+    parser.add_argument("--conditions", type=positive_int, default=d.conditions,
                         help="number of (mu, v0) training conditions")
-    parser.add_argument("--parents", type=int, default=d.parents_mating,
+    parser.add_argument("--parents", type=positive_int, default=d.parents_mating,
                         help="parents mating per generation")
-    parser.add_argument("--elitism", type=int, default=d.keep_elitism)
-    parser.add_argument("--mutation-probability", type=float, default=d.mutation_probability)
-    parser.add_argument("--termination-penalty", type=float, default=TERMINATION_PENALTY)
+    parser.add_argument("--elitism", type=nonnegative_int, default=d.keep_elitism)
+    parser.add_argument("--mutation-probability", type=probability,
+                        default=d.mutation_probability)
+    parser.add_argument("--termination-penalty", type=nonnegative_float,
+                        default=TERMINATION_PENALTY)
     parser.add_argument("--cost-weights", type=error_weights_arg, default=ERROR_WEIGHTS,
                         metavar="WX,WY,WMZ",
                         help="error weights of the cost (default 10,5,5 = the paper's; beyond "
@@ -42,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the cost: relative (improvement over manual, docs/design.md) or "
                         "paper (the paper's cost; --cost-weights apply to it) "
                         "(default: %(default)s)")
-    parser.add_argument("--controller-params", default="paper", metavar="NAME",
+    parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
                         help="controller preset (paper, envelope, …) or YAML path the weights "
                         "are tuned for (default: paper)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -15,24 +15,26 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
+from tv_bringup.arguments import input_file, load_policy, nonempty, output_dir, output_file
+from tv_bringup.errors import CliError
 from tv_controller.params import load_controller_params
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controller-params", default="envelope", metavar="NAME",
+    parser.add_argument("--controller-params", type=nonempty, default="envelope", metavar="NAME",
                         help="controller preset or YAML under test (default: envelope)")
-    parser.add_argument("--policy", type=Path, default=None, metavar="CKPT",
+    parser.add_argument("--policy", type=input_file, default=None, metavar="CKPT",
                         help="also run this DDPG checkpoint with the preset under test")
-    parser.add_argument("--vehicle", default="paper", help="vehicle parameter set or YAML")
-    parser.add_argument("--json", type=Path, default=None, metavar="PATH",
+    parser.add_argument("--vehicle", type=nonempty, default="paper",
+                        help="vehicle parameter set or YAML")
+    parser.add_argument("--json", type=output_file, default=None, metavar="PATH",
                         help="write handling.json (every case and metric) here")
-    parser.add_argument("--plots", type=Path, default=None, metavar="DIR",
+    parser.add_argument("--plots", type=output_dir, default=None, metavar="DIR",
                         help="write the yaw-rate / sideslip figures here")
     parser.add_argument("--fast", action="store_true",
                         help="the subset of cases the tests use (a few seconds)")
-    parser.epilog = ("example: tv handling --json runs/handling.json --plots runs/handling")
+    parser.epilog = "example:\n  tv handling --json runs/handling.json --plots runs/handling"
 
 
 def main(args: argparse.Namespace) -> int:
@@ -45,23 +47,16 @@ def main(args: argparse.Namespace) -> int:
         steering_calibration,
         to_json,
     )
-    from tv_rl_tuner.rl.checkpoint import CheckpointError
-    from tv_rl_tuner.tuners import PolicyTuner
     from tv_sim.params import load_params
 
     try:
-        load_controller_params(args.controller_params)
+        cp = load_controller_params(args.controller_params)
         vp = load_params(args.vehicle)
     except (FileNotFoundError, ValueError) as exc:
-        print(f"tv handling: {exc}", file=sys.stderr)
-        return 2
+        raise CliError(str(exc)) from exc
     tuner = None
     if args.policy is not None:
-        try:
-            tuner = PolicyTuner.from_checkpoint(args.policy)
-        except CheckpointError as exc:
-            print(f"tv handling: {exc}", file=sys.stderr)
-            return 2
+        tuner = load_policy(args.policy, cp)
         tuner.name = "ddpg"
     t0 = time.perf_counter()
     n_variants = 3 + (args.controller_params not in ("paper", "envelope")) + (tuner is not None)

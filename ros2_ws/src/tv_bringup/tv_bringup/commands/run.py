@@ -6,7 +6,7 @@ Example::
         --traces out.csv --plot out.png --json metrics.json
 
 Speeds are km/h and angles degrees only at this edge (flags and printed table); traces are SI.
-Also runnable as ``python -m tv_controller.run_cli``.
+Also runnable as ``python -m tv_bringup.commands.run``.
 """
 
 from __future__ import annotations
@@ -21,6 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from tv_bringup.arguments import nonempty, output_file
+from tv_bringup.errors import CliError
+from tv_bringup.node_params import parameter_type
 from tv_common.units import kmh_to_mps, mps_to_kmh
 
 
@@ -40,31 +43,32 @@ def _weights(text: str) -> list[float]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the `tv run` options to ``parser``."""
-    parser.add_argument("--scenario", default="paper",
+    parser.add_argument("--scenario", type=nonempty, default="paper",
                         help="scenario preset (paper, ood) or manoeuvre name (default: paper)")
-    parser.add_argument("--mu", type=float, default=None,
-                        help="road friction (default: the scenario's)")
-    parser.add_argument("--v0", type=float, default=None,
-                        help="initial speed, km/h (default: the scenario's)")
+    parser.add_argument("--mu", type=parameter_type("tv_sim", "mu", exclusive_low=True),
+                        default=None, help="road friction (default: the scenario's)")
+    parser.add_argument("--v0", type=parameter_type("tv_sim", "v0_kmh", exclusive_low=True),
+                        default=None, help="initial speed, km/h (default: the scenario's)")
     parser.add_argument("--weights", type=_weights, default=None, metavar="FL,FR,RL,RR",
                         help="constant W_df diagonal in [40, 1000] (default: manual 100 each)")
     parser.add_argument("--no-tv", action="store_true",
                         help="run without torque vectoring (T_cmd = T_ff)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=parameter_type("tv_sim", "duration", exclusive_low=True),
+                        default=None, metavar="S",
                         help="run length, s (default: the scenario's, 15 s)")
-    parser.add_argument("--vehicle-params", default="paper",
+    parser.add_argument("--vehicle-params", type=nonempty, default="paper",
                         help="vehicle parameter set name or YAML path (default: paper)")
     parser.add_argument("--manoeuvre-arg", action="append", default=[], metavar="KEY=VALUE",
                         help="a parameter of the manoeuvre (repeatable), e.g. --scenario "
                         "sine_with_dwell --manoeuvre-arg amplitude_deg=180")
-    parser.add_argument("--controller-params", default="paper",
+    parser.add_argument("--controller-params", type=nonempty, default="paper",
                         help="controller parameter preset (paper, envelope, paper_16k) or YAML "
                         "path (default: paper)")
-    parser.add_argument("--traces", type=Path, default=None, metavar="PATH",
+    parser.add_argument("--traces", type=output_file, default=None, metavar="PATH",
                         help="write per-control-step traces (.csv, or .parquet with pyarrow)")
-    parser.add_argument("--plot", type=Path, default=None, metavar="PATH",
+    parser.add_argument("--plot", type=output_file, default=None, metavar="PATH",
                         help="write a plot (png/pdf/svg)")
-    parser.add_argument("--json", type=Path, default=None, metavar="PATH",
+    parser.add_argument("--json", type=output_file, default=None, metavar="PATH",
                         help="write the metrics as JSON")
     return parser
 
@@ -180,13 +184,12 @@ def main(args: argparse.Namespace) -> int:
     if args.traces is not None:
         suffix = args.traces.suffix.lower()
         if suffix not in (".csv", ".parquet"):
-            print(f"tv run: error: --traces must end in .csv or .parquet, got {args.traces}",
-                  file=sys.stderr)
-            return 2
+            raise CliError(f"--traces must end in .csv or .parquet, got {args.traces}")
         if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
-            print("tv run: error: writing .parquet traces needs pyarrow (pip install pyarrow); "
-                  "use a .csv path instead", file=sys.stderr)
-            return 2
+            raise CliError("writing .parquet traces needs pyarrow (pip install pyarrow); "
+                           "use a .csv path instead")
+    if args.plot is not None and args.plot.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise CliError(f"--plot must end in .png, .pdf or .svg, got {args.plot}")
     try:
         from tv_sim.params import load_params
 
@@ -202,8 +205,7 @@ def main(args: argparse.Namespace) -> int:
         trace, m = cl.run(args.mu, v0, scenario_with_args(args.scenario, args.manoeuvre_arg),
                           w_df=w_arr, duration=args.duration)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"tv run: error: {exc}", file=sys.stderr)
-        return 2
+        raise CliError(str(exc)) from exc
     sc = cl.scenario
     v0_kmh = mps_to_kmh(trace.v0)
     tv = "off" if args.no_tv else "on"
@@ -222,16 +224,15 @@ def main(args: argparse.Namespace) -> int:
         if args.plot is not None:
             plot_trace(trace, args.plot, head)
     except (RuntimeError, OSError) as exc:
-        print(f"tv run: error: {exc}", file=sys.stderr)
-        return 2
+        raise CliError(str(exc)) from exc
     return 0
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m tv_controller.run_cli``)."""
-    parser = argparse.ArgumentParser(prog="tv run", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    return main(parser.parse_args(argv))
+    """Stand-alone entry point: ``tv run`` (one-line errors, exit 2 on bad input)."""
+    from tv_bringup.cli import main as tv_main
+
+    return tv_main(["run", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

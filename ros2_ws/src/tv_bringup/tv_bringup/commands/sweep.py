@@ -39,6 +39,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from tv_bringup.arguments import output_dir
 from tv_rl_tuner.training.sweep import (
     LOG_FILE,
     PROGRESS_FILE,
@@ -198,7 +199,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seeds of every setting: 0-4, 0,3,7 or 0-2,5 (default 0)")
     parser.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
                         help="a tv train option and its values (repeatable: the product)")
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+    parser.add_argument("--out", type=output_dir, required=True, metavar="DIR",
                         help="sweep folder: one folder per run, summary.json")
     parser.add_argument("--address", default=None, metavar="auto|HOST:PORT",
                         help="join this Ray cluster (default: a local Ray runtime)")

@@ -132,15 +132,28 @@ def _read(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         raw = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for truncated / garbage files
-        raise CheckpointError(f"corrupt or unreadable checkpoint {path}: {exc}") from exc
+        raise CheckpointError(
+            f"not a tv checkpoint: {path} (corrupt or unreadable: {_load_failure(exc)})") from exc
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint")
+        raise CheckpointError(
+            f"not a tv checkpoint: {path} (not a {FORMAT} checkpoint: no format tag)")
     version = raw.get("format_version")
     if version != FORMAT_VERSION:
         raise CheckpointError(
             f"{path} has checkpoint format version {version!r}, this code reads {FORMAT_VERSION}"
         )
     return raw
+
+
+def _load_failure(exc: BaseException) -> str:
+    """One line on why ``torch.load`` failed (its weights-only text is a page long)."""
+    import pickle
+
+    if isinstance(exc, pickle.UnpicklingError):
+        return "not a file written by torch.save with tensors and plain data only"
+    if isinstance(exc, EOFError):
+        return "empty or cut off"
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
 
 
 def _field(raw: dict[str, Any], key: str, path: str | os.PathLike[str]) -> Any:
@@ -176,7 +189,9 @@ def _load_state(target: Any, state: Any, path: str | os.PathLike[str], key: str)
     try:
         target.load_state_dict(state)
     except (RuntimeError, KeyError, ValueError, TypeError) as exc:
-        raise CheckpointError(f"{path}: entry {key!r} does not fit the network: {exc}") from exc
+        reason = " ".join(str(exc).split())  # torch lists every mismatch on its own line
+        raise CheckpointError(f"{path}: entry {key!r} does not fit the network: {reason}") \
+            from exc
 
 
 def _check_plain(value: Any, where: str) -> None:
