@@ -11,6 +11,7 @@ from tv_controller.closed_loop import ClosedLoop
 from tv_rl_tuner.baselines.ga import Condition, EpisodeCost
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
 from tv_rl_tuner.env.objective import (
+    EY_WEIGHT,
     HINGE_WEIGHT,
     TERMINATION_COST,
     PeriodStats,
@@ -28,14 +29,16 @@ def test_relative_cost_terms_by_hand():
     ref = Reference([_stats(100.0, 4.0e6, 0.02), _stats(200.0, 1.0e6, 0.03)],
                     max_abs_ex=200.0, max_abs_beta=0.03, mean_sq_ey=2.5e6)
     obj = make_objective("relative")
-    # better than manual everywhere: only the e_x term, (150/200)²
-    assert obj.period_cost(_stats(150.0, 0.5e6, 0.029), 1, ref) == pytest.approx(0.5625)
+    # β below the manual's max, ē_y² 0.5e6 below period 1's: the e_x term (150/200)² and the
+    # signed e_y term 10 · (−0.5e6 / 2.5e6)
+    want = 0.5625 + EY_WEIGHT * (-0.5e6) / 2.5e6
+    assert obj.period_cost(_stats(150.0, 0.5e6, 0.029), 1, ref) == pytest.approx(want)
     # β above the manual's max by 0.003 rad and ē_y² above period 0's by 1e6
     c = obj.period_cost(_stats(100.0, 5.0e6, 0.033), 0, ref)
-    want = 0.25 + HINGE_WEIGHT * 0.003 / 0.03 + HINGE_WEIGHT * 1.0e6 / 2.5e6
+    want = 0.25 + HINGE_WEIGHT * 0.003 / 0.03 + EY_WEIGHT * 1.0e6 / 2.5e6
     assert c == pytest.approx(want, rel=1e-12)
-    assert obj.period_cost(_stats(0.0, 0.0, 0.0, term=True), 1, ref) == TERMINATION_COST
-    assert obj.period_reward(_stats(150.0, 0.5e6, 0.029), 1, ref) == pytest.approx(-0.5625)
+    assert obj.period_cost(_stats(0.0, 1.0e6, 0.0, term=True), 1, ref) == TERMINATION_COST
+    assert obj.period_reward(_stats(150.0, 1.0e6, 0.029), 1, ref) == pytest.approx(-0.5625)
     with pytest.raises(ValueError, match="reference"):
         obj.period_cost(_stats(1.0, 1.0, 0.0), 0, None)
 

@@ -13,15 +13,18 @@ Y = mean ē_y² of the episode and ē_y,j² of each period j; then
 
     c_j = (max_j |e_x| / M_x)²                                  what W_df moves: the paper's metric
         + λ_β · max(0, max_j |β| − B) / B                       never more sideslip than manual
-        + λ_y · max(0, ē_y,j² − ē_y,j²,ref) / Y                 never more lateral error
+        + λ_y · (ē_y,j² − ē_y,j²,ref) / Y                       lateral error against manual's
         + C_term · [terminated in period j]
-    r_j = −c_j ,   λ_β = λ_y = 100,  C_term = 50.
+    r_j = −c_j ,   λ_β = 100,  λ_y = 10,  C_term = 50.
 
 The e_x term rewards every reduction of the force-error peaks (normalised, so every condition
-counts alike); the hinges cost nothing as long as the policy is no worse than manual on β and
-e_y — the paper's reward is 99.9 % ē_y², a term W_df barely moves, which is why a policy trained
-on it trades e_x for a sliver of e_y (docs/results.md). At the manual weights c_j is the e_x
-term alone.
+counts alike); the β hinge costs nothing as long as no period's sideslip exceeds the manual
+run's maximum. The e_y term is signed: over an episode it sums to λ_y N (RMS e_y² − RMS e_y,ref²)
+/ Y, so it measures exactly the RMS-e_y comparison with manual (a first version hinged it per
+period; it then charged period-to-period noise and ranked policies that beat manual on all
+three metrics below manual — docs/results.md). The paper's reward is 99.9 % ē_y², a term W_df
+barely moves, which is why a policy trained on it trades e_x for a sliver of e_y. At the manual
+weights c_j is the e_x term alone.
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights, reward_te
 
 OBJECTIVES = ("relative", "paper")
 DEFAULT_OBJECTIVE = "relative"
-HINGE_WEIGHT = 100.0
+HINGE_WEIGHT = 100.0  # λ_β
+EY_WEIGHT = 10.0  # λ_y
 TERMINATION_COST = 50.0
 
 
@@ -105,8 +109,7 @@ class Objective:
         r = ref.periods[min(j, len(ref.periods) - 1)]
         cost = (stats.max_abs_error[0] / ref.max_abs_ex) ** 2
         cost += HINGE_WEIGHT * max(0.0, stats.max_abs_beta - ref.max_abs_beta) / ref.max_abs_beta
-        cost += HINGE_WEIGHT * max(0.0, stats.mean_sq_error[1] - r.mean_sq_error[1]) \
-            / ref.mean_sq_ey
+        cost += EY_WEIGHT * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
         if stats.terminated:
             cost += TERMINATION_COST
         return float(cost)
