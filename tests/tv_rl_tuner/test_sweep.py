@@ -44,6 +44,8 @@ from tv_rl_tuner.training.sweep import (
     summarize,
 )
 
+pytestmark = pytest.mark.graph  # starts a Ray runtime (processes): not in the fast suite
+
 MARK = "TV_SWEEP_TEST_MARK"  # every process this module starts inherits it
 TRAIN = ["--episodes", "3"]
 GRID = ["--grid", "reward_scale=1e-5,1e-4"]
