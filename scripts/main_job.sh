@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # The README's main job: the ROS 2 node graph (sim, controller, tuner as separate processes, and
 # the MCAP recorder) on the default scenario -- lockstep, paper manoeuvre, mu 0.4, 100 km/h --
-# with the shipped DDPG policy; prints the run's summary. Expects `source scripts/env.sh`.
+# with the recommended controller preset (envelope: docs/design.md, chosen by `tv handling`) and
+# its shipped DDPG policy; prints the run's summary. Expects `source scripts/env.sh`.
 set -euo pipefail
 out=${1:-runs/main}
 mkdir -p "$out"
-args=(--mode lockstep --scenario paper --mu 0.4 --v0 100 --summary-json "$out/summary.json"
-      --log-dir "$out/logs")
-policy=$(python -c 'import tv_rl_tuner.node as n; print(n.SHIPPED_POLICY)')
+preset=envelope
+args=(--mode lockstep --scenario paper --mu 0.4 --v0 100 --controller-params "$preset"
+      --summary-json "$out/summary.json" --log-dir "$out/logs")
+policy=$(python -c "from tv_rl_tuner.shipped import shipped_policy; print(shipped_policy('$preset'))")
 if [[ -f "$policy" ]]; then
   args+=(--weights policy)
 else

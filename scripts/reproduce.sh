@@ -19,7 +19,7 @@ POLICIES=ros2_ws/src/tv_rl_tuner/tv_rl_tuner/policies
 RUN=runs/ddpg-$SEED
 start=$(date +%s)
 
-tv train --episodes 650 --seed "$SEED" --out "$RUN" --quiet
+tv train --objective paper --episodes 650 --seed "$SEED" --out "$RUN" --quiet
 mkdir -p "$POLICIES"
 cp "$RUN/policy.pt" "$POLICIES/ddpg_default.pt"
 python - "$RUN" "$POLICIES/ddpg_default.json" <<'EOF'
@@ -42,7 +42,7 @@ ev = evaluate_returns(policy, conds)
 manual = evaluate_returns(lambda _o: np.asarray(MANUAL_W_DF), conds)
 meta = {
     "file": "ddpg_default.pt (actor only, tv_rl_tuner.checkpoint.save_actor format)",
-    "command": f"tv train --episodes {cfg['episodes']} --seed {cfg['seed']} --out {run}",
+    "command": f"tv train --objective paper --episodes {cfg['episodes']} --seed {cfg['seed']} --out {run}",
     "seed": cfg["seed"],
     "episodes": cfg["episodes"],
     "agent_steps": cfg["agent_steps"],
@@ -65,8 +65,8 @@ print(f"wrote {out}: eval mean return {meta['eval_mean_return']:.4g} "
       f"(manual {meta['manual_eval_mean_return']:.4g})")
 EOF
 
-tv ga --seed "$SEED" --out "runs/ga-$SEED.json" --quiet
-tv eval --policy "$POLICIES/ddpg_default.pt" --ga "runs/ga-$SEED.json" --json docs/eval.json \
+tv ga --objective paper --seed "$SEED" --out "runs/ga-$SEED.json" --quiet
+tv eval --objective paper --policy "$POLICIES/ddpg_default.pt" --ga "runs/ga-$SEED.json" --json docs/eval.json \
   --plots docs/figures --reward-csv "$RUN/returns.csv" | tee runs/eval_tables.md
 
 if [[ "$BENCH" == 1 ]]; then

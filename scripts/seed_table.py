@@ -1,0 +1,66 @@
+#!/usr/bin/env python3
+"""The issue-13 targets of every seed of a setting on the paper's 14 test conditions (evaluation
+only: the settings and the shipped policy were chosen on validation conditions,
+scripts/tuner_study.py). Per seed: DDPG max |e_x| ≤ manual (count of 14), mean ratio, max |β| ≤
+manual, RMS e_y ≤ manual, wins without a trade, spins where manual completes; then the median.
+
+Usage: ``python scripts/seed_table.py RUN_DIR [RUN_DIR …] --controller-params NAME [--json P]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.evaluation.evaluate import evaluate
+from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
+
+
+def targets(rows: list[dict]) -> dict:
+    """Counts of the targets over the 14 conditions (OOD excluded) from `tv eval` rows."""
+    by = {}
+    for r in rows:
+        by.setdefault((r["mu"], r["v0_kmh"], r["scenario"]), {})[r["tuner"]] = r
+    conds = [k for k in by if k[2] == "paper"]
+    ex = [by[k]["DDPG"]["max_abs_ex"] / by[k]["manual"]["max_abs_ex"] for k in conds]
+    beta = [by[k]["DDPG"]["max_abs_beta_deg"] <= by[k]["manual"]["max_abs_beta_deg"]
+            for k in conds]
+    ey = [by[k]["DDPG"]["rms_ey"] <= by[k]["manual"]["rms_ey"] for k in conds]
+    win = [e <= 1 and b and y for e, b, y in zip(ex, beta, ey, strict=True)]
+    spins = sum(by[k]["DDPG"]["terminated"] and not by[k]["manual"]["terminated"] for k in by)
+    return {"n": len(conds), "ex_le_manual": sum(e <= 1 for e in ex),
+            "mean_ex_ratio": sum(ex) / len(ex), "beta_le_manual": sum(beta),
+            "ey_le_manual": sum(ey), "wins": sum(win), "spins_where_manual_completes": spins}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", type=Path, nargs="+")
+    ap.add_argument("--controller-params", default="paper")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    loop = ClosedLoop(controller_params=load_controller_params(args.controller_params))
+    out = []
+    for run in args.runs:
+        ev = evaluate([PolicyTuner.from_checkpoint(run / "policy.pt"), ManualTuner()], "paper",
+                      loop=loop)
+        t = targets(ev.rows())
+        out.append({"run": str(run), **t})
+        print(f"{run}: e_x ≤ manual {t['ex_le_manual']}/{t['n']}, mean ratio "
+              f"{t['mean_ex_ratio']:.3f}, β ≤ manual {t['beta_le_manual']}, RMS e_y ≤ manual "
+              f"{t['ey_le_manual']}, wins {t['wins']}, spins {t['spins_where_manual_completes']}")
+    med = {k: statistics.median(o[k] for o in out) for k in out[0] if k not in ("run", "n")}
+    print("median over seeds:", {k: round(v, 3) for k, v in med.items()})
+    if args.json is not None:
+        args.json.write_text(json.dumps({"controller_params": args.controller_params,
+                                         "seeds": out, "median": med}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,54 @@
+#!/usr/bin/env python3
+"""Ship a trained tuner for a controller preset: copy ``RUN/policy.pt`` to
+``tv_rl_tuner/policies/ddpg_<preset>.pt`` (and a GA result to ``ga_<preset>.json``) and write
+``ddpg_<preset>.json``: where it came from (run folder, seed, training settings, git revision)
+and why it was chosen (its validation line of ``scripts/tuner_study.py``).
+
+Usage: ``python scripts/ship_tuner.py --preset envelope --run RUN --ga GA.json --study S.json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from tv_rl_tuner.shipped import POLICY_DIR
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", required=True)
+    ap.add_argument("--run", type=Path, required=True, help="tv train / tv sweep run folder")
+    ap.add_argument("--ga", type=Path, default=None, help="tv ga result JSON")
+    ap.add_argument("--study", type=Path, default=None, help="scripts/tuner_study.py --json")
+    args = ap.parse_args()
+    cfg = json.loads((args.run / "config.json").read_text())
+    if str(cfg.get("controller_params") or "paper") != args.preset:
+        ap.error(f"{args.run} was trained with preset {cfg.get('controller_params')!r}")
+    shutil.copyfile(args.run / "policy.pt", POLICY_DIR / f"ddpg_{args.preset}.pt")
+    validation = None
+    if args.study is not None:
+        study = json.loads(args.study.read_text())
+        validation = next((r for r in study["runs"] if Path(r["run"]) == args.run), None)
+        if validation is not None:
+            validation = {k: v for k, v in validation.items() if k != "rows"}
+    meta = {"file": f"ddpg_{args.preset}.pt", "controller_params": args.preset,
+            "objective": (cfg.get("env") or {}).get("objective"), "seed": cfg.get("seed"),
+            "episodes": cfg.get("episodes"),
+            "ddpg": cfg.get("ddpg"), "git_revision": cfg.get("git_revision"),
+            "command": cfg.get("command"), "timing": cfg.get("timing"),
+            "chosen_by": "scripts/tuner_study.py: most validation wins, then the lowest mean "
+                         "max|e_x| ratio (validation conditions only, never the test table)",
+            "validation": validation}
+    (POLICY_DIR / f"ddpg_{args.preset}.json").write_text(json.dumps(meta, indent=1) + "\n")
+    if args.ga is not None:
+        shutil.copyfile(args.ga, POLICY_DIR / f"ga_{args.preset}.json")
+    print(f"shipped {args.run} as {POLICY_DIR / f'ddpg_{args.preset}.pt'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
