@@ -120,9 +120,33 @@ def test_schemas_are_the_installed_msg_files(recorded) -> None:
             assert head.startswith("MSG: ")
             names.append(head[5:])
             assert body == installed(head[5:])
-        expect = ["builtin_interfaces/Time"] if sc.name.startswith("rosgraph") else \
-            ["std_msgs/Header", "builtin_interfaces/Time"]
-        assert names == expect, sc.name
+        if sc.name.startswith(("tv_msgs", "rosgraph")):
+            expect = ["builtin_interfaces/Time"] if sc.name.startswith("rosgraph") else \
+                ["std_msgs/Header", "builtin_interfaces/Time"]
+            assert names == expect, sc.name
+        else:  # the standard inputs (nav_msgs, sensor_msgs): every nested type once
+            assert sorted(names) == sorted(_nested_types(sc.name, installed)), sc.name
+
+
+PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+              "int32", "uint32", "int64", "uint64", "string", "wstring"}
+
+
+def _nested_types(name: str, installed: object) -> set[str]:
+    """Every message type ``name`` (pkg/msg/Type) contains, from the installed .msg files."""
+    pkg = name.split("/")[0]
+    out: set[str] = set()
+    for line in installed(name).splitlines():
+        line = line.split("#")[0].strip()
+        if not line or "=" in line.split()[0] or len(line.split()) < 2:
+            continue
+        typ = line.split()[0].split("[")[0].split("<=")[0]
+        if typ in PRIMITIVES:
+            continue
+        full = "std_msgs/Header" if typ == "Header" else typ if "/" in typ else f"{pkg}/{typ}"
+        full = full.replace("/msg/", "/")
+        out |= {full} | _nested_types(full.replace("/", "/msg/", 1), installed)
+    return out
 
 
 def test_metadata_holds_parameters_and_the_live_summary(recorded) -> None:

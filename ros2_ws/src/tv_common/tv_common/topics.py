@@ -30,6 +30,11 @@ CG_FORCES = "/tv/cg_forces"
 W_DF = "/tv/w_df"
 W_DF_APPLIED = "/tv/w_df_applied"
 CLOCK = "/clock"
+#: the standard inputs (what a vehicle stack publishes; docs/design.md "Standard inputs")
+ODOM = "/tv/odom"
+IMU = "/tv/imu"
+ODOM_FRAME = "odom"  #: fixed frame of the odometry pose (ISO 8855 / REP 103, z up)
+BASE_FRAME = "base_link"  #: body frame at the C.G.: x forward, y left, z up
 
 #: topic -> ROS type name, the order in which the recorder lists them
 TOPIC_TYPES: dict[str, str] = {
@@ -40,7 +45,12 @@ TOPIC_TYPES: dict[str, str] = {
     W_DF: "tv_msgs/msg/ControlWeights",
     CLOCK: "rosgraph_msgs/msg/Clock",
     W_DF_APPLIED: "tv_msgs/msg/ControlWeights",
+    ODOM: "nav_msgs/msg/Odometry",
+    IMU: "sensor_msgs/msg/Imu",
 }
+
+#: QoS choices of the controller's and tuner's standard-input subscriptions (``input_qos``)
+INPUT_QOS = ("reliable", "sensor_data")
 
 
 def qos_for(topic: str, control_period: float = 0.01) -> QoSProfile:
@@ -49,6 +59,8 @@ def qos_for(topic: str, control_period: float = 0.01) -> QoSProfile:
     if topic in (VEHICLE_STATE, WHEEL_TORQUES):
         return QoSProfile(depth=1, deadline=Duration(seconds=3 * control_period), **reliable)
     if topic == DRIVER_INPUT:
+        return QoSProfile(depth=1, **reliable)
+    if topic in (ODOM, IMU):  # no deadline: it would not match a stack's publisher without one
         return QoSProfile(depth=1, **reliable)
     if topic == CG_FORCES:
         return QoSProfile(depth=10, **reliable)
@@ -59,6 +71,19 @@ def qos_for(topic: str, control_period: float = 0.01) -> QoSProfile:
             depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
         )
     raise KeyError(f"not a topic of the tv contract: {topic!r}")
+
+
+def input_qos(topic: str, kind: str = "reliable", control_period: float = 0.01) -> QoSProfile:
+    """QoS of a standard-input subscription (``/tv/odom``, ``/tv/imu``, ``/tv/driver_input``):
+    ``reliable`` — the contract's (`qos_for`; lockstep needs it) — or ``sensor_data`` — best
+    effort, depth 5, as rclpy's ``qos_profile_sensor_data``: it matches a stack's publishers of
+    either reliability (a reliable subscription does not match a best-effort publisher)."""
+    if kind == "reliable":
+        return qos_for(topic, control_period)
+    if kind == "sensor_data":
+        return QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
+                          history=HistoryPolicy.KEEP_LAST)
+    raise ValueError(f"input QoS {kind!r}: expected one of {', '.join(INPUT_QOS)}")
 
 
 class InvalidMessage(ValueError):
@@ -166,3 +191,138 @@ class DriverInputs:
     def get(self, step: int) -> object | None:
         """The input of ``step``, or None."""
         return self.by_step.get(step)
+
+
+def _field(msg: object, dotted: str) -> object:
+    for name in dotted.split("."):
+        msg = getattr(msg, name)
+    return msg
+
+
+def check_fields(msg: object, *dotted: str) -> None:
+    """Raise :class:`InvalidMessage` unless every float field named by a dotted path
+    (``"twist.twist.linear.x"``) is finite."""
+    for name in dotted:
+        value = _field(msg, name)
+        if not math.isfinite(value):
+            raise InvalidMessage(f"{name} is not finite: {value}")
+
+
+def check_frame(frame_id: str, expected: str, what: str) -> None:
+    """Raise :class:`InvalidMessage` if ``frame_id`` is not ``expected`` (empty: any frame)."""
+    if expected and frame_id != expected:
+        raise InvalidMessage(f"{what} is {frame_id!r}, expected {expected!r}")
+
+
+ODOM_FIELDS = ("pose.pose.position.x", "pose.pose.position.y", "pose.pose.orientation.x",
+               "pose.pose.orientation.y", "pose.pose.orientation.z", "pose.pose.orientation.w",
+               "twist.twist.linear.x", "twist.twist.linear.y", "twist.twist.angular.z")
+IMU_FIELDS = ("linear_acceleration.x", "linear_acceleration.y", "angular_velocity.z")
+
+
+def validate_odometry(msg: object, base_frame: str = BASE_FRAME) -> None:
+    """Contract check of a ``nav_msgs/Odometry`` standard input: the fields the controller and
+    the tuner read finite, a non-zero orientation quaternion, ``child_frame_id`` (the frame of
+    the twist) ``base_frame`` (empty: not checked)."""
+    check_fields(msg, *ODOM_FIELDS)
+    q = msg.pose.pose.orientation
+    if q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+        raise InvalidMessage("pose.pose.orientation is not a rotation (zero quaternion)")
+    check_frame(msg.child_frame_id, base_frame, "child_frame_id")
+
+
+def validate_imu(msg: object, base_frame: str = BASE_FRAME) -> None:
+    """Contract check of a ``sensor_msgs/Imu`` standard input: linear acceleration x, y and
+    angular velocity z finite, ``header.frame_id`` ``base_frame`` (empty: not checked)."""
+    check_fields(msg, *IMU_FIELDS)
+    check_frame(msg.header.frame_id, base_frame, "header.frame_id")
+
+
+def stamp_ns(stamp: object) -> int:
+    """``builtin_interfaces/Time`` -> integer nanoseconds (exact, for pairing by stamp)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def step_of_stamp(ns: int, control_period: float) -> int:
+    """Control-step index of a stamp, round(t / control_period) (the sim stamps step k with
+    t_k = k control_period): what the standard inputs, which carry no step, are numbered by."""
+    return max(0, round(ns * 1e-9 / control_period))
+
+
+@dataclass
+class StampBuffer:
+    """The recent messages of one topic by header stamp [ns], for pairing messages of different
+    topics that carry no step (the standard inputs).
+
+    ``match(ns, tolerance_ns)``: the message stamped exactly ``ns`` when ``tolerance_ns`` is 0
+    (lockstep: the sim stamps every message of a step alike), else the nearest one within
+    ``tolerance_ns`` (realtime: half a control period; of two equally near, the earlier).
+    The ``keep`` newest stamps are kept.
+    """
+
+    keep: int = 100
+    by_ns: dict[int, object] = field(default_factory=dict)
+    latest: object | None = None
+    latest_ns: int | None = None
+
+    def add(self, msg: object) -> int:
+        """Store ``msg`` under its ``header.stamp``; returns the stamp [ns]."""
+        ns = stamp_ns(msg.header.stamp)
+        self.by_ns[ns] = msg
+        if self.latest_ns is None or ns >= self.latest_ns:
+            self.latest, self.latest_ns = msg, ns
+        if len(self.by_ns) > 2 * self.keep:
+            for old in sorted(self.by_ns)[:-self.keep]:
+                del self.by_ns[old]
+        return ns
+
+    def match(self, ns: int, tolerance_ns: int = 0) -> object | None:
+        """The message paired with stamp ``ns`` [ns], or None (see the class doc)."""
+        exact = self.by_ns.get(ns)
+        if exact is not None or tolerance_ns <= 0:
+            return exact
+        best, best_d = None, tolerance_ns + 1
+        for s, msg in self.by_ns.items():
+            d = abs(s - ns)
+            if d < best_d or (d == best_d and best is not None and s < stamp_ns(
+                    best.header.stamp)):
+                best, best_d = msg, d
+        return best
+
+
+@dataclass
+class StandardPairing:
+    """Pairs each ``/tv/odom`` message with the ``/tv/imu`` and ``/tv/driver_input`` of its
+    header stamp (the standard inputs carry no step).
+
+    `pair` returns both exact matches at once; otherwise, only when the caller stops waiting
+    (``force``), each input is the nearest within ``tolerance_ns`` (0: exact only), else the
+    latest received (counted in ``substitutions``). ``imu`` None: no IMU was ever received;
+    ``driver`` None: no driver input was.
+    """
+
+    tolerance_ns: int = 5_000_000
+    keep: int = 100
+    imu: StampBuffer = field(default_factory=StampBuffer)
+    driver: StampBuffer = field(default_factory=StampBuffer)
+    substitutions: int = 0
+
+    def __post_init__(self) -> None:
+        self.imu.keep = self.driver.keep = self.keep
+
+    def pair(self, ns: int, force: bool = False) -> tuple[object | None, object | None] | None:
+        """(imu, driver input) for the odometry stamped ``ns`` [ns]; None: keep waiting."""
+        imu, di = self.imu.match(ns), self.driver.match(ns)
+        if imu is not None and di is not None:
+            return imu, di
+        if not force:
+            return None
+        out = []
+        for buf, exact in ((self.imu, imu), (self.driver, di)):
+            if exact is None:
+                exact = buf.match(ns, self.tolerance_ns)
+                if exact is None:
+                    exact = buf.latest
+                    self.substitutions += 1
+            out.append(exact)
+        return out[0], out[1]

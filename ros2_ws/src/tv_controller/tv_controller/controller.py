@@ -15,6 +15,12 @@ u_k = min(u_k, u_bc) if T_act > 0, max(u_k, u_bc) if T_act < 0.
 Without torque vectoring (``tv_on`` false) the command is the driver's torque, u stays 0, and P is
 that of δF = 0 (½ EᵀW_E E). `controller_step_nb` is the one kernel both the ROS controller node (via
 `TorqueVectoringController`) and the in-process closed loop call.
+
+**Measured C.G. forces** (`TorqueVectoringController.step_measured`, kernel
+`step_from_actual_nb`): next to a vehicle stack there are no tyre forces; F comes from the IMU
+(`tv_controller.measured`: m a_x, m a_y, I_z ṙ). T_act, which no stack publishes, is given (an
+estimate: `tv_controller.wheel_model`) or the controller's own last command (the motor lag
+ignored); the anti-windup runs on given wheel forces f_x (estimated) and is off without them.
 """
 
 from __future__ import annotations
@@ -54,6 +60,20 @@ def controller_step_nb(
     error E (3,). Returns the performance index P of the applied δF.
     """
     cg_forces_nb(fx, fy, delta, c, actual)
+    return step_from_actual_nb(delta, tff, vx, vy, r, actual, fx, t_act, w_df, u, est, c, tv_on,
+                               True, torque, desired, error)
+
+
+@njit(cache=True)
+def step_from_actual_nb(
+    delta, tff, vx, vy, r, actual, fx, t_act, w_df, u, est, c, tv_on, wheel_forces, torque,
+    desired, error
+):
+    """CIM → error → allocation → command from the actual C.G. forces ``actual`` (3,) (N, N,
+    N m): the kernel of `controller_step_nb` and of the measured-force path. ``wheel_forces``
+    True: ``fx`` holds the wheel-frame longitudinal tyre forces (4,) N (measured or estimated)
+    and the anti-windup (if enabled in c) uses them; False: fx is ignored and the anti-windup is
+    off. Returns P."""
     cim_step_nb(delta, tff, vx, vy, r, actual, t_act, est, c, desired)
     for a in range(3):
         error[a] = desired[a] - actual[a]
@@ -68,7 +88,7 @@ def controller_step_nb(
     dF = np.empty(4)
     p = allocate_nb(error, delta, w_df, c, dF)
     reff = c[C_REFF]
-    aw = c[C_AW] > 0.5
+    aw = wheel_forces and c[C_AW] > 0.5
     tol = c[C_AWTOL]
     for i in range(4):
         ui = u[i] + reff * dF[i]
@@ -128,6 +148,7 @@ class TorqueVectoringController:
         self.u = np.zeros(4)
         self.est = initial_estimate(self.c)
         self.n_clipped = 0  # W_df entries clipped to the bounds so far
+        self.last_command = np.zeros(4)  # T_cmd of the last step_measured, N m (0 after reset)
         self._torque = np.empty(4)
         self._des = np.empty(3)
         self._act = np.empty(3)
@@ -137,6 +158,7 @@ class TorqueVectoringController:
         """Zero the accumulated correction (u_0 = 0) and restart the friction estimate."""
         self.u[:] = 0.0
         self.est[:] = initial_estimate(self.c)
+        self.last_command[:] = 0.0
 
     def step(
         self,
@@ -156,13 +178,7 @@ class TorqueVectoringController:
 
         ``checked=True`` skips that check: the caller guarantees a float64 (4,) array inside the
         bounds (the ROS node validates weights once, on receipt, not 100 times a second)."""
-        if w_df is None:
-            w = self.params.w_df_manual_array
-        elif checked:
-            w = w_df
-        else:
-            w, n = validate_w_df(w_df, self.params.w_df_min, self.params.w_df_max)
-            self.n_clipped += n
+        w = self._weights(w_df, checked)
         p = controller_step_nb(
             float(delta),
             np.ascontiguousarray(tff, dtype=np.float64),
@@ -182,6 +198,61 @@ class TorqueVectoringController:
             self._act,
             self._err,
         )
+        return self._output(p, w)
+
+    def step_measured(
+        self,
+        delta: float,
+        tff: np.ndarray,
+        vx: float,
+        vy: float,
+        r: float,
+        actual: np.ndarray,
+        t_act: np.ndarray | None = None,
+        fx: np.ndarray | None = None,
+        w_df: np.ndarray | None = None,
+        checked: bool = False,
+    ) -> ControlOutput:
+        """One control step from measured C.G. forces ``actual`` (3,) (Fx N, Fy N, Gz N m; e.g.
+        `tv_controller.measured.ImuForces`) instead of tyre forces. ``t_act`` (4,) N m: the
+        delivered wheel torques; None → this controller's last command (`last_command`: the
+        motor lag ignored). ``fx`` (4,) N: wheel-frame longitudinal tyre forces for the
+        anti-windup; None → anti-windup off. W_df as in `step`."""
+        w = self._weights(w_df, checked)
+        ta = self.last_command if t_act is None else np.ascontiguousarray(t_act, dtype=np.float64)
+        self._act[:] = np.asarray(actual, dtype=np.float64).reshape(3)
+        p = step_from_actual_nb(
+            float(delta),
+            np.ascontiguousarray(tff, dtype=np.float64),
+            float(vx),
+            float(vy),
+            float(r),
+            self._act,
+            ta if fx is None else np.ascontiguousarray(fx, dtype=np.float64),
+            ta,
+            w,
+            self.u,
+            self.est,
+            self.c,
+            self.tv_enabled,
+            fx is not None,
+            self._torque,
+            self._des,
+            self._err,
+        )
+        self.last_command[:] = self._torque
+        return self._output(p, w)
+
+    def _weights(self, w_df: np.ndarray | None, checked: bool) -> np.ndarray:
+        if w_df is None:
+            return self.params.w_df_manual_array
+        if checked:
+            return w_df
+        w, n = validate_w_df(w_df, self.params.w_df_min, self.params.w_df_max)
+        self.n_clipped += n
+        return w
+
+    def _output(self, p: float, w: np.ndarray) -> ControlOutput:
         return ControlOutput(
             torque=self._torque.copy(),
             correction=self.u.copy(),

@@ -1,0 +1,65 @@
+"""What the standard inputs cost, on the paper's 14 conditions with manual and policy weights.
+
+With the paper reproduction policy (``ddpg_default.pt``, pinned: the preset's shipped policy may
+change). `StandardInputLoop` (the graph on odometry + IMU, equal to it bit for bit:
+tests/graph/test_standard_inputs.py) against `ClosedLoop` (the graph on tyre forces, equal to it
+bit for bit: tests/graph/test_lockstep_equivalence.py): max |e_x| and max |β| within 5 %, the
+same termination.
+
+Three policy runs miss 5 % (measured, docs/design.md "Standard inputs"): there the DDPG policy's
+weights flip with small changes of its observation (at μ 0.4, 120 km/h a 0.1 % change of W_df
+alone moves max |e_x| of the tyre-force loop by 40 %), and the yaw acceleration measured from
+yaw rates cannot see the steering step the plant applies at the sample (even the exact
+left-hand ṙ misses by 8–13 % there). They are strict xfails: if they start to pass, the
+documentation is out of date.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from tv_common.units import kmh_to_mps
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.standard_loop import StandardInputLoop
+from tv_rl_tuner.evaluation.evaluate import make_grid
+from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY
+from tv_rl_tuner.tuners import DeployedPolicyTuner
+
+KNOWN_MISSES = {("paper", 0.4, 120.0, "policy"), ("paper", 0.4, 130.0, "policy"),
+                ("ood", 0.3, 80.0, "policy")}
+
+
+def _cases() -> list[object]:
+    out = []
+    for cond in make_grid("paper").conditions():
+        for weights in ("manual", "policy"):
+            key = (cond.scenario, cond.mu, cond.v0_kmh, weights)
+            marks = [pytest.mark.xfail(strict=True, reason="policy flips: docs/design.md")] \
+                if key in KNOWN_MISSES else []
+            out.append(pytest.param(*key, marks=marks, id="-".join(map(str, key))))
+    return out
+
+
+@pytest.fixture(scope="module")
+def policy() -> DeployedPolicyTuner:
+    return DeployedPolicyTuner.from_checkpoint(PAPER_REPRODUCTION_POLICY)  # pinned
+
+
+@pytest.mark.parametrize(("scenario", "mu", "v0", "weights"), _cases())
+def test_standard_inputs_within_5_percent(scenario: str, mu: float, v0: float, weights: str,
+                                          policy: DeployedPolicyTuner) -> None:
+    schedule = None if weights == "manual" else (lambda _j, obs: policy(obs))
+    _, ref = ClosedLoop().run(mu, kmh_to_mps(v0), scenario, w_df=schedule)
+    _, std = StandardInputLoop().run(mu, kmh_to_mps(v0), scenario, w_df=schedule)
+    assert std.terminated == ref.terminated
+    assert std.max_abs_ex == pytest.approx(ref.max_abs_ex, rel=0.05)
+    assert std.max_abs_beta_deg == pytest.approx(ref.max_abs_beta_deg, rel=0.05)
+
+
+def test_without_the_wheel_model_the_anti_windup_is_missed() -> None:
+    """T_act = the last command and no anti-windup (no wheel forces): at μ 0.4 max |e_x| grows
+    by far more than 5 % — why the controller estimates T_act and f_x (wheel_model.py)."""
+    _, ref = ClosedLoop().run(0.4, kmh_to_mps(100.0), "paper")
+    _, lit = StandardInputLoop(yaw_acceleration="backward", wheel_model=False).run(
+        0.4, kmh_to_mps(100.0), "paper")
+    assert lit.max_abs_ex > 1.5 * ref.max_abs_ex
