@@ -1,7 +1,8 @@
 # Parameters of the tv_tuner node: publishes W_df on /tv/w_df every agent period (2 Hz).
 # Deploy next to your own stack with remapping, e.g.
 #   tv_tuner --ros-args --params-file tuner.yaml -p mode:=policy -p policy_path:=ckpt.pt \
-#            -r /tv/vehicle_state:=/my/state -r /tv/driver_input:=/my/driver
+#            -p inputs:=standard -r /tv/odom:=/my/odom -r /tv/imu:=/my/imu \
+#            -r /tv/driver_input:=/my/driver
 tv_tuner:
   ros__parameters:
     use_sim_time: false
@@ -18,3 +19,11 @@ tv_tuner:
     state_timeout: 0.1                 # policy: no /tv/vehicle_state for this long [s] -> manual
     preset: paper                      # controller parameter set (CIM for the observation)
     vehicle: paper                     # vehicle parameter set (geometry for the observation)
+    lifecycle: false                   # true: managed node (configure/activate by a lifecycle
+                                       # manager; inactive -> nothing on /tv/w_df)
+    inputs: vehicle_state              # vehicle_state | standard (/tv/odom + /tv/imu +
+                                       # /tv/driver_input, remappable)
+    input_qos: reliable                # standard inputs: reliable | sensor_data (best effort)
+    base_frame: base_link              # standard inputs: frame of the odometry twist and the IMU
+    stamp_tolerance: 0.005             # standard inputs: pair by stamp, nearest within [s]; 0 exact
+    yaw_acceleration: bdf2             # standard inputs: r_dot from 3 yaw rates (or backward: 2)

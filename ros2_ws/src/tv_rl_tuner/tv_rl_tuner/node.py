@@ -7,8 +7,11 @@ seeded: exploration data for offline training).
 
 The observation of SPEC.md §5, s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y], is built from
 ``/tv/vehicle_state`` and ``/tv/driver_input`` with the controller's own CIM (the node never reads
-the ground-truth μ). The node follows every state/input pair in order through a
-`CommandInterpreter`, so the ``envelope`` CIM's friction estimate is the controller's. Triggers:
+the ground-truth μ); with ``inputs:=standard`` from ``/tv/odom`` + ``/tv/imu`` +
+``/tv/driver_input`` instead (`standard_tuner`). With ``lifecycle:=true`` it is a managed node
+(`managed`): it publishes only while active.
+The node follows every state/input pair in order through a `CommandInterpreter`, so the
+``envelope`` CIM's friction estimate is the controller's. Triggers:
 ``timer`` publishes every ``agent_period`` on the node clock (a deployment next to another vehicle
 stack); ``state`` publishes when a VehicleState starts an agent period (step % (agent_period /
 control_period) == 0), so a lockstep run is deterministic.
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.lifecycle import LifecycleNodeMixin
 from rclpy.node import Node
 
 from tv_common import topics
@@ -31,8 +35,11 @@ from tv_common.ros_params import Param, declare, run_node
 from tv_controller.allocation import cg_forces
 from tv_controller.cim import CommandInterpreter
 from tv_controller.params import controller_array, load_controller_params, validate_w_df
+from tv_controller.standard_inputs import STANDARD_PARAMS
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
+from tv_rl_tuner.managed import ManagedTunerMixin
 from tv_rl_tuner.shipped import SHIPPED_POLICY, shipped_ga, shipped_policy  # noqa: F401
+from tv_rl_tuner.standard_tuner import StandardTunerMixin
 from tv_rl_tuner.tuners import (
     MANUAL_W_DF,
     ConstantTuner,
@@ -59,6 +66,9 @@ PARAMS = [
           0.0, 3600.0),
     Param("preset", "paper", "controller parameter set (CIM of the observation)"),
     Param("vehicle", "paper", "vehicle parameter set (geometry of the observation)"),
+    Param("lifecycle", False, "managed node: start unconfigured, a lifecycle manager "
+          "configures/activates it; inactive: nothing on /tv/w_df (tv_rl_tuner/managed.py)"),
+    *STANDARD_PARAMS,  # inputs:=standard: odometry + IMU + driver input (standard_tuner.py)
 ]
 
 
@@ -98,13 +108,20 @@ def make_tuner(mode: str, manual: np.ndarray, ga_path: Path | None, policy_path:
     return ConstantTuner(manual)  # unreachable: the parameter's choices are checked
 
 
-class TunerNode(Node):
+class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node):
     """Thin adapter: observation from topics → tuner core → ``/tv/w_df``."""
 
     def __init__(self) -> None:
-        super().__init__("tv_tuner")
-        cfg = declare(self, PARAMS)
-        self.cfg = cfg
+        Node.__init__(self, "tv_tuner")
+        self.cfg = declare(self, PARAMS)
+        # lifecycle services only for a managed node; unmanaged: configured and active now
+        LifecycleNodeMixin.__init__(self, enable_communication_interface=self.cfg["lifecycle"])
+        self._start_managed(self.cfg["lifecycle"])
+
+    def configure(self) -> None:
+        """Load the preset and the tuner, create publishers and subscriptions (the lifecycle's
+        configure; ValueError / OSError for a bad parameter or file)."""
+        cfg = self.cfg
         cparams = load_controller_params(cfg["preset"])
         self.c = controller_array(load_params(cfg["vehicle"]), cparams, cfg["control_period"])
         self.cim = CommandInterpreter(self.c)
@@ -139,7 +156,11 @@ class TunerNode(Node):
                                      topics.validate_vehicle_state, self._on_state, log)
         self.in_input = topics.Inbox(topics.DRIVER_INPUT, DriverInput,
                                      topics.validate_driver_input, self._on_input, log)
-        for inbox in (self.in_input, self.in_state):  # the state last (see tv_sim's start)
+        if cfg["inputs"] == "standard":
+            self._init_standard()
+            self.std_in.subscribe_inputs()
+            self.std_in.subscribe_odom()  # the odometry last (see tv_sim's start)
+        for inbox in () if cfg["inputs"] == "standard" else (self.in_input, self.in_state):
             # a deep reader history: the CIM must follow every step in order (the envelope's
             # friction estimate), and nothing waits for this node between agent steps, so a
             # moment of lag must queue states, not overwrite them (the publisher keeps 1)
@@ -149,10 +170,14 @@ class TunerNode(Node):
         if cfg["trigger"] == "timer":
             self.create_timer(cfg["agent_period"], self._on_timer)
         Diagnostics(self, lambda: {"mode": cfg["mode"], "published": self.published,
-                                   "fallbacks": self.fallbacks,
+                                   "fallbacks": self.fallbacks, "active": self.active,
+                                   "inputs": cfg["inputs"],
                                    "rejected_vehicle_state": self.in_state.rejected,
-                                   "rejected_driver_input": self.in_input.rejected},
-                    lambda: (DiagnosticStatus.OK, "ok"))
+                                   "rejected_driver_input": self.in_input.rejected,
+                                   **(self.std_in.diagnostics() if cfg["inputs"] == "standard"
+                                      else {})},
+                    lambda: (DiagnosticStatus.OK, "ok") if self.active else
+                    (DiagnosticStatus.WARN, "inactive: publishing nothing"))
         self.get_logger().info(f"mode {cfg['mode']}, trigger {cfg['trigger']}, "
                                f"every {cfg['agent_period']} s")
 
@@ -188,6 +213,9 @@ class TunerNode(Node):
                 self._publish_for(msg, di)
 
     def _on_timer(self) -> None:
+        if self.cfg["inputs"] == "standard":
+            self._on_timer_standard()
+            return
         age = self.get_clock().now().nanoseconds * 1e-9 - self.state_received
         fresh = self.state is not None and age <= self.cfg["state_timeout"]
         if not fresh and not self.tuner.constant:
@@ -225,6 +253,8 @@ class TunerNode(Node):
         self.agent_step = step + 1
 
     def _publish(self, w: np.ndarray, source: str, step: int) -> None:
+        if not self.active:  # a managed node that is not active publishes nothing
+            return
         msg = ControlWeights(step=step, w_df=np.asarray(w, dtype=np.float64), source=source)
         if self.state is not None:
             msg.header.stamp = self.state.header.stamp
