@@ -16,7 +16,7 @@ import pytest
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.shipped import SHIPPED_POLICY
+from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 from tv_sim.manoeuvres import make_manoeuvre
 
@@ -33,7 +33,8 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     graph = dict(np.load(trace))
-    policy = DeployedPolicyTuner.from_checkpoint(SHIPPED_POLICY)  # the node's numpy actor
+    # the preset's shipped policy, as the tuner node runs it (numpy actor)
+    policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
     loop = ClosedLoop(controller_params=load_controller_params("envelope"))
     ref, metrics = loop.run(0.5, kmh_to_mps(80), make_manoeuvre("sine_with_dwell",
                                                                 amplitude_deg=120.0),
