@@ -13,6 +13,8 @@ export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:$_tv_root/.venv"
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
 # Keep DDS traffic on this host unless the user asks otherwise (SPEC.md §9).
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+# Fast discovery of nodes that start seconds apart (announcements every 50 ms for 5 s).
+export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$_tv_root/ros2_ws/src/tv_common/config/fastdds.xml}
 # Make rosidl check field types and fixed array lengths when a message is filled in Python.
 export ROS_PYTHON_CHECK_FIELDS=${ROS_PYTHON_CHECK_FIELDS:-1}
 export NUMBA_CACHE_DIR=${NUMBA_CACHE_DIR:-$_tv_root/.cache/numba}

@@ -20,6 +20,7 @@ The choice is made when a kernel module is imported, once per process: a process
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -52,3 +53,15 @@ def njit(*args: Any, **kwargs: Any) -> Any:
     if len(args) == 1 and callable(args[0]) and not kwargs:
         return identity(args[0])
     return identity
+
+
+def without_scipy_linalg() -> None:
+    """Keep numba from importing scipy.linalg in this process (a node's ``main`` calls it).
+
+    numba's CPU target imports ``scipy.linalg.cython_blas`` when it starts, only to offer
+    ``np.dot``/``np.linalg`` inside kernels: 0.2–0.4 s of start-up and 20 MB, and the node
+    kernels (RK4, tyres, CIM, allocator: hand-written 4×4 Cholesky) use neither. After this
+    call ``import scipy.linalg`` raises ImportError, which numba takes as "no BLAS". Without
+    effect when scipy.linalg is already imported.
+    """
+    sys.modules.setdefault("scipy.linalg", None)  # type: ignore[arg-type]
