@@ -94,9 +94,9 @@ def test_out_of_range_parameters_are_refused(exe: str, param: str, words: list[s
 
 
 @pytest.mark.parametrize(("extra", "words"), [
-    (["--weights", "ga", "--ga", "/no/such/ga.json"], "GA result not found: /no/such/ga.json"),
+    (["--weights", "ga", "--ga", "/no/such/ga.json"], "--ga: /no/such/ga.json: no such file"),
     (["--weights", "ga"], "--weights ga needs --ga"),
-    (["--weights", "policy", "--policy", "/no/such.pt"], "policy checkpoint not found"),
+    (["--weights", "policy", "--policy", "/no/such.pt"], "--policy: /no/such.pt: no such file"),
 ])
 def test_launch_refuses_missing_inputs_before_starting_nodes(tmp_path: Path, extra: list[str],
                                                              words: str) -> None:

@@ -19,7 +19,8 @@ import pytest
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_rl_tuner.env.spaces import W_MAX, W_MIN
-from tv_rl_tuner.node import SHIPPED_POLICY, RandomTuner
+from tv_rl_tuner.node import RandomTuner
+from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
 pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
@@ -59,7 +60,7 @@ def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> 
     else:  # the shipped DDPG actor on the observation the tuner node builds from the topics,
         # run as the node runs it (numpy, no torch; equal to the torch actor to ~1e-7:
         # tests/tv_rl_tuner/test_numpy_actor.py)
-        policy = DeployedPolicyTuner.from_checkpoint(SHIPPED_POLICY)
+        policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("paper"))  # the node's
 
         def schedule(_j: int, obs: np.ndarray) -> np.ndarray:
             return policy(obs)
@@ -68,3 +69,14 @@ def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> 
     for key in ("max_abs_ex", "rms_ex", "rms_ey", "rms_emz", "max_abs_beta_deg", "mean_P"):
         assert summary[key] == pytest.approx(getattr(metrics, key), rel=1e-9), key
     assert summary["terminated"] == metrics.terminated
+
+
+def test_composed_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
+    """``tv launch --composed`` (sim, controller and tuner in one process, one executor) runs
+    the same nodes: the same trajectory, bit for bit, with weights that change every period."""
+    graph, summary = _launch(tmp_path, "--weights", "policy", "--composed")
+    policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("paper"))
+    metrics = _assert_same(graph, lambda _j, obs: policy(obs))
+    assert summary["completed"] and summary["lost_states"] == 0
+    assert summary["rms_ey"] == pytest.approx(metrics.rms_ey, rel=1e-9)
+    assert set(summary["exit_codes"]) == {"sim", "controller", "tuner"}

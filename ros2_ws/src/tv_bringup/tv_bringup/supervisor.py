@@ -42,6 +42,8 @@ def param_args(params: dict[str, object]) -> list[str]:
     for key, value in params.items():
         if isinstance(value, bool):
             value = "true" if value else "false"
+        elif value == "":
+            value = "''"  # rcl refuses an empty '-p key:=' (YAML '' is the empty string)
         out += ["-p", f"{key}:={value}"]
     return out
 
@@ -86,6 +88,8 @@ def graph_environment() -> dict[str, str]:
     """Environment of the children: localhost discovery, a fresh domain unless the user set one."""
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # fast discovery of nodes that start up to seconds apart (tv_common/config/fastdds.xml)
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", config_path("tv_common", "fastdds.xml"))
     if "ROS_DOMAIN_ID" not in env:
         env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
     return env
@@ -106,15 +110,40 @@ def file_parameters(path: str | os.PathLike[str], node: str) -> dict[str, object
     return dict((data.get(node) or {}).get("ros__parameters") or {})
 
 
+def sim_scenario(name: str, manoeuvre_args: list[str]) -> dict[str, object]:
+    """The sim node's scenario parameters for ``tv launch --scenario NAME``: a scenario preset
+    (``scenario``), or a manoeuvre name run with the ``paper`` preset's defaults (``scenario``
+    paper + ``manoeuvre``), with ``--manoeuvre-arg`` items as ``manoeuvre_args``; ValueError
+    (checked before any process starts) for an unknown name, key or value."""
+    from tv_sim.manoeuvres import MANOEUVRES, SCENARIOS, parse_manoeuvre_args
+
+    if name in SCENARIOS and not (manoeuvre_args and name in MANOEUVRES):
+        if manoeuvre_args:
+            raise ValueError(f"--manoeuvre-arg: the preset {name!r} fixes its manoeuvre; give a "
+                             f"manoeuvre ({', '.join(MANOEUVRES)}) as --scenario")
+        return {"scenario": name}
+    if name not in MANOEUVRES or name == "csv":
+        known = sorted(set(SCENARIOS) | set(MANOEUVRES) - {"csv"})
+        raise ValueError(f"--scenario: unknown scenario or manoeuvre {name!r} "
+                         f"(known: {', '.join(known)})")
+    parse_manoeuvre_args(name, manoeuvre_args)  # refuse a bad key or value now
+    return {"scenario": "paper", "manoeuvre": name, "manoeuvre_args": ";".join(manoeuvre_args)}
+
+
 def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
     """The graph's processes for ``tv launch`` options ``args``: sim (first), controller, tuner
     and, with ``--record``, the recorder, with ``--foxglove`` the Foxglove bridge; their output
     goes to ``log_dir/<name>.log``. The sim waits for every one of them to subscribe."""
     lockstep = args.mode == "lockstep"
     foxglove = getattr(args, "foxglove", None)
-    sim_params: dict[str, object] = {"mode": args.mode, "scenario": args.scenario,
-                                     "min_subscribers": 3 + (args.record is not None)
-                                     + (foxglove is not None)}
+    # --inputs standard: controller and tuner read /tv/odom + /tv/imu (not the state): the sim
+    # waits for the monitor, recorder, bridge on the state and for those two on the odometry
+    standard = getattr(args, "inputs", "vehicle_state") == "standard"
+    sim_params: dict[str, object] = {"mode": args.mode, "min_subscribers": (1 if standard else 3)
+                                     + (args.record is not None) + (foxglove is not None)}
+    if standard:
+        sim_params["min_odom_subscribers"] = 2
+    sim_params.update(sim_scenario(args.scenario, getattr(args, "manoeuvre_arg", [])))
     for key, value in (("mu", args.mu), ("v0_kmh", args.v0), ("duration", args.duration)):
         if value is not None:
             sim_params[key] = float(value)
@@ -125,7 +154,18 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
         tuner_params["policy_path"] = str(args.policy.resolve())
     if args.ga is not None:
         tuner_params["ga_path"] = str(args.ga.resolve())
-    ctrl_params = {**common, "wait_for_weights": lockstep}
+    # wait_for_sim: the controller subscribes to the state once the sim hears its answers
+    ctrl_params = {**common, "wait_for_weights": lockstep, "wait_for_sim": True}
+    preset = getattr(args, "controller_params", None)
+    if preset:  # the controller and the tuner's observation use one controller parameter set
+        preset = str(Path(preset).resolve()) if Path(preset).suffix in (".yaml", ".yml") \
+            else preset
+        ctrl_params["preset"] = tuner_params["preset"] = preset
+    if standard:  # pairing by stamp: exact in lockstep, nearest within half a period realtime
+        for params in (ctrl_params, tuner_params):
+            params["inputs"] = "standard"
+            if lockstep:
+                params["stamp_tolerance"] = 0.0
     specs = [  # name, executable (= node name), package, parameter file, overrides
         ("sim", "tv_sim", "tv_sim", "sim.yaml", sim_params),
         ("controller", "tv_controller", "tv_controller", "controller.yaml", ctrl_params),

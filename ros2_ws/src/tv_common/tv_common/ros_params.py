@@ -8,14 +8,21 @@ file, ``-p name:=value`` or ``ros2 param set``) is refused by rclpy with the ran
 
 from __future__ import annotations
 
+import argparse
 import gc
 import os
+import re
 import signal
 import sys
+import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+from tv_common import realtime
+from tv_common.proc_stats import cpu_seconds, peak_rss_mb, start_monotonic
 
 
 @dataclass(frozen=True)
@@ -75,6 +82,35 @@ def make_executor(kind: str | None = None) -> object:
     return EventsExecutor()
 
 
+class _OptionError(argparse.ArgumentParser):
+    """argparse with its usage errors as ValueError (one line, exit 2 in `run_node`)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise ValueError(f"{message} (see '{self.prog} --help')")
+
+
+def node_options(name: str, argv: list[str]) -> argparse.Namespace:
+    """The options of a node's command line outside ``--ros-args`` (``--verbose``; ``--help``
+    prints how to set parameters); ValueError for any other."""
+    from rclpy.utilities import remove_ros_args
+
+    parser = _OptionError(
+        prog=name, description=f"The ROS 2 node {name}.",
+        epilog=f"parameters: {name} --ros-args [--params-file FILE.yaml] [-p NAME:=VALUE ...] "
+               f"(each one's description and range: ros2 param describe, or the package's "
+               f"config/*.yaml)")
+    parser.add_argument("--verbose", action="store_true",
+                        help="on a start-up error, also show the Python traceback")
+    realtime.add_arguments(parser)
+    return parser.parse_args(remove_ros_args(argv)[1:])
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's text on one line, without rcl's C source locations."""
+    text = re.sub(r",? at /\S+:\d+", "", " ".join(str(exc).split()))
+    return text if len(text) <= 400 else text[:399] + "…"
+
+
 def run_node(name: str, make: Callable[[], object],
              spin: Callable[[object, object], int] | None = None,
              argv: list[str] | None = None, executor: str | None = None) -> int:
@@ -83,7 +119,9 @@ def run_node(name: str, make: Callable[[], object],
     ``executor`` is a :func:`make_executor` kind. ``spin(node, executor)`` replaces the default
     loop (it should return when ``node.stop_requested()`` turns true). The node's own
     ``shutdown()`` (if any) runs before the context goes down, so a node can publish a last
-    message or close a file. Bad parameters give a one-line error and exit code 2.
+    message or close a file. Bad parameters, an unreadable ``--params-file``, a bad ``-p`` rule
+    or an unknown option before ``--ros-args`` give a one-line error and exit code 2 (with
+    ``--verbose`` after the traceback).
     """
     import rclpy
     from rclpy.exceptions import (
@@ -94,8 +132,17 @@ def run_node(name: str, make: Callable[[], object],
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
+    argv = list(sys.argv if argv is None else argv)
+    try:
+        options = node_options(name, argv)
+        verbose = options.verbose
+        rt = realtime.from_options(options)
+        if rt is not None:  # before rclpy starts its threads: they inherit the policy
+            realtime.apply(rt)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except (ValueError, RuntimeError) as exc:  # a bad option; rcl's RCLError (a RuntimeError)
+        print(f"{name}: {_one_line(exc)}", file=sys.stderr)
+        return 2
     stop = {"requested": False}
 
     def on_signal(_signum: int, _frame: object) -> None:
@@ -108,10 +155,21 @@ def run_node(name: str, make: Callable[[], object],
         node = make()
     except (InvalidParameterValueException, InvalidParameterTypeException, ParameterException,
             ValueError, OSError) as exc:
-        print(f"{name}: {exc}", file=sys.stderr)
+        if verbose:
+            traceback.print_exc()
+        print(f"{name}: {_one_line(exc)}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     node.stop_requested = lambda: stop["requested"]
+    started = start_monotonic()
+    if started is not None:
+        node.started_at = started
+        node.get_logger().info(f"constructed {time.monotonic() - started:.2f} s after the "
+                               f"process started (CPU {cpu_seconds():.2f} s, peak RSS "
+                               f"{peak_rss_mb():.0f} MB)")
+    if rt is not None:
+        rt_done = realtime.apply(rt)  # again: the threads rclpy and DDS started meanwhile
+        node.get_logger().info(realtime.describe(rt_done))
     gc.collect()
     gc.freeze()  # start-up objects (modules, numba, torch) are never scanned again: fewer pauses
     executor = make_executor(executor)

@@ -11,3 +11,16 @@ tv_controller:
     agent_period: 0.5                  # [s] tuner period (for wait_for_weights)
     control_period: 0.01               # [s] (for the QoS deadlines and wait_for_weights)
     driver_input_wait: 0.005           # wait this long [s] wall for the DriverInput of a state
+    wait_for_sim: false                # subscribe to the state once /tv/wheel_torques has a
+                                       # subscriber, the sim (tv launch sets it)
+    stats_path: ""                     # per-step timing JSON written at shutdown (benchmarks)
+    inputs: vehicle_state              # vehicle_state (/tv/vehicle_state) | standard (/tv/odom +
+                                       # /tv/imu + /tv/driver_input: a vehicle stack's messages)
+    input_qos: reliable                # standard inputs: reliable | sensor_data (best effort)
+    base_frame: base_link              # standard inputs: frame of the odometry twist and the IMU
+    stamp_tolerance: 0.005             # standard inputs: pair by stamp, nearest within [s]; 0 exact
+    yaw_acceleration: bdf2             # standard inputs: Gz = I_z r_dot, r_dot from 3 yaw rates
+                                       # (bdf2) or 2 (backward: half a period late)
+    wheel_model: true                  # standard inputs: T_act and the anti-windup's wheel forces
+                                       # from the motor-lag and tyre model (false: T_act = last
+                                       # command, no anti-windup)

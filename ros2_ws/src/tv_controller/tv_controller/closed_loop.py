@@ -38,6 +38,7 @@ from tv_controller.loop_kernels import (
     run_steps_nb,
 )
 from tv_controller.metrics import Metrics, compute_metrics
+from tv_controller.observation import N_OBS, OBS_NAMES  # noqa: F401 - re-exported
 from tv_controller.params import (
     ControllerParams,
     controller_array,
@@ -45,13 +46,9 @@ from tv_controller.params import (
     validate_w_df,
 )
 from tv_controller.scenario import ResolvedScenario, resolve_scenario, sample_driver_inputs
-from tv_controller.trace import N_TRACE, T_ERR, Trace
+from tv_controller.trace import N_TRACE, T_BETA, T_ERR, Trace
 from tv_sim.params import SimConfig, VehicleParams, load_params, validate_mu
 from tv_sim.vehicle import N_STATE, initial_state
-
-#: the observation of the agent (SPEC §5): force error and the first six states, SI
-OBS_NAMES = ("e_x", "e_y", "e_Mz", "vx", "vy", "psi", "r", "X", "Y")
-N_OBS = len(OBS_NAMES)
 
 WdfSpec = (
     None | float | Sequence[float] | np.ndarray | Callable[[int, np.ndarray], Any]
@@ -67,7 +64,8 @@ class PeriodResult:
     max_abs_error: max over the period of (|e_x|, |e_y|, |e_Mz|);
     terminated: |β| > 8° reached in this period; truncated: episode time is up (not terminated);
     agent_step: index of the period just run; t: time of the observation, s;
-    n_steps: control steps run in the period; n_clipped: W_df entries clipped to the bounds.
+    n_steps: control steps run in the period; n_clipped: W_df entries clipped to the bounds;
+    max_abs_beta: max |β| over the period's control steps, rad.
     """
 
     observation: np.ndarray
@@ -79,6 +77,7 @@ class PeriodResult:
     t: Any
     n_steps: Any
     n_clipped: Any
+    max_abs_beta: Any = None
 
 
 class _Base:
@@ -201,6 +200,7 @@ class ClosedLoop(_Base):
             t=self.k * self.dt_control,
             n_steps=self.k - k0,
             n_clipped=n,
+            max_abs_beta=float(np.max(np.abs(self.buf[k0 : self.k, T_BETA]))),
         )
 
     def trace(self) -> Trace:
@@ -313,11 +313,13 @@ class BatchClosedLoop(_Base):
         self._run_to(k1, W)
         msq = np.full((self.N, 3), np.nan)
         mabs = np.full((self.N, 3), np.nan)
+        mbeta = np.full(self.N, np.nan)
         for i in range(self.N):
             if self.k_next[i] > k0[i]:
                 e = self.buf[i, k0[i] : self.k_next[i], T_ERR : T_ERR + 3]
                 msq[i] = np.mean(e**2, axis=0)
                 mabs[i] = np.max(np.abs(e), axis=0)
+                mbeta[i] = np.max(np.abs(self.buf[i, k0[i] : self.k_next[i], T_BETA]))
         j = self.agent_step
         self.agent_step += 1
         return PeriodResult(
@@ -330,6 +332,7 @@ class BatchClosedLoop(_Base):
             t=self.k_next * self.dt_control,
             n_steps=self.k_next - k0,
             n_clipped=n,
+            max_abs_beta=mbeta,
         )
 
     def traces(self) -> list[Trace]:

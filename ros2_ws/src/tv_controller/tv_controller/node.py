@@ -11,10 +11,15 @@ outside [40, 1000]). With ``wait_for_weights`` (lockstep) the step that starts a
 waits for the tuner's weights of period j, so the graph applies new weights at exactly the step
 the in-process loop does. The weights actually applied are published on ``/tv/w_df_applied``
 whenever they or their source change.
+
+With ``inputs:=standard`` the node reads ``/tv/odom`` + ``/tv/imu`` + ``/tv/driver_input``
+instead (what a vehicle stack publishes; never ``/tv/vehicle_state``):
+`standard_node.StandardControllerMixin`.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -26,9 +31,12 @@ from rclpy.node import Node
 
 from tv_common import topics
 from tv_common.diagnostics import Diagnostics
+from tv_common.jit import without_scipy_linalg
 from tv_common.ros_params import Param, declare, run_node
 from tv_controller.controller import TorqueVectoringController
 from tv_controller.params import load_controller_params, validate_w_df
+from tv_controller.standard_inputs import STANDARD_PARAMS, WHEEL_MODEL_PARAM
+from tv_controller.standard_node import StandardControllerMixin
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
 from tv_sim.params import load_params
 
@@ -43,8 +51,14 @@ PARAMS = [
     Param("agent_period", 0.5, "tuner period [s]", 0.01, 60.0),
     Param("control_period", 0.01, "control period [s] (QoS deadline, agent-step boundary)",
           1e-4, 1.0),
+    Param("stats_path", "", "write per-step timing (state received, command published; "
+          "time.monotonic) as JSON here at shutdown (tv bench graph)"),
+    Param("wait_for_sim", False, "subscribe to the state only once /tv/wheel_torques has a "
+          "subscriber (the sim): the answer to the first state cannot be lost (tv launch)"),
     Param("driver_input_wait", 0.005, "wait this long for the DriverInput of a state [s] wall",
           0.0, 1.0),
+    *STANDARD_PARAMS,  # inputs:=standard: odometry + IMU + driver input (standard_node.py)
+    WHEEL_MODEL_PARAM,
 ]
 
 
@@ -58,8 +72,9 @@ class Weights:
     received: float
 
 
-class ControllerNode(Node):
-    """Thin adapter: messages → :class:`TorqueVectoringController` → messages."""
+class ControllerNode(StandardControllerMixin, Node):
+    """Thin adapter: messages → :class:`TorqueVectoringController` → messages (on standard
+    inputs: `StandardControllerMixin`)."""
 
     def __init__(self) -> None:
         super().__init__("tv_controller")
@@ -70,8 +85,8 @@ class ControllerNode(Node):
                                   cparams.w_df_min, cparams.w_df_max)
         cparams = cparams.replace(w_df_manual=tuple(manual), command_stale_s=cfg["w_df_timeout"])
         self.params = cparams
-        self.core = TorqueVectoringController(load_params(cfg["vehicle"]), cparams,
-                                              dt_control=cfg["control_period"])
+        vehicle = load_params(cfg["vehicle"])
+        self.core = TorqueVectoringController(vehicle, cparams, dt_control=cfg["control_period"])
         # compile / load the numba kernel now, not on the first state of a run
         self.core.step(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(4), np.zeros(4), np.zeros(4))
         self.core.reset()
@@ -88,6 +103,8 @@ class ControllerNode(Node):
         self.fallback_steps = 0
         self.weight_waits_timed_out = 0
         self.input_substitutions = 0
+        # stats_path: per step (k, state received, command published) on time.monotonic
+        self.step_log: list[tuple[int, float, float]] | None = [] if cfg["stats_path"] else None
         qos = {t: topics.qos_for(t, cfg["control_period"]) for t in topics.TOPIC_TYPES}
         self.pub_torques = self.create_publisher(WheelTorques, topics.WHEEL_TORQUES,
                                                  qos[topics.WHEEL_TORQUES])
@@ -101,15 +118,43 @@ class ControllerNode(Node):
                                      topics.validate_driver_input, self._on_input, log)
         self.in_w = topics.Inbox(topics.W_DF, ControlWeights, self._validate_weights,
                                  self._on_weights, log)
-        for inbox in (self.in_state, self.in_input, self.in_w):
+        self.standard = cfg["inputs"] == "standard"
+        if self.standard:
+            self._init_standard(cfg, vehicle, cparams)
+            self.std_in.subscribe_inputs()
+        # the state last: a participant announces its subscriptions in order, so once the sim
+        # sees this node's state subscription its input and weights ones are known too
+        for inbox in (self.in_w,) if self.standard else (self.in_input, self.in_w):
             self.create_subscription(inbox.msg_type, inbox.topic, inbox, qos[inbox.topic],
                                      raw=True)
+        self._state_qos = qos[topics.VEHICLE_STATE]
         # runs only while a state waits for its driver input or weights
         self.pending_timer = self.create_timer(0.001, self._check_pending, clock=self.steady)
         self.pending_timer.cancel()
+        self._state_gate = None
+        if cfg["wait_for_sim"]:  # subscribe once the sim can receive our answer to step 0
+            self._state_gate = self.create_timer(0.002, self._subscribe_state_when_answered,
+                                                 clock=self.steady)
+        else:
+            self._subscribe_state()
         Diagnostics(self, self._diagnostic_values, self._diagnostic_level)
 
     # ------------------------------------------------------------------ inputs
+    def _subscribe_state(self) -> None:
+        if self.standard:  # the odometry plays the state's part
+            self.std_in.subscribe_odom()
+            return
+        self.create_subscription(VehicleState, topics.VEHICLE_STATE, self.in_state,
+                                 self._state_qos, raw=True)
+
+    def _subscribe_state_when_answered(self) -> None:
+        """``wait_for_sim``: the state subscription appears only once the command publisher has
+        matched a subscriber (the sim), so the sim, which starts on its state subscribers,
+        cannot publish a step whose answer would be lost."""
+        if self.pub_torques.get_subscription_count() > 0:
+            self._state_gate.cancel()
+            self._subscribe_state()
+
     def _validate_weights(self, msg: ControlWeights) -> None:
         w = topics.check_array(msg, "w_df", 4)
         if np.any(w < self.params.w_df_min) or np.any(w > self.params.w_df_max):
@@ -155,6 +200,9 @@ class ControllerNode(Node):
         return w.w_df, w.source
 
     def _check_pending(self) -> None:
+        if self.standard:
+            self._check_pending_odom()
+            return
         msg = self.pending
         if msg is None:
             return
@@ -182,22 +230,30 @@ class ControllerNode(Node):
         # w: the manual weights (validated at start-up) or weights validated on receipt
         out = self.core.step(delta, tff, msg.vx, msg.vy, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
                              msg.wheel_torque, w, checked=True)
+        self._publish_step(msg.step, msg.header, out, w, source)
+
+    def _publish_step(self, step: int, header: object, out: object, w: np.ndarray,
+                      source: str) -> None:
+        """Command, C.G. forces and (on a change) the applied weights of control step ``step``,
+        stamped with ``header`` (that of the state or odometry answered)."""
         self.steps += 1
         if source == "fallback":
             self.fallback_steps += 1
-        cmd = WheelTorques(step=msg.step, torque=out.torque, correction=out.correction)
-        cmd.header = msg.header
+        cmd = WheelTorques(step=step, torque=out.torque, correction=out.correction)
+        cmd.header = header
         self.pub_torques.publish(cmd)
-        forces = CgForces(step=msg.step, desired=out.desired, actual=out.actual,
+        if self.step_log is not None:
+            self.step_log.append((step, self.pending_since, time.monotonic()))
+        forces = CgForces(step=step, desired=out.desired, actual=out.actual,
                           error=out.error, performance_index=out.P, w_df=out.w_df)
-        forces.header = msg.header
+        forces.header = header
         self.pub_forces.publish(forces)
         if source != self.applied_source or not np.array_equal(w, self.applied_w):
             if source == "fallback" and self.applied_source not in ("", "fallback"):
                 self.get_logger().warning("W_df stale or missing: using the manual weights")
             self.applied_source, self.applied_w = source, np.array(w)
-            applied = ControlWeights(step=msg.step // self.n_agent, w_df=w, source=source)
-            applied.header = msg.header
+            applied = ControlWeights(step=step // self.n_agent, w_df=w, source=source)
+            applied.header = header
             self.pub_applied.publish(applied)
 
     # ------------------------------------------------------------------ diagnostics
@@ -208,7 +264,9 @@ class ControllerNode(Node):
                 "rejected_driver_input": self.in_input.rejected,
                 "rejected_w_df": self.in_w.rejected,
                 "weight_waits_timed_out": self.weight_waits_timed_out,
-                "driver_input_substitutions": self.input_substitutions}
+                "driver_input_substitutions": self.input_substitutions,
+                "inputs": self.cfg["inputs"],
+                **(self._standard_diagnostics() if self.standard else {})}
 
     def _diagnostic_level(self) -> tuple[int, str]:
         if self.applied_source == "fallback":
@@ -216,6 +274,10 @@ class ControllerNode(Node):
         return DiagnosticStatus.OK, "ok"
 
     def shutdown(self) -> None:
+        if self.step_log:
+            with open(self.cfg["stats_path"], "w") as f:
+                json.dump(dict(zip(("step", "received", "published"),
+                                   map(list, zip(*self.step_log, strict=True)), strict=True)), f)
         self.get_logger().info(
             f"{self.steps} steps, fallback steps {self.fallback_steps}, rejected: state "
             f"{self.in_state.rejected}, input {self.in_input.rejected}, w_df {self.in_w.rejected}")
@@ -223,6 +285,7 @@ class ControllerNode(Node):
 
 def main(argv: list[str] | None = None) -> int:
     """Console script ``tv_controller``."""
+    without_scipy_linalg()  # numba's BLAS support: the kernels use none
     return run_node("tv_controller", ControllerNode, argv=argv)
 
 

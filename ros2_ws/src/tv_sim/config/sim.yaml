@@ -18,5 +18,8 @@ tv_sim:
     lockstep_timeout: 0.5       # lockstep: wall time to wait for each command [s]
     min_subscribers: 1          # wait for this many /tv/vehicle_state subscribers before step 0
     start_timeout: 30.0         # [s] wall
-    start_delay: 0.3            # settle time after discovery [s] wall
+    min_command_publishers: 1   # ... and this many /tv/wheel_torques publishers (0: no controller)
+    min_odom_subscribers: 0     # ... and this many /tv/odom subscribers (nodes on standard inputs)
+    publish_standard: true      # also publish /tv/odom (nav_msgs/Odometry), /tv/imu (sensor_msgs/Imu)
+    start_delay: 0.0            # extra settle time once the graph is ready [s] wall
     publish_clock: true

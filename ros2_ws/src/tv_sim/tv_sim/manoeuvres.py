@@ -43,7 +43,6 @@ import numpy as np
 
 from tv_common.units import kmh_to_mps
 from tv_sim.params import validate_mu
-from tv_sim.vehicle import initial_state, initial_state_batch
 
 __all__ = [
     "CSV_HEADER",
@@ -398,11 +397,15 @@ class Scenario:
 
     def initial_state(self) -> np.ndarray:
         """Initial state (10,): straight at v0."""
-        return initial_state(self.v0)
+        from tv_sim import vehicle  # numba: not needed to name or check a scenario
+
+        return vehicle.initial_state(self.v0)
 
     def initial_state_batch(self, n: int) -> np.ndarray:
         """Batch of ``n`` identical initial states (n, 10)."""
-        return initial_state_batch(self.v0, n)
+        from tv_sim import vehicle
+
+        return vehicle.initial_state_batch(self.v0, n)
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -435,3 +438,26 @@ def make_scenario(
         base.v0_kmh if v0_kmh is None else v0_kmh,
         base.duration if duration is None else duration,
     )
+
+
+def scenario_from_parameters(cfg: dict[str, object]) -> Scenario:
+    """The scenario the ``tv_sim`` node runs for its parameters ``cfg`` (``scenario``, ``mu``,
+    ``v0_kmh``, ``duration``: 0 = the scenario's; ``manoeuvre``, ``manoeuvre_csv`` and
+    ``manoeuvre_args`` override its manoeuvre), so that the launcher can run the same one
+    in-process; ValueError for a bad combination."""
+    def number(key: str) -> float | None:
+        return float(cfg.get(key) or 0.0) or None
+
+    scenario = make_scenario(str(cfg.get("scenario", "paper")), mu=number("mu"),
+                             v0_kmh=number("v0_kmh"), duration=number("duration"))
+    manoeuvre, args = str(cfg.get("manoeuvre") or ""), str(cfg.get("manoeuvre_args") or "")
+    if not manoeuvre:
+        if args.strip():
+            raise ValueError("manoeuvre_args needs manoeuvre (the scenario's own manoeuvre "
+                             "takes no arguments)")
+        return scenario
+    kwargs: dict[str, object] = (
+        {"path": str(cfg.get("manoeuvre_csv") or "")} if manoeuvre == "csv" else {})
+    kwargs.update(parse_manoeuvre_args(manoeuvre, [s for s in args.split(";") if s.strip()]))
+    return Scenario(scenario.name, make_manoeuvre(manoeuvre, **kwargs), scenario.mu,
+                    scenario.v0_kmh, scenario.duration)

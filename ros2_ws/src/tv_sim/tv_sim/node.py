@@ -1,8 +1,9 @@
 """``tv_sim`` node: integrates the plant, plays the manoeuvre, owns ``/clock``.
 
 Every control step k it publishes ``/tv/driver_input`` and ``/tv/vehicle_state`` for sim time
-t_k = k·dt_control (and ``/clock``), then advances the plant over one control period with the
-``/tv/wheel_torques`` command answering step k:
+t_k = k·dt_control (and ``/clock``; with ``publish_standard`` also the standard inputs
+``/tv/imu`` and ``/tv/odom`` a vehicle stack would publish), then advances the plant over one
+control period with the ``/tv/wheel_torques`` command answering step k:
 
 - **lockstep**: it waits (wall clock, ``lockstep_timeout``) for that command, so runs are
   deterministic and as fast as the graph answers;
@@ -21,16 +22,21 @@ import math
 import time
 
 import numpy as np
+from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
 
 from tv_common import topics
+from tv_common.frames import yaw_to_quaternion
+from tv_common.jit import without_scipy_linalg
 from tv_common.ros_params import Param, declare, run_node
 from tv_msgs.msg import DriverInput, VehicleState, WheelTorques
 from tv_sim.command_hold import CommandHold
+from tv_sim.imu import cg_accelerations
 from tv_sim.integrate import advance_nb
-from tv_sim.manoeuvres import SCENARIOS, make_manoeuvre, make_scenario, parse_manoeuvre_args
+from tv_sim.manoeuvres import SCENARIOS, scenario_from_parameters
 from tv_sim.params import SimConfig, load_params
 from tv_sim.vehicle import S_TACT, is_terminated_nb, sideslip_nb, tyre_forces_nb
 
@@ -55,7 +61,14 @@ PARAMS = [
     Param("lockstep_timeout", 0.5, "lockstep: wall time to wait for a command [s]", 0.001, 60.0),
     Param("min_subscribers", 1, "wait for this many /tv/vehicle_state subscribers", 0, 100),
     Param("start_timeout", 30.0, "give up waiting for subscribers after [s] (wall)", 0.0, 3600.0),
-    Param("start_delay", 0.3, "settle time after discovery before step 0 [s] (wall)", 0.0, 60.0),
+    Param("min_odom_subscribers", 0, "wait for this many /tv/odom subscribers (controller and "
+          "tuner on standard inputs)", 0, 100),
+    Param("publish_standard", True, "publish the standard inputs /tv/odom (nav_msgs/Odometry) "
+          "and /tv/imu (sensor_msgs/Imu) every step"),
+    Param("min_command_publishers", 1, "wait for this many /tv/wheel_torques publishers (the "
+          "controller; 0: run without one)", 0, 100),
+    Param("start_delay", 0.0, "extra settle time once the graph is ready, before step 0 [s] "
+          "(wall)", 0.0, 60.0),
     Param("publish_clock", True, "publish /clock (sim time)"),
     Param("wait_for_acks", True, "lockstep: each state reaches every reliable subscriber before "
           "the next is published (no subscriber can fall behind and lose samples)"),
@@ -72,18 +85,8 @@ class SimNode(Node):
         super().__init__("tv_sim")
         cfg = declare(self, PARAMS)
         self.cfg = cfg
-        scenario = make_scenario(cfg["scenario"], mu=cfg["mu"] or None,
-                                 v0_kmh=cfg["v0_kmh"] or None, duration=cfg["duration"] or None)
-        if cfg["manoeuvre"]:
-            kwargs = {"path": cfg["manoeuvre_csv"]} if cfg["manoeuvre"] == "csv" else {}
-            items = [s for s in cfg["manoeuvre_args"].split(";") if s.strip()]
-            kwargs.update(parse_manoeuvre_args(cfg["manoeuvre"], items))
-            self.manoeuvre = make_manoeuvre(cfg["manoeuvre"], **kwargs)
-        else:
-            if cfg["manoeuvre_args"].strip():
-                raise ValueError("manoeuvre_args needs manoeuvre (the scenario's own manoeuvre "
-                                 "takes no arguments)")
-            self.manoeuvre = scenario.manoeuvre
+        scenario = scenario_from_parameters(cfg)  # the launcher runs the same one in-process
+        self.manoeuvre = scenario.manoeuvre
         self.scenario = scenario
         self.timing = SimConfig(dt_physics=cfg["dt_physics"], dt_control=cfg["dt_control"])
         self.n_sub = round(self.timing.dt_control / self.timing.dt_physics)
@@ -111,6 +114,10 @@ class SimNode(Node):
         self._published_at = 0.0  # wall time of the last VehicleState publish [s]
         self.latencies: list[float] = []  # state publish -> command receipt [s] (wall)
         self.missed_steps: list[int] = []  # realtime: steps whose command came too late
+        # realtime, per step: (k, state published, deadline, sim awake at it, command received)
+        # on time.monotonic (one clock for every process: tv bench graph joins the nodes' logs)
+        self.step_log: list[tuple[int, float, float, float, float]] = []
+        self._command_at = math.nan
         self._ack_timeout = Duration(seconds=cfg["lockstep_timeout"])
         qos = {t: topics.qos_for(t, self.timing.dt_control) for t in topics.TOPIC_TYPES}
         self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE,
@@ -118,10 +125,12 @@ class SimNode(Node):
         self.pub_input = self.create_publisher(DriverInput, topics.DRIVER_INPUT,
                                                qos[topics.DRIVER_INPUT])
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos[topics.CLOCK])
+        self.pub_imu = self.create_publisher(Imu, topics.IMU, qos[topics.IMU])
+        self.pub_odom = self.create_publisher(Odometry, topics.ODOM, qos[topics.ODOM])
         self.inbox = topics.Inbox(topics.WHEEL_TORQUES, WheelTorques, self._validate_cmd,
                                   self._on_command, self.get_logger().warning)
-        self.create_subscription(WheelTorques, topics.WHEEL_TORQUES, self.inbox,
-                                 qos[topics.WHEEL_TORQUES], raw=True)
+        self.sub_cmd = self.create_subscription(WheelTorques, topics.WHEEL_TORQUES, self.inbox,
+                                                qos[topics.WHEEL_TORQUES], raw=True)
         self.get_logger().info(
             f"{cfg['mode']} {scenario.name}: mu {self.mu}, v0 {scenario.v0_kmh} km/h, "
             f"{scenario.duration} s, {self.n_steps} control steps of {self.timing.dt_control} s")
@@ -137,7 +146,8 @@ class SimNode(Node):
             return
         self.command = np.array(msg.torque, dtype=np.float64)
         self.hold.receive(self.t, np.array(msg.correction, dtype=np.float64))
-        self.latencies.append(time.monotonic() - self._published_at)
+        self._command_at = time.monotonic()
+        self.latencies.append(self._command_at - self._published_at)
 
     # ------------------------------------------------------------------ the step
     @property
@@ -170,6 +180,36 @@ class SimNode(Node):
         st.header.frame_id = "base_link"
         self._published_at = time.monotonic()
         self.pub_state.publish(st)
+        if self.cfg["publish_standard"]:
+            self.publish_standard(di.header.stamp)
+
+    def publish_standard(self, stamp: object) -> None:
+        """The standard inputs of step k, stamped like its VehicleState: ``/tv/imu`` (base_link:
+        a_x, a_y of the tyre forces / m, a_z = +g, angular velocity z = r, orientation from ψ),
+        then ``/tv/odom`` (pose in odom: X, Y, ψ; twist in base_link: vx, vy, r) — the odometry
+        last, as the nodes on standard inputs answer it (`tv_sim.imu`, docs/design.md)."""
+        x = self.x
+        q = yaw_to_quaternion(float(x[2]))
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = topics.BASE_FRAME
+        o = imu.orientation
+        o.x, o.y, o.z, o.w = q
+        a = imu.linear_acceleration
+        a.x, a.y, a.z = cg_accelerations(self.fx, self.fy, self.delta, self.p)
+        imu.angular_velocity.z = float(x[3])
+        self.pub_imu.publish(imu)
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = topics.ODOM_FRAME
+        odom.child_frame_id = topics.BASE_FRAME
+        pose = odom.pose.pose
+        pose.position.x, pose.position.y = float(x[4]), float(x[5])
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = q
+        tw = odom.twist.twist
+        tw.linear.x, tw.linear.y, tw.angular.z = float(x[0]), float(x[1]), float(x[3])
+        self.pub_odom.publish(odom)
 
     def advance(self) -> None:
         """Advance the plant one control period with the command for step k (or the fallback)."""
@@ -187,17 +227,46 @@ class SimNode(Node):
         return self.terminated or self.k >= self.n_steps
 
     # ------------------------------------------------------------------ loops
+    def graph_waits_for(self) -> str | None:
+        """What step 0 still waits for, or None when the graph is ready (matched endpoints):
+
+        - ``min_subscribers`` matched subscriptions of the state, ``min_odom_subscribers`` of
+          the odometry (the nodes on standard inputs) and every known IMU subscription matched;
+        - ``min_command_publishers`` matched publishers of the command (the controller, which
+          subscribes to the state only once its command publisher matched this node's
+          subscription, ``wait_for_sim``: so the answer to step 0 cannot be lost);
+        - every subscription of the driver input the graph knows, matched (the nodes create
+          their state subscription last, and a participant announces its subscriptions in
+          order, so a node whose state subscription matched has its input one matched too).
+        """
+        n_state, need = self.pub_state.get_subscription_count(), self.cfg["min_subscribers"]
+        if n_state < need:
+            return f"{n_state} of {need} subscribers on {topics.VEHICLE_STATE}"
+        n_odom, need = self.pub_odom.get_subscription_count(), self.cfg["min_odom_subscribers"]
+        if n_odom < need:
+            return f"{n_odom} of {need} subscribers on {topics.ODOM}"
+        n_imu, known = self.pub_imu.get_subscription_count(), self.count_subscribers(topics.IMU)
+        if n_imu < known:  # as the driver input below: created before the odometry's
+            return f"{n_imu} of the {known} subscribers on {topics.IMU} matched"
+        n_cmd, need = self.sub_cmd.get_publisher_count(), self.cfg["min_command_publishers"]
+        if n_cmd < need:
+            return f"{n_cmd} of {need} publishers on {topics.WHEEL_TORQUES}"
+        n_in, known = self.pub_input.get_subscription_count(), \
+            self.count_subscribers(topics.DRIVER_INPUT)
+        if n_in < known:
+            return f"{n_in} of the {known} subscribers on {topics.DRIVER_INPUT} matched"
+        return None
+
     def wait_for_graph(self, executor: object) -> bool:
-        """Wait until ``min_subscribers`` subscribe to the state; False on timeout or stop."""
+        """Wait until the graph is ready (`graph_waits_for`), then ``start_delay``; False on
+        timeout or stop."""
         deadline = time.monotonic() + self.cfg["start_timeout"]
-        need = self.cfg["min_subscribers"]
-        while self.pub_state.get_subscription_count() < need:
+        while (waiting := self.graph_waits_for()) is not None:
             if time.monotonic() > deadline or self.stop_requested():
-                self.get_logger().error(
-                    f"only {self.pub_state.get_subscription_count()} of {need} subscribers "
-                    f"on {topics.VEHICLE_STATE} after {self.cfg['start_timeout']} s")
+                self.get_logger().error(f"graph not ready after {self.cfg['start_timeout']} s: "
+                                        f"{waiting}")
                 return False
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.005)  # matching is no executor event: poll
         end = time.monotonic() + self.cfg["start_delay"]
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
@@ -241,9 +310,19 @@ class SimNode(Node):
                 if remaining <= 0.0:
                     break
                 executor.spin_once(timeout_sec=remaining)
+            # a command that arrived while this thread was late is in the executor's queue:
+            # take it (without this, one late wake-up of the sim counted as the controller's
+            # missed deadline, and every step after a stall too)
+            for _ in range(8):
+                if self.command is not None:
+                    break
+                executor.spin_once(timeout_sec=0.0)
+            woke = time.monotonic()
             if self.command is None:
                 self.missed_deadlines += 1
                 self.missed_steps.append(self.k)
+            self.step_log.append((self.k, self._published_at, next_tick, woke,
+                                  self._command_at if self.command is not None else math.nan))
             self.advance()
             self.publish_step()
             next_tick += period
@@ -253,10 +332,12 @@ class SimNode(Node):
     def spin(self, executor: object) -> int:
         if not self.wait_for_graph(executor):
             return 1
+        self.started_stepping = time.monotonic()  # step 0 is published now
         self.get_logger().info("graph ready: running")
-        t0 = time.monotonic()
+        t0, cpu0 = self.started_stepping, time.process_time()
         (self.run_lockstep if self.cfg["mode"] == "lockstep" else self.run_realtime)(executor)
         wall = time.monotonic() - t0
+        self.run_cpu_s = time.process_time() - cpu0  # this process (all its nodes, composed)
         end = time.monotonic() + self.cfg["linger"]  # let the last messages be delivered
         while time.monotonic() < end and not self.stop_requested():
             executor.spin_once(timeout_sec=0.02)
@@ -278,13 +359,19 @@ class SimNode(Node):
                  "missed_deadlines": self.missed_deadlines, "fallback_steps": self.fallback_steps,
                  "commands": int(lat.size), "latency_ms_p50": pct(50), "latency_ms_p99": pct(99),
                  "latency_ms_max": float(lat.max()) if lat.size else float("nan"),
-                 "missed_steps": self.missed_steps[:1000]}
+                 "missed_steps": self.missed_steps[:1000],
+                 "step0_monotonic": self.started_stepping, "run_cpu_s": self.run_cpu_s}
+        if self.step_log:
+            stats["step_log"] = dict(zip(("step", "published", "deadline", "woke", "command"),
+                                         map(list, zip(*self.step_log, strict=True)),
+                                         strict=True))
         with open(self.cfg["stats_path"], "w") as f:
             json.dump(stats, f, indent=2)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Console script ``tv_sim``."""
+    without_scipy_linalg()  # numba's BLAS support: the kernels use none
     return run_node("tv_sim", SimNode, lambda node, ex: node.spin(ex), argv)
 
 

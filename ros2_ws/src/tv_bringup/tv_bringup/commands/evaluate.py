@@ -18,23 +18,31 @@ import sys
 import time
 from pathlib import Path
 
+from tv_bringup.arguments import input_file, load_policy, nonempty, output_dir, output_file
+from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.evaluation.evaluate import GRIDS, evaluate, format_tables
-from tv_rl_tuner.shipped import SHIPPED_POLICY
-from tv_rl_tuner.tuners import GAResultError, ManualTuner, PolicyTuner, Tuner, load_ga_result
+from tv_rl_tuner.shipped import SHIPPED_POLICY, shipped_ga, shipped_policy
+from tv_rl_tuner.tuners import ManualTuner, Tuner, load_ga_result
 
 DEFAULT_POLICY = SHIPPED_POLICY
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--policy", type=Path, default=None,
-                        help=f"DDPG checkpoint (default: {DEFAULT_POLICY.name} if shipped)")
+    parser.add_argument("--policy", type=input_file, default=None,
+                        help="DDPG checkpoint (default: the shipped policy of --controller-params)")
     parser.add_argument("--no-policy", action="store_true", help="evaluate GA and manual only")
-    parser.add_argument("--ga", type=Path, default=None, help="GA result JSON from 'tv ga'")
-    parser.add_argument("--json", type=Path, default=None, help="write eval.json here")
-    parser.add_argument("--plots", type=Path, default=None, help="write the PNG figures here")
-    parser.add_argument("--reward-csv", type=Path, default=None,
+    parser.add_argument("--ga", type=input_file, default=None,
+                        help="GA result JSON from 'tv ga' (default: the shipped result of "
+                        "--controller-params, if any)")
+    parser.add_argument("--no-ga", action="store_true", help="leave the GA row out")
+    parser.add_argument("--json", type=output_file, default=None, help="write eval.json here")
+    parser.add_argument("--plots", type=output_dir, default=None,
+                        help="write the PNG figures here")
+    parser.add_argument("--reward-csv", type=input_file, default=None,
                         help="training returns CSV: also plot the reward curve")
-    parser.add_argument("--controller-params", default="paper", metavar="NAME",
+    parser.add_argument("--objective", choices=("relative", "paper"), default="relative",
+                        help="the objective of the rows' 'objective' value (default: %(default)s)")
+    parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
                         help="controller preset (paper, envelope, …) or YAML path of every run "
                         "(default: paper)")
     parser.add_argument("--grid", choices=GRIDS, default="paper",
@@ -50,38 +58,35 @@ def _git_revision() -> str | None:
     return (out.stdout.strip() or None) if out.returncode == 0 else None
 
 
-def build_tuners(args: argparse.Namespace) -> list[Tuner]:
-    """DDPG (if any), GA (if any), manual; raises CheckpointError / GAResultError."""
+def build_tuners(args: argparse.Namespace, controller_params: object = None) -> list[Tuner]:
+    """DDPG (if any), GA (if any), manual; a `CliError` for a checkpoint that is not one or does
+    not fit ``controller_params`` (`load_policy`), GAResultError for a bad GA result."""
     tuners: list[Tuner] = []
     policy = args.policy
-    if policy is None and not args.no_policy and DEFAULT_POLICY.is_file():
-        policy = DEFAULT_POLICY
+    if policy is None and not args.no_policy:
+        policy = shipped_policy(args.controller_params)
+    ga = args.ga if args.ga is not None else shipped_ga(args.controller_params)
     if policy is not None and not args.no_policy:
-        tuners.append(PolicyTuner.from_checkpoint(policy))
-    if args.ga is not None:
-        tuners.append(load_ga_result(args.ga))
+        tuners.append(load_policy(policy, controller_params))
+    if ga is not None and not getattr(args, "no_ga", False):
+        with reading(ga, "--ga"):
+            tuners.append(load_ga_result(ga))
     tuners.append(ManualTuner())
     return tuners
 
 
 def main(args: argparse.Namespace) -> int:
-    from tv_rl_tuner.rl.checkpoint import CheckpointError
-
-    try:
-        tuners = build_tuners(args)
-    except (CheckpointError, GAResultError) as exc:
-        print(f"tv eval: {exc}", file=sys.stderr)
-        return 2
     from tv_controller.closed_loop import ClosedLoop
     from tv_controller.params import load_controller_params
 
     try:
         cp = load_controller_params(args.controller_params)
     except (FileNotFoundError, ValueError) as exc:
-        print(f"tv eval: --controller-params: {exc}", file=sys.stderr)
-        return 2
+        raise CliError(f"--controller-params: {exc}") from exc
+    tuners = build_tuners(args, cp)
     t0 = time.perf_counter()
-    ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp))
+    ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp),
+                  objective=args.objective)
     wall = time.perf_counter() - t0
     print(format_tables(ev))
     print(f"\n{len(ev.runs)} runs ({', '.join(ev.tuners)}) in {wall:.1f} s", file=sys.stderr)

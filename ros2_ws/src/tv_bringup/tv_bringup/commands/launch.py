@@ -21,7 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
+from tv_bringup.arguments import (
+    input_file,
+    nonempty,
+    output_dir,
+    output_file,
+    positive_float,
+)
+from tv_bringup.errors import CliError
 from tv_bringup.monitor import Monitor
+from tv_bringup.node_params import parameter_type
 from tv_bringup.supervisor import (
     Child,
     StopSignals,
@@ -31,9 +40,12 @@ from tv_bringup.supervisor import (
     stop_all,
     watch,
 )
+from tv_common import realtime
+from tv_common.proc_stats import PeakRss, start_monotonic
 
 MODES = ("lockstep", "realtime")
 WEIGHTS = ("manual", "ga", "policy", "random")
+INPUTS = ("vehicle_state", "standard")  # tv_controller.standard_inputs.INPUTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,50 +53,79 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=MODES, default="lockstep",
                         help="lockstep: deterministic, as fast as the nodes go; realtime: 100 Hz "
                              "wall-clock timer (default: %(default)s)")
-    parser.add_argument("--scenario", default="paper",
+    parser.add_argument("--scenario", type=nonempty, default="paper",
                         help="manoeuvre/scenario name: paper, ood, step_steer, sine_with_dwell, "
                              "constant (default: %(default)s)")
-    parser.add_argument("--mu", type=float, default=None,
-                        help="road friction (default: the scenario's, 0.4 for paper)")
-    parser.add_argument("--v0", type=float, default=None, metavar="KMH",
+    parser.add_argument("--manoeuvre-arg", action="append", default=[], metavar="KEY=VALUE",
+                        help="a parameter of the manoeuvre (repeatable), e.g. --scenario "
+                        "sine_with_dwell --manoeuvre-arg amplitude_deg=180")
+    parser.add_argument("--controller-params", default="paper", metavar="NAME",
+                        help="controller preset (paper, envelope, …) or YAML path of the "
+                        "controller and the tuner (default: %(default)s)")
+    # ranges: the sim node's parameter declarations (0 there means the scenario's value)
+    parser.add_argument("--mu", type=parameter_type("tv_sim", "mu", exclusive_low=True),
+                        default=None, help="road friction (default: the scenario's, 0.4 for paper)")
+    parser.add_argument("--v0", type=parameter_type("tv_sim", "v0_kmh", exclusive_low=True),
+                        default=None, metavar="KMH",
                         help="initial speed in km/h (default: the scenario's, 100 for paper)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=parameter_type("tv_sim", "duration",
+                                                          exclusive_low=True),
+                        default=None, metavar="S",
                         help="simulated seconds (default: the scenario's, 15 for paper)")
+    parser.add_argument("--inputs", choices=INPUTS, default="vehicle_state",
+                        help="what the controller and the tuner read: vehicle_state (the sim's "
+                             "tyre forces) or standard (nav_msgs/Odometry /tv/odom + "
+                             "sensor_msgs/Imu /tv/imu + /tv/driver_input, what a vehicle stack "
+                             "publishes; docs/design.md) (default: %(default)s)")
     parser.add_argument("--weights", choices=WEIGHTS, default="manual",
                         help="where W_df comes from (default: %(default)s)")
-    parser.add_argument("--policy", type=Path, default=None,
+    parser.add_argument("--policy", type=input_file, default=None,
                         help="DDPG checkpoint for --weights policy (default: the shipped policy)")
-    parser.add_argument("--ga", type=Path, default=None, help="tv ga result JSON for --weights ga")
-    parser.add_argument("--seed", type=int, default=0, help="seed for --weights random")
-    parser.add_argument("--record", type=Path, default=None, metavar="RUN.mcap",
+    parser.add_argument("--ga", type=input_file, default=None,
+                        help="tv ga result JSON for --weights ga")
+    parser.add_argument("--seed", type=parameter_type("tv_tuner", "seed"), default=0,
+                        help="seed for --weights random")
+    parser.add_argument("--record", type=output_file, default=None, metavar="RUN.mcap",
                         help="record every /tv topic and /clock to an MCAP file")
-    parser.add_argument("--foxglove", type=_port, nargs="?", const=8765, default=None,
+    parser.add_argument("--foxglove", type=parameter_type("tv_foxglove", "port"), nargs="?",
+                        const=8765, default=None,
                         metavar="PORT", help="also start the Foxglove bridge (tv_foxglove): watch "
                         "live at ws://HOST:PORT (default port 8765), layout docs/foxglove/tv.json")
-    parser.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST",
+    parser.add_argument("--foxglove-host", type=nonempty, default="127.0.0.1", metavar="HOST",
                         help="address the bridge listens on (default: %(default)s; 0.0.0.0: "
                              "every interface)")
-    parser.add_argument("--summary-json", type=Path, default=None, metavar="PATH",
-                        help="write the run's metrics as JSON")
-    parser.add_argument("--trace", type=Path, default=None, metavar="PATH.npz",
+    parser.add_argument("--summary-json", type=output_file, default=None, metavar="PATH",
+                        help="write the run's metrics as JSON (and the run's plot as run.png "
+                             "beside it)")
+    parser.add_argument("--trace", type=output_file, default=None, metavar="PATH.npz",
                         help="write the per-step data the monitor received (for analysis/tests)")
-    parser.add_argument("--log-dir", type=Path, default=None,
+    parser.add_argument("--log-dir", type=output_dir, default=None,
                         help="where each node's output goes (default: a temporary folder)")
-    parser.add_argument("--timeout", type=float, default=600.0, metavar="S",
+    parser.add_argument("--timeout", type=positive_float, default=600.0, metavar="S",
                         help="wall-clock limit of the whole run (default: %(default)s)")
-    parser.add_argument("--verbose", action="store_true", help="echo the nodes' output")
-
-
-def _port(text: str) -> int:
-    """A TCP port number for ``--foxglove``."""
-    port = int(text)
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
-    return port
+    parser.add_argument("--composed", action="store_true",
+                        help="run the sim, controller and tuner nodes in one process on one "
+                             "executor (no cross-process hops per step; the recorder, bridge "
+                             "and monitor stay separate processes)")
+    realtime.add_arguments(parser)
+    parser.add_argument("--verbose", action="store_true",
+                        help="echo the nodes' output (and on an error the Python traceback)")
 
 
 def check_inputs(args: argparse.Namespace) -> str | None:
-    """What is wrong with the files the chosen weights need (before any process starts)."""
+    """What is wrong with the scenario, the controller preset and the files the chosen weights
+    need (before any process starts)."""
+    from tv_bringup.supervisor import sim_scenario
+    from tv_controller.params import load_controller_params
+
+    try:
+        sim_scenario(args.scenario, getattr(args, "manoeuvre_arg", []))
+    except ValueError as exc:
+        return str(exc)
+    try:
+        load_controller_params(getattr(args, "controller_params", "paper"))
+    except (FileNotFoundError, ValueError) as exc:
+        return f"--controller-params: {exc}"
     if args.weights == "ga":
         if args.ga is None:
             return "--weights ga needs --ga RESULT.json (from 'tv ga')"
@@ -95,12 +136,62 @@ def check_inputs(args: argparse.Namespace) -> str | None:
         except GAResultError as exc:
             return str(exc)
     if args.weights == "policy":
-        from tv_rl_tuner.shipped import SHIPPED_POLICY
+        from tv_rl_tuner.shipped import shipped_policy
 
-        path = args.policy or SHIPPED_POLICY
+        path = args.policy or shipped_policy(args.controller_params)
         if not Path(path).is_file():
             return f"policy checkpoint not found: {path} (train one with 'tv train')"
     return None
+
+
+def check_graph(args: argparse.Namespace) -> dict:
+    """Check what the nodes will be started with before any of them is: the scenario (with its
+    manoeuvre), the vehicles and the controller preset, as `tv_bringup.comparison.prepare`
+    builds them for the in-process baselines (returned), and a policy checkpoint as the tuner
+    will load it: readable, of the tuner's sizes and scalings, trained for the preset's W_df
+    bounds. `CliError` otherwise."""
+    from tv_bringup.comparison import prepare
+
+    try:
+        setup = prepare(build_children(args, Path(tempfile.gettempdir())))
+    except (ValueError, OSError) as exc:
+        raise CliError(str(exc)) from exc
+    if args.weights == "policy":  # as the tuner node will load it (numpy, no torch)
+        from tv_rl_tuner.rl.numpy_actor import PolicyFileError
+        from tv_rl_tuner.shipped import shipped_policy
+        from tv_rl_tuner.tuners import DeployedPolicyTuner
+
+        cp = setup["controller"]
+        path = args.policy or shipped_policy(args.controller_params)
+        try:
+            DeployedPolicyTuner.from_checkpoint(path, (cp.w_df_min, cp.w_df_max))
+        except PolicyFileError as exc:
+            raise CliError(f"--policy: {exc}") from exc
+    return setup
+
+
+def compare(summary: dict, data: dict[str, np.ndarray], setup: dict,
+            children: list[Child], args: argparse.Namespace) -> dict:
+    """Print the run next to the in-process baselines (`tv_bringup.comparison`); with
+    ``--summary-json`` also write the run's plot ``run.png`` beside it. The summary entries."""
+    from tv_bag.evaluate import controller_array_of
+    from tv_bringup import comparison
+
+    baselines = comparison.run_baselines(setup)
+    doc = comparison.comparison(summary, baselines, setup)
+    print(comparison.format_comparison(summary, doc))
+    out = {"comparison": doc}
+    if args.summary_json is not None:
+        controller = next(child for child in children if child.name == "controller")
+        sc = setup["scenario"]
+        png = comparison.plot_run(
+            data, controller_array_of(controller.parameters), baselines,
+            args.summary_json.parent / "run.png",
+            f"tv launch: {args.mode} {args.scenario}, μ {sc.mu:g}, {sc.v0_kmh:g} km/h, "
+            f"preset {setup['names']['preset']}, weights {args.weights}")
+        print(f"plot: {png}")
+        out["plot"] = str(png)
+    return out
 
 
 def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float,
@@ -114,11 +205,13 @@ def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float
     m = summary_from_arrays({**data, "desired_gz": data["desired"][:, 2]},
                             controller_array_of(controller.parameters))
     return {"mode": args.mode, "scenario": args.scenario, "weights": args.weights,
+            "inputs": getattr(args, "inputs", "vehicle_state"),
             "control_steps": m.pop("control_steps"), "lost_states": m.pop("lost_states"),
             "wall_s": round(wall, 3), **m}
 
 
-UNITS = {"wall_s": "s", "max_abs_ex": "N", "rms_ex": "N", "rms_ey": "N", "rms_emz": "N m",
+UNITS = {"wall_s": "s", "startup_s": "s", "peak_rss_mb": "MB",
+         "max_abs_ex": "N", "rms_ex": "N", "rms_ey": "N", "rms_emz": "N m",
          "max_abs_beta_deg": "deg", "t_end": "s", "max_abs_ey": "N", "rms_yaw_rate_error": "rad/s"}
 
 
@@ -132,25 +225,40 @@ def print_summary(summary: dict) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the graph; exit 0 when the scenario completed, 1 when a node failed, 2 on bad input."""
+    launched_at = start_monotonic() or time.monotonic()  # this process's start: `tv launch`
     problem = check_inputs(args)
     if problem:
         print(f"tv launch: {problem}", file=sys.stderr)
         return 2
+    setup = check_graph(args)  # CliError (exit 2, one line) before any process starts
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="tv-launch-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     if args.record is not None:
         args.record.parent.mkdir(parents=True, exist_ok=True)
     env = graph_environment()
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                           "FASTRTPS_DEFAULT_PROFILES_FILE")})
     children = build_children(args, log_dir)
+    if args.composed:  # sim, controller and tuner in one process (tv_bringup.composed)
+        from tv_bringup.composed import compose
+
+        children = compose(children, log_dir)
+    if args.rt:  # SCHED_FIFO + mlockall for the control loop's processes (tv_bringup.rt)
+        from tv_bringup.rt import with_realtime
+
+        with_realtime(children, realtime.from_options(args))
     signals = StopSignals()
-    monitor = Monitor()
+    # with --rt the monitor runs below the nodes but above the normal processes (tv_bringup.rt)
+    monitor = Monitor(max(1, args.rt_priority - 30) if args.rt else None)
     print(f"tv launch: {args.mode} {args.scenario}, weights {args.weights}, "
           f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {log_dir}", file=sys.stderr)
     if args.foxglove is not None:
         print(f"tv launch: Foxglove WebSocket on ws://{args.foxglove_host}:{args.foxglove}",
               file=sys.stderr)
+    memory = PeakRss(lambda: {"launcher": os.getpid(), **{
+        c.name: c.proc.pid for c in children if c.proc is not None and c.proc.returncode is None}})
     failed, wall, exit_codes, data = run_graph(children, env, monitor, signals, args.timeout)
+    peak_rss = memory.stop()
     report_failures(failed, children, args.verbose)
     if args.trace is not None:
         np.savez(args.trace, **data)
@@ -163,13 +271,29 @@ def main(args: argparse.Namespace) -> int:
         failed = failed or ([] if signals.reason else ["no state was received"])
     summary["completed"] = not failed and not signals.reason
     summary["exit_codes"] = exit_codes
+    summary.update(timing_summary(monitor.timing(), launched_at))
+    summary["peak_rss_mb"] = peak_rss
     if signals.reason:
         summary["stopped"] = signals.reason
     print_summary(summary)
+    if summary["completed"]:  # a stopped or failed run is not comparable with whole runs
+        summary.update(compare(summary, data, setup, children, args))
     if args.summary_json is not None:
         args.summary_json.parent.mkdir(parents=True, exist_ok=True)
         args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
     return 1 if failed else 0
+
+
+def timing_summary(timing: dict[str, float], launched_at: float) -> dict[str, float]:
+    """Start-up (from the start of the ``tv launch`` process to the receipt of the first state,
+    step 0) and the graph's rate (simulated over wall seconds between the first and the last
+    state), as the monitor saw them."""
+    out = {}
+    if "first_state_at" in timing:
+        out["startup_s"] = round(timing["first_state_at"] - launched_at, 3)
+    if "x_real_time" in timing:
+        out["x_real_time"] = round(timing["x_real_time"], 2)
+    return out
 
 
 def run_graph(children: list[Child], env: dict[str, str], monitor: Monitor,

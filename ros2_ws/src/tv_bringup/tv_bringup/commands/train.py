@@ -26,9 +26,19 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-from pathlib import Path
 
-from tv_bringup.arguments import error_weights_arg
+from tv_bringup.arguments import (
+    error_weights_arg,
+    finite_float,
+    input_file,
+    nonempty,
+    nonnegative_float,
+    nonnegative_int,
+    output_dir,
+    positive_float,
+    positive_int,
+)
+from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
 from tv_rl_tuner.rl.ddpg import DDPGConfig
 
@@ -38,26 +48,29 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
 
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
-                                   ("noise_sigma_decay", args.noise_decay)) if v is not None}
+                                   ("noise_sigma_decay", args.noise_decay),
+                                   ("initial_action", args.initial_action)) if v is not None}
     return default_config(args.objective, **overrides)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--episodes", type=int, default=650, help="training episodes (650)")
-    parser.add_argument("--seed", type=int, default=0, help="agent and condition seed")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--threads", type=int, default=1,
+    parser.add_argument("--episodes", type=nonnegative_int, default=650,
+                        help="training episodes (650)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0,
+                        help="agent and condition seed")
+    parser.add_argument("--out", type=output_dir, required=True, help="output directory")
+    parser.add_argument("--threads", type=positive_int, default=1,
                         help="torch intra-op threads (1: fastest for these networks; the "
                              "returns are reproducible for the same seed and thread count)")
-    parser.add_argument("--offline", type=Path, default=None, metavar="DATA.npz",
+    parser.add_argument("--offline", type=input_file, default=None, metavar="DATA.npz",
                         help="pure off-policy training from a transition dataset")
-    parser.add_argument("--updates", type=int, default=10_000,
+    parser.add_argument("--updates", type=nonnegative_int, default=10_000,
                         help="gradient steps with --offline (10000)")
-    parser.add_argument("--init", type=Path, default=None, metavar="CKPT",
+    parser.add_argument("--init", type=input_file, default=None, metavar="CKPT",
                         help="start from this full checkpoint (checkpoint.pt)")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=finite_float, default=None,
                         help="episode length in s (default 15 s = 30 agent steps; for tests)")
-    parser.add_argument("--reward-scale", type=float, default=None,
+    parser.add_argument("--reward-scale", type=positive_float, default=None,
                         help="learner-internal reward scale (default "
                              "online.DEFAULT_REWARD_SCALE = 1e-5; returns are always reported "
                              "in paper units)")
@@ -69,11 +82,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what the agent is rewarded for: relative (improvement over the "
                         "manual tuning, docs/design.md) or paper (the paper's reward) "
                         "(default: %(default)s)")
-    parser.add_argument("--noise-sigma", type=float, default=None, metavar="W",
+    parser.add_argument("--initial-action", type=float, default=None, metavar="W",
+                        help="start the actor at this W_df (e.g. 100, the manual tuning; "
+                        "default: torch's random init, the paper's)")
+    parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
-    parser.add_argument("--noise-decay", type=float, default=None, metavar="RATE",
+    parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
                         help="σ decay per agent step (default 1e-3, the paper's)")
-    parser.add_argument("--controller-params", default="paper", metavar="NAME",
+    parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
                         help="controller preset (paper, envelope, …) or YAML path the agent is "
                         "trained with (default: paper)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -128,7 +144,7 @@ def _online(args: argparse.Namespace) -> int:
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
-               file=sys.stderr, dynamic_ncols=True)
+               file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once
 
     def progress(record, result) -> None:
         t = result.timing
@@ -177,10 +193,11 @@ def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.training.offline import load_agent, load_dataset, train_offline
 
     try:
-        data = load_dataset(args.offline)
-    except (OSError, ValueError) as exc:
-        print(f"tv train: {exc}", file=sys.stderr)
-        return 2
+        with reading(args.offline, "--offline"):
+            data = load_dataset(args.offline)
+    except ValueError as exc:  # numpy's "contains pickled data": not an .npz at all
+        raise CliError(f"--offline {args.offline}: not a transition dataset (the .npz of "
+                       f"'tv bag dataset'): {exc}") from exc
     agent = load_agent(args.init) if args.init is not None else None
     res = train_offline(data, args.updates, _config(args), args.seed, agent=agent)
     meta = {
