@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -66,3 +67,15 @@ class Collector:
         self._thread.join(2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def assert_graph_equals_trace(graph: dict, trace, w_df_rtol: float = 1e-12,
+                              w_df_atol: float = 0.0) -> None:
+    """A lockstep run's recorded arrays (``tv launch --trace``) equal an in-process trace: every
+    state (the final one included) in order, every C.G. error and the W_df applied."""
+    states = np.vstack([trace.state[:, :6], trace.x_final[None, :6]])
+    assert graph["state"].shape == states.shape, "the graph lost or added steps"
+    np.testing.assert_array_equal(graph["state_step"], np.arange(states.shape[0]))
+    np.testing.assert_allclose(graph["state"], states, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(graph["error"], trace.error, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(graph["w_df"], trace.w_df, rtol=w_df_rtol, atol=w_df_atol)

@@ -20,6 +20,8 @@ from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 from tv_sim.manoeuvres import make_manoeuvre
 
+from .graph_helpers import assert_graph_equals_trace
+
 pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
 
 
@@ -39,11 +41,7 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     ref, metrics = loop.run(0.5, kmh_to_mps(80), make_manoeuvre("sine_with_dwell",
                                                                 amplitude_deg=120.0),
                             w_df=lambda _j, obs: policy(obs), duration=5.0)
-    states = np.vstack([ref.state[:, :6], ref.x_final[None, :6]])
-    assert graph["state"].shape == states.shape
-    np.testing.assert_allclose(graph["state"], states, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(graph["error"], ref.error, rtol=1e-9, atol=1e-6)
-    np.testing.assert_allclose(graph["w_df"], ref.w_df, rtol=1e-9, atol=1e-9)
+    assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
     assert np.ptp(ref.w_df) > 1.0  # the policy changed its weights: the observation mattered
     assert ref.mu_hat.min() < 0.6  # the estimator worked (μ 0.5) in both
     data = json.loads(summary.read_text())

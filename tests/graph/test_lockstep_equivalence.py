@@ -23,6 +23,8 @@ from tv_rl_tuner.node import RandomTuner
 from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
+from .graph_helpers import assert_graph_equals_trace
+
 pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
 
 
@@ -38,12 +40,7 @@ def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
 
 def _assert_same(graph: dict, schedule: object):
     trace, metrics = ClosedLoop().run(mu=0.4, v0=kmh_to_mps(100), scenario="paper", w_df=schedule)
-    states = np.vstack([trace.state[:, :6], trace.x_final[None, :6]])
-    assert graph["state"].shape == states.shape, "the graph lost or added steps"
-    np.testing.assert_array_equal(graph["state_step"], np.arange(states.shape[0]))
-    np.testing.assert_allclose(graph["state"], states, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(graph["error"], trace.error, rtol=1e-9, atol=1e-6)
-    np.testing.assert_allclose(graph["w_df"], trace.w_df, rtol=1e-12, atol=0)
+    assert_graph_equals_trace(graph, trace)
     return metrics
 
 

@@ -29,7 +29,7 @@ from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
-from .graph_helpers import Collector, stop
+from .graph_helpers import Collector, assert_graph_equals_trace, stop
 
 pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'` skips it
 
@@ -59,12 +59,7 @@ def test_standard_graph_equals_its_reference_and_the_default_inputs(
         def schedule(_j: int, obs: np.ndarray) -> np.ndarray:
             return policy(obs)
     trace, std = StandardInputLoop().run(mu, kmh_to_mps(v0), scenario, w_df=schedule)
-    states = np.vstack([trace.state[:, :6], trace.x_final[None, :6]])
-    assert graph["state"].shape == states.shape, "the graph lost or added steps"
-    np.testing.assert_array_equal(graph["state_step"], np.arange(states.shape[0]))
-    np.testing.assert_allclose(graph["state"], states, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(graph["error"], trace.error, rtol=1e-9, atol=1e-6)
-    np.testing.assert_allclose(graph["w_df"], trace.w_df, rtol=1e-12, atol=0)
+    assert_graph_equals_trace(graph, trace)
     assert summary["completed"] and summary["lost_states"] == 0
     assert summary["max_abs_ex"] == pytest.approx(std.max_abs_ex, rel=1e-9)
     assert summary["terminated"] == std.terminated == (scenario == "ood")

@@ -60,10 +60,12 @@ def main(args: argparse.Namespace) -> int:
         tuner.name = "ddpg"
     t0 = time.perf_counter()
     n_variants = 3 + (args.controller_params not in ("paper", "envelope")) + (tuner is not None)
-    n_cases = len(make_cases(steering_calibration(vp), args.fast))
+    calibration = steering_calibration(vp)
+    n_cases = len(make_cases(calibration, args.fast))
     with tqdm(total=n_cases * n_variants, desc="handling suite", unit="run",
               file=sys.stderr) as bar:
-        suite = run_suite(args.controller_params, args.vehicle, tuner, args.fast, bar.update)
+        suite = run_suite(args.controller_params, args.vehicle, tuner, args.fast, bar.update,
+                          calibration)
     wall = time.perf_counter() - t0
     print(format_tables(suite))
     print(f"\n{len(suite.results)} runs in {wall:.1f} s", file=sys.stderr)

@@ -113,15 +113,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def check_inputs(args: argparse.Namespace) -> str | None:
-    """What is wrong with the scenario, the controller preset and the files the chosen weights
-    need (before any process starts)."""
-    from tv_bringup.supervisor import sim_scenario
+    """What is wrong with the controller preset and the files the chosen weights need (before
+    any process starts; the scenario is checked by `check_graph`, as the sim node will build
+    it)."""
     from tv_controller.params import load_controller_params
 
-    try:
-        sim_scenario(args.scenario, getattr(args, "manoeuvre_arg", []))
-    except ValueError as exc:
-        return str(exc)
     try:
         load_controller_params(getattr(args, "controller_params", "paper"))
     except (FileNotFoundError, ValueError) as exc:

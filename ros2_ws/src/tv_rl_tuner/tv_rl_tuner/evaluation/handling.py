@@ -210,12 +210,14 @@ class HandlingSuite:
 
 
 def run_suite(preset: str = "envelope", vehicle: str = "paper", tuner: Tuner | None = None,
-              fast: bool = False, progress: Any = None) -> HandlingSuite:
+              fast: bool = False, progress: Any = None,
+              calibration: dict[str, float] | None = None) -> HandlingSuite:
     """Run every case for no TV (with ``preset``'s reference for the yaw-rate error), the
     ``paper`` and ``envelope`` presets and ``preset`` with manual weights, and ``tuner`` (named
-    by its ``name``) with ``preset``. ``progress(n)`` is called after each run."""
+    by its ``name``) with ``preset``. ``progress(n)`` is called after each run; ``calibration``
+    is `steering_calibration` of the vehicle if the caller has it already."""
     vp = load_params(vehicle)
-    cal = steering_calibration(vp)
+    cal = calibration if calibration is not None else steering_calibration(vp)
     cases = make_cases(cal, fast)
     presets: dict[str, ControllerParams] = {
         name: load_controller_params(name) for name in ("paper", "envelope")}
