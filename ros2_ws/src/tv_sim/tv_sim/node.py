@@ -187,29 +187,40 @@ class SimNode(Node):
         """The standard inputs of step k, stamped like its VehicleState: ``/tv/imu`` (base_link:
         a_x, a_y of the tyre forces / m, a_z = +g, angular velocity z = r, orientation from ψ),
         then ``/tv/odom`` (pose in odom: X, Y, ψ; twist in base_link: vx, vy, r) — the odometry
-        last, as the nodes on standard inputs answer it (`tv_sim.imu`, docs/design.md)."""
+        last, as the nodes on standard inputs answer it (`tv_sim.imu`, docs/design.md).
+
+        Each is built and published only while it has a matched subscriber: building the two
+        messages costs ~100 µs a step, a third of the sim's step in lockstep, for topics no
+        one reads on the default inputs (a stack's nodes subscribe, and on standard inputs
+        the graph waits for them, `graph_waits_for`)."""
+        want_imu = self.pub_imu.get_subscription_count() > 0
+        want_odom = self.pub_odom.get_subscription_count() > 0
+        if not (want_imu or want_odom):
+            return
         x = self.x
         q = yaw_to_quaternion(float(x[2]))
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.header.frame_id = topics.BASE_FRAME
-        o = imu.orientation
-        o.x, o.y, o.z, o.w = q
-        a = imu.linear_acceleration
-        a.x, a.y, a.z = cg_accelerations(self.fx, self.fy, self.delta, self.p)
-        imu.angular_velocity.z = float(x[3])
-        self.pub_imu.publish(imu)
-        odom = Odometry()
-        odom.header.stamp = stamp
-        odom.header.frame_id = topics.ODOM_FRAME
-        odom.child_frame_id = topics.BASE_FRAME
-        pose = odom.pose.pose
-        pose.position.x, pose.position.y = float(x[4]), float(x[5])
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = q
-        tw = odom.twist.twist
-        tw.linear.x, tw.linear.y, tw.angular.z = float(x[0]), float(x[1]), float(x[3])
-        self.pub_odom.publish(odom)
+        if want_imu:
+            imu = Imu()
+            imu.header.stamp = stamp
+            imu.header.frame_id = topics.BASE_FRAME
+            o = imu.orientation
+            o.x, o.y, o.z, o.w = q
+            a = imu.linear_acceleration
+            a.x, a.y, a.z = cg_accelerations(self.fx, self.fy, self.delta, self.p)
+            imu.angular_velocity.z = float(x[3])
+            self.pub_imu.publish(imu)
+        if want_odom:
+            odom = Odometry()
+            odom.header.stamp = stamp
+            odom.header.frame_id = topics.ODOM_FRAME
+            odom.child_frame_id = topics.BASE_FRAME
+            pose = odom.pose.pose
+            pose.position.x, pose.position.y = float(x[4]), float(x[5])
+            o = pose.orientation
+            o.x, o.y, o.z, o.w = q
+            tw = odom.twist.twist
+            tw.linear.x, tw.linear.y, tw.angular.z = float(x[0]), float(x[1]), float(x[3])
+            self.pub_odom.publish(odom)
 
     def advance(self) -> None:
         """Advance the plant one control period with the command for step k (or the fallback)."""
@@ -287,7 +298,8 @@ class SimNode(Node):
                 if remaining <= 0.0:
                     break
                 executor.spin_once(timeout_sec=remaining)
-            executor.spin_once(timeout_sec=0.0)  # a command that just arrived
+            if self.command is None:  # one that arrived as the wait timed out (a spin of
+                executor.spin_once(timeout_sec=0.0)  # ~90 µs: only when it is missing)
             if self.command is None:
                 if self.controller_present:
                     self.get_logger().warning(f"no command for step {self.k}: holding, then "
