@@ -50,7 +50,23 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
                                    ("noise_sigma", args.noise_sigma),
                                    ("noise_sigma_decay", args.noise_decay),
                                    ("initial_action", args.initial_action)) if v is not None}
+    if overrides.get("initial_action") == RANDOM_INIT:
+        overrides["initial_action"] = None  # torch's default initialisation
     return default_config(args.objective, **overrides)
+
+
+RANDOM_INIT = "random"
+
+
+def initial_action(text: str) -> float | str:
+    """``--initial-action``: a W_df value or ``random`` (torch's default initialisation)."""
+    if text.strip().lower() == RANDOM_INIT:
+        return RANDOM_INIT
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a W_df value (e.g. 100) or '{RANDOM_INIT}', got {text!r}") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -82,13 +98,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what the agent is rewarded for: relative (improvement over the "
                         "manual tuning, docs/design.md) or paper (the paper's reward) "
                         "(default: %(default)s)")
-    parser.add_argument("--initial-action", type=float, default=None, metavar="W",
-                        help="start the actor at this W_df (e.g. 100, the manual tuning; "
-                        "default: torch's random init, the paper's)")
+    parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
+                        help="start the actor at this W_df, or 'random' for torch's default "
+                        "initialisation (default: 100, the manual tuning, chosen by the seed "
+                        "study; with --objective paper: random, the paper's)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
-                        help="σ decay per agent step (default 1e-3, the paper's)")
+                        help="σ decay per agent step (default 1e-4, chosen by the seed study; "
+                        "with --objective paper: 1e-3, the paper's)")
     parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
                         help="controller preset (paper, envelope, …) or YAML path the agent is "
                         "trained with (default: paper)")

@@ -48,13 +48,22 @@ CSV_COLUMNS = ("episode", "return", "sigma", "terminated", "steps", "wall_s", "m
 DEFAULT_REWARD_SCALE = 1e-5
 
 
+#: Learner settings of ``tv train`` for the objectives beyond the paper's, chosen by the seed
+#: study on validation conditions (docs/results.md, "Seed study"): the actor starts at the manual
+#: W_df (a randomly initialised actor sits near W ≈ 520 and σ 30 never explores down to the
+#: region that beats manual) and σ decays ten times slower than the paper's 1e-3 per step.
+STUDY_SETTINGS: dict[str, Any] = {"initial_action": 100.0, "noise_sigma_decay": 1e-4}
+
+
 def default_config(objective: str = DEFAULT_OBJECTIVE, **overrides: Any) -> DDPGConfig:
-    """The DDPG configuration of ``tv train`` for ``objective``: the paper's (`DDPGConfig`) with
-    the objective's learner reward scale (``paper``: ``DEFAULT_REWARD_SCALE``); ``overrides``
-    replace any field."""
-    scale = DEFAULT_REWARD_SCALE if objective == "paper" else \
-        make_objective(objective).learner_reward_scale
-    return DDPGConfig(**{"reward_scale": scale, **overrides})
+    """The DDPG configuration of ``tv train`` for ``objective``. ``paper``: the paper's
+    (`DDPGConfig`) with the learner reward scale ``DEFAULT_REWARD_SCALE``; any other: the
+    objective's reward scale and `STUDY_SETTINGS`. ``overrides`` replace any field."""
+    if objective == "paper":
+        base: dict[str, Any] = {"reward_scale": DEFAULT_REWARD_SCALE}
+    else:
+        base = {"reward_scale": make_objective(objective).learner_reward_scale, **STUDY_SETTINGS}
+    return DDPGConfig(**{**base, **overrides})
 
 
 # ----------------------------------------------------------------------------- records
