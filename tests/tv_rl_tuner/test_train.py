@@ -52,9 +52,11 @@ def test_same_seed_same_returns_different_seed_different():
 
 
 def test_sigma_decays_per_agent_step():
-    res = train(small_config(), 4, seed=0, env_kwargs=SHORT)
-    steps = np.cumsum([r.steps for r in res.records])
-    np.testing.assert_allclose([r.sigma for r in res.records], 30.0 * (1 - 1e-3) ** steps)
+    for cfg in (small_config(), small_config(noise_sigma_decay=1e-3)):
+        res = train(cfg, 4, seed=0, env_kwargs=SHORT)
+        steps = np.cumsum([r.steps for r in res.records])
+        np.testing.assert_allclose([r.sigma for r in res.records],
+                                   30.0 * (1 - cfg.noise_sigma_decay) ** steps)
 
 
 # --- tv train output -------------------------------------------------------------------------
@@ -232,3 +234,52 @@ def test_bench_train_json_smoke(tmp_path, capsys):
         assert data["sb3"]["episodes"] == 3 and len(data["sb3"]["eval_returns"]) == 2
         assert data["sb3"]["agent_steps"] == ours["agent_steps"] == 90
         assert "speedup_vs_sb3" in data
+
+
+def test_learner_defaults_follow_the_objective():
+    """The default objective trains with the seed study's settings, ``paper`` with the paper's
+    (DDPGConfig's own defaults); ``tv train`` flags override either, ``random`` = torch init."""
+    paper, relative = default_config("paper"), default_config()
+    plain = train_mod.DDPGConfig()
+    assert paper.initial_action is None and paper.initial_action == plain.initial_action
+    assert paper.noise_sigma_decay == plain.noise_sigma_decay == 1e-3
+    assert relative.initial_action == 100.0 and relative.noise_sigma_decay == 1e-4
+    parser = argparse.ArgumentParser()
+    train_cli.add_arguments(parser)
+
+    def config(*flags):
+        return train_cli._config(parser.parse_args(["--out", "x", *flags]))
+
+    cfg = config("--initial-action", "random", "--noise-decay", "0.002")
+    assert cfg.initial_action is None and cfg.noise_sigma_decay == 0.002
+    assert config("--initial-action", "250").initial_action == 250
+    assert config() == relative and config("--objective", "paper") == paper
+    with pytest.raises(SystemExit):
+        config("--initial-action", "lots")
+
+
+def test_policy_meta_script_describes_a_run(tmp_path):
+    """scripts/policy_meta.py (run by scripts/reproduce.sh) on a real tv train folder: the
+    returns it writes are those of the policy and the manual W_df under the paper objective."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tv_rl_tuner.training.returns import evaluation_conditions
+    from tv_rl_tuner.tuners import MANUAL_W_DF
+
+    out = tmp_path / "run"
+    assert run_tv_train(out, "--objective", "paper") == 0
+    meta_path = tmp_path / "meta.json"
+    script = Path(__file__).resolve().parents[2] / "scripts" / "policy_meta.py"
+    subprocess.run([sys.executable, str(script), str(out), str(meta_path)], check=True,
+                   capture_output=True)
+    meta = json.loads(meta_path.read_text())
+    env = train_mod.make_env({"objective": "paper"})
+    manual = evaluate_returns(lambda _o: np.asarray(MANUAL_W_DF), evaluation_conditions(), env)
+    assert meta["manual_eval_mean_return"] == pytest.approx(float(np.mean(manual)), rel=1e-12)
+    policy = PolicyTuner.from_checkpoint(out / "policy.pt")
+    ev = evaluate_returns(policy, evaluation_conditions(), env)
+    np.testing.assert_allclose(meta["eval_returns"], ev, rtol=1e-9)
+    assert meta["seed"] == 5 and meta["command"].startswith("tv train")
+    assert meta["eval_objective"] == "paper"
