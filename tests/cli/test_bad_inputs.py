@@ -98,7 +98,7 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["run", "--v0", "inf"], "not a finite number"),
         (["run", "--duration", "0"], "--duration: 0 is out of range"),
         (["run", "--scenario", ""], "--scenario: must not be empty"),
-        (["run", "--scenario", "nosuch"], "unknown manoeuvre 'nosuch'"),
+        (["run", "--scenario", "nosuch"], "unknown scenario or manoeuvre 'nosuch'"),
         (["run", "--weights", "1,2"], "--weights"),
         (["run", "--vehicle-params", str(f.missing_yaml)], "not found"),
         (["run", "--vehicle-params", str(f.bad_yaml)], "not valid YAML"),

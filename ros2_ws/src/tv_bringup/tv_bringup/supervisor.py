@@ -111,23 +111,15 @@ def file_parameters(path: str | os.PathLike[str], node: str) -> dict[str, object
 
 
 def sim_scenario(name: str, manoeuvre_args: list[str]) -> dict[str, object]:
-    """The sim node's scenario parameters for ``tv launch --scenario NAME``: a scenario preset
-    (``scenario``), or a manoeuvre name run with the ``paper`` preset's defaults (``scenario``
-    paper + ``manoeuvre``), with ``--manoeuvre-arg`` items as ``manoeuvre_args``; ValueError
-    (checked before any process starts) for an unknown name, key or value."""
-    from tv_sim.manoeuvres import MANOEUVRES, SCENARIOS, parse_manoeuvre_args
+    """The sim node's scenario parameters for ``tv launch --scenario NAME`` (checked before any
+    process starts): `tv_sim.manoeuvres.scenario_parameters`, as ``tv run`` maps them."""
+    from tv_sim.manoeuvres import scenario_parameters
 
-    if name in SCENARIOS and not (manoeuvre_args and name in MANOEUVRES):
-        if manoeuvre_args:
-            raise ValueError(f"--manoeuvre-arg: the preset {name!r} fixes its manoeuvre; give a "
-                             f"manoeuvre ({', '.join(MANOEUVRES)}) as --scenario")
-        return {"scenario": name}
-    if name not in MANOEUVRES or name == "csv":
-        known = sorted(set(SCENARIOS) | set(MANOEUVRES) - {"csv"})
-        raise ValueError(f"--scenario: unknown scenario or manoeuvre {name!r} "
-                         f"(known: {', '.join(known)})")
-    parse_manoeuvre_args(name, manoeuvre_args)  # refuse a bad key or value now
-    return {"scenario": "paper", "manoeuvre": name, "manoeuvre_args": ";".join(manoeuvre_args)}
+    try:
+        return scenario_parameters(name, manoeuvre_args)
+    except ValueError as exc:
+        raise ValueError(f"--scenario: {exc}" if str(exc).startswith("unknown") else
+                         str(exc)) from None
 
 
 def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:

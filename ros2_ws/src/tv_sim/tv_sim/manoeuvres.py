@@ -56,6 +56,7 @@ __all__ = [
     "make_scenario",
     "manoeuvre_parameters",
     "parse_manoeuvre_args",
+    "scenario_parameters",
 ]
 
 PAPER_TORQUE_POINTS: tuple[tuple[float, float], ...] = (
@@ -440,6 +441,26 @@ def make_scenario(
     )
 
 
+def scenario_parameters(name: str, manoeuvre_args: Sequence[str] = ()) -> dict[str, object]:
+    """The ``tv_sim`` node's scenario parameters for ``--scenario NAME [--manoeuvre-arg K=V …]``
+    (``tv run`` and ``tv launch`` both map their options through here, so the same flags give
+    the same run): a scenario preset as ``scenario``, or a manoeuvre run with the ``paper``
+    preset's μ, v0 and duration (``scenario`` paper, ``manoeuvre``) and the items as
+    ``manoeuvre_args``. ValueError for an unknown name, key or value, or arguments to a preset
+    that fixes its manoeuvre. `scenario_from_parameters` builds the `Scenario` from them."""
+    items = [str(item) for item in manoeuvre_args]
+    if name in SCENARIOS and not (items and name in MANOEUVRES):
+        if items:
+            raise ValueError(f"--manoeuvre-arg: the preset {name!r} fixes its manoeuvre; give a "
+                             f"manoeuvre ({', '.join(MANOEUVRES)}) as --scenario")
+        return {"scenario": name}
+    if name not in MANOEUVRES:
+        known = sorted(set(SCENARIOS) | set(MANOEUVRES))
+        raise ValueError(f"unknown scenario or manoeuvre {name!r} (known: {', '.join(known)})")
+    parse_manoeuvre_args(name, items)  # refuse a bad key or value now
+    return {"scenario": "paper", "manoeuvre": name, "manoeuvre_args": ";".join(items)}
+
+
 def scenario_from_parameters(cfg: dict[str, object]) -> Scenario:
     """The scenario the ``tv_sim`` node runs for its parameters ``cfg`` (``scenario``, ``mu``,
     ``v0_kmh``, ``duration``: 0 = the scenario's; ``manoeuvre``, ``manoeuvre_csv`` and
@@ -459,5 +480,6 @@ def scenario_from_parameters(cfg: dict[str, object]) -> Scenario:
     kwargs: dict[str, object] = (
         {"path": str(cfg.get("manoeuvre_csv") or "")} if manoeuvre == "csv" else {})
     kwargs.update(parse_manoeuvre_args(manoeuvre, [s for s in args.split(";") if s.strip()]))
-    return Scenario(scenario.name, make_manoeuvre(manoeuvre, **kwargs), scenario.mu,
+    name = scenario.name if manoeuvre == scenario.name else manoeuvre  # what is driven
+    return Scenario(name, make_manoeuvre(manoeuvre, **kwargs), scenario.mu,
                     scenario.v0_kmh, scenario.duration)

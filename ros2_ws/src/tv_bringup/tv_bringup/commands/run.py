@@ -24,7 +24,7 @@ import numpy as np
 from tv_bringup.arguments import nonempty, output_file
 from tv_bringup.errors import CliError
 from tv_bringup.node_params import parameter_type
-from tv_common.units import kmh_to_mps, mps_to_kmh
+from tv_common.units import mps_to_kmh
 
 
 def _weights(text: str) -> list[float]:
@@ -151,29 +151,16 @@ def format_metrics(m: Any) -> str:
     return "\n".join(f"  {k:<12} {v}" for k, v in rows)
 
 
-def scenario_with_args(name: str, items: list[str]) -> Any:
-    """The scenario name, or the manoeuvre ``name`` built with ``--manoeuvre-arg`` items (for
-    ``paper``, which is also a scenario preset, with the preset's μ, v0 and duration);
-    ValueError for an unknown key or bad value, or arguments to a preset without a manoeuvre
-    of that name."""
-    if not items:
-        return name
-    from tv_sim.manoeuvres import (
-        MANOEUVRES,
-        SCENARIOS,
-        Scenario,
-        make_manoeuvre,
-        parse_manoeuvre_args,
-    )
+def run_scenario(args: argparse.Namespace) -> Any:
+    """The `Scenario` of ``--scenario``/``--manoeuvre-arg``/``--mu``/``--v0``/``--duration``,
+    built as the sim node builds it from the same options of ``tv launch``
+    (`tv_sim.manoeuvres.scenario_parameters`, `scenario_from_parameters`); ValueError for an
+    unknown name, key or value."""
+    from tv_sim.manoeuvres import scenario_from_parameters, scenario_parameters
 
-    if name not in MANOEUVRES:
-        raise ValueError(f"--manoeuvre-arg needs a manoeuvre ({', '.join(MANOEUVRES)}) as "
-                         f"--scenario, got {name!r}")
-    man = make_manoeuvre(name, **parse_manoeuvre_args(name, items))
-    if name in SCENARIOS:
-        base = SCENARIOS[name]
-        return Scenario(base.name, man, base.mu, base.v0_kmh, base.duration)
-    return man
+    params = scenario_parameters(args.scenario, args.manoeuvre_arg)
+    params.update(mu=args.mu or 0.0, v0_kmh=args.v0 or 0.0, duration=args.duration or 0.0)
+    return scenario_from_parameters(params)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -201,9 +188,7 @@ def main(args: argparse.Namespace) -> int:
             print(f"warning: {n_clip} W_df value(s) clipped to [{cp.w_df_min:g}, "
                   f"{cp.w_df_max:g}]: {w_arr.tolist()}", file=sys.stderr)
         cl = ClosedLoop(vp, cp, tv_enabled=not args.no_tv)
-        v0 = None if args.v0 is None else kmh_to_mps(args.v0)
-        trace, m = cl.run(args.mu, v0, scenario_with_args(args.scenario, args.manoeuvre_arg),
-                          w_df=w_arr, duration=args.duration)
+        trace, m = cl.run(None, None, run_scenario(args), w_df=w_arr)
     except (ValueError, FileNotFoundError) as exc:
         raise CliError(str(exc)) from exc
     sc = cl.scenario
