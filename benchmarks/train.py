@@ -16,9 +16,11 @@ Then both greedy policies are evaluated on the same fixed, seeded set of evaluat
 the training distribution (`train.evaluation_conditions`, returns in paper units); the manual
 W_df = diag(100, …) is evaluated on the same episodes as a reference.
 
-Targets (issue 6): ≤ 120 s for the full paper training; ≥ 2× faster than SB3 at an equal or
-better evaluation return. SB3 is optional (``requirements-bench.txt``); without it, or with
-``--skip-sb3``, only our training is timed.
+Targets: ≤ 120 s for the full paper training and ≥ 2× faster than SB3 at an equal or better
+evaluation return (issue 6); ≤ 60 s (issue 13); ≤ 20 s (issue 16, missed: docs/design.md). The
+training and the evaluation returns use ``--objective`` (default: ``tv train``'s; the returns
+are then that objective's rewards, ``paper``: paper units). SB3 is optional
+(``requirements-bench.txt``); without it, or with ``--skip-sb3``, only our training is timed.
 """
 
 from __future__ import annotations
@@ -46,17 +48,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-episodes", type=int, default=10,
                         help="fixed evaluation episodes (10)")
     parser.add_argument("--skip-sb3", action="store_true", help="time our training only")
+    parser.add_argument("--objective", default=None,
+                        help="objective of the training and the evaluation returns (default: "
+                             "tv train's; 'paper' = the paper's reward)")
 
 
 # ----------------------------------------------------------------------------- ours
-def bench_ours(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
-    from tv_rl_tuner.training.online import default_config, train
+def bench_ours(episodes: int, seed: int, conditions: list, objective: str) -> dict[str, Any]:
+    from tv_rl_tuner.training.online import default_config, make_env, train
     from tv_rl_tuner.training.returns import evaluate_returns, greedy
 
     t0 = time.perf_counter()
-    res = train(default_config(), episodes, seed)
+    res = train(default_config(objective), episodes, seed, env_kwargs={"objective": objective})
     wall = time.perf_counter() - t0
-    ev = evaluate_returns(greedy(res.agent), conditions)
+    ev = evaluate_returns(greedy(res.agent), conditions, make_env({"objective": objective}))
     t = res.timing
     return {
         "wall_s": wall,
@@ -83,7 +88,7 @@ def sb3_version() -> str | None:
     return str(stable_baselines3.__version__)
 
 
-def make_sb3_env(config, counters: dict[str, float]):
+def make_sb3_env(config, counters: dict[str, float], objective: str):
     """Our training env behind our observation scaling (and reward scale), timing its calls."""
     import gymnasium as gym
     from gymnasium import spaces
@@ -112,22 +117,22 @@ def make_sb3_env(config, counters: dict[str, float]):
             counters["sim_s"] += time.perf_counter() - t0
             return self._obs(obs), r * config.reward_scale, term, trunc, info
 
-    return SB3View(make_env())
+    return SB3View(make_env({"objective": objective}))
 
 
-def bench_sb3(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
+def bench_sb3(episodes: int, seed: int, conditions: list, objective: str) -> dict[str, Any]:
     import torch
     from stable_baselines3 import DDPG
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
     from tv_rl_tuner.env.spaces import scale_observation
-    from tv_rl_tuner.training.online import default_config
+    from tv_rl_tuner.training.online import default_config, make_env
     from tv_rl_tuner.training.returns import evaluate_returns
 
-    c = default_config()
+    c = default_config(objective)
     counters = {"sim_s": 0.0, "learn_s": 0.0}
-    env = make_sb3_env(c, counters)
+    env = make_sb3_env(c, counters, objective)
     half = 0.5 * (c.action_high - c.action_low)
 
     class PaperDDPG(DDPG):
@@ -174,7 +179,7 @@ def bench_sb3(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
                                   deterministic=True)
         return action
 
-    ev = evaluate_returns(policy, conditions)
+    ev = evaluate_returns(policy, conditions, make_env({"objective": objective}))
     return {
         "version": sb3_version(),
         "wall_s": wall,
@@ -194,8 +199,11 @@ def bench_sb3(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
                      "ou_sigma_normalised": c.noise_sigma / half, "ou_theta": c.noise_theta,
                      "ou_dt": c.noise_dt, "reward_scale": c.reward_scale},
         "differences": [
-            "OU sigma stays 30 W_df units for the whole run: SB3's OrnsteinUhlenbeckActionNoise "
-            "cannot decay sigma (ours decays 1e-3 per agent step, to ~1.5 after 100 episodes)",
+            f"OU sigma stays {c.noise_sigma:g} W_df units for the whole run: SB3's "
+            f"OrnsteinUhlenbeckActionNoise cannot decay sigma (ours decays "
+            f"{c.noise_sigma_decay:g} per agent step)",
+            *([f"our actor starts at W_df {c.initial_action:g} (the objective's default), "
+               "SB3's is randomly initialised"] if c.initial_action is not None else []),
             "the first learning_starts (70) actions are uniform random (SB3 warm-up), ours are "
             "the actor's with OU noise",
             "Adam weight decay 1e-4 applies to biases too (ours: weights only, as MATLAB)",
@@ -204,12 +212,13 @@ def bench_sb3(episodes: int, seed: int, conditions: list) -> dict[str, Any]:
     }
 
 
-def manual_reference(conditions: list) -> dict[str, Any]:
+def manual_reference(conditions: list, objective: str) -> dict[str, Any]:
+    from tv_rl_tuner.training.online import make_env
     from tv_rl_tuner.training.returns import evaluate_returns
     from tv_rl_tuner.tuners import MANUAL_W_DF
 
     w = np.asarray(MANUAL_W_DF)
-    ev = evaluate_returns(lambda _obs: w, conditions)
+    ev = evaluate_returns(lambda _obs: w, conditions, make_env({"objective": objective}))
     return {"w_df": list(MANUAL_W_DF), "eval_returns": ev, "eval_mean": float(np.mean(ev))}
 
 
@@ -217,11 +226,13 @@ def manual_reference(conditions: list) -> dict[str, Any]:
 def main(args: argparse.Namespace) -> int:
     import torch
 
+    from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE
     from tv_rl_tuner.rl.ddpg import configure_torch
     from tv_rl_tuner.training.artefacts import git_revision
     from tv_rl_tuner.training.online import default_config
     from tv_rl_tuner.training.returns import evaluation_conditions
 
+    objective = args.objective or DEFAULT_OBJECTIVE
     configure_torch(1)
     conditions = evaluation_conditions(args.eval_episodes)
     version = None if args.skip_sb3 else sb3_version()
@@ -229,14 +240,14 @@ def main(args: argparse.Namespace) -> int:
         print(f"tv bench train: stable-baselines3 is not installed; timing our training only. "
               f"Install the benchmark extras with: {SB3_INSTALL}", file=sys.stderr)
     print(f"tv bench train: our DDPG, {args.episodes} episodes …", file=sys.stderr)
-    ours = bench_ours(args.episodes, args.seed, conditions)
+    ours = bench_ours(args.episodes, args.seed, conditions, objective)
     print(f"  {ours['wall_s']:.1f} s (simulation {ours['sim_s']:.1f} s, learning "
           f"{ours['learn_s']:.1f} s), eval mean return {ours['eval_mean']:.4g}", file=sys.stderr)
     sb3: dict[str, Any] | None = None
     if version is not None:
         print(f"tv bench train: Stable-Baselines3 {version} DDPG, same budget …", file=sys.stderr)
         configure_torch(1)
-        sb3 = bench_sb3(args.episodes, args.seed, conditions)
+        sb3 = bench_sb3(args.episodes, args.seed, conditions, objective)
         print(f"  {sb3['wall_s']:.1f} s, eval mean return {sb3['eval_mean']:.4g}",
               file=sys.stderr)
     out: dict[str, Any] = {
@@ -248,14 +259,17 @@ def main(args: argparse.Namespace) -> int:
                     "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
                     "platform": platform.platform()},
         "git_revision": git_revision(),
-        "reward_scale": default_config().reward_scale,
+        "objective": objective,
+        "reward_scale": default_config(objective).reward_scale,
         "ours": ours,
-        "manual_reference": manual_reference(conditions),
+        "manual_reference": manual_reference(conditions, objective),
         "sb3": sb3 if sb3 is not None else {
             "skipped": "--skip-sb3" if args.skip_sb3 else "stable-baselines3 not installed",
             "install": SB3_INSTALL},
     }
-    targets: dict[str, Any] = {"wall_le_120s": ours["wall_s"] <= TARGET_WALL_S}
+    targets: dict[str, Any] = {"wall_le_120s": ours["wall_s"] <= TARGET_WALL_S,
+                               "wall_le_60s_issue13": ours["wall_s"] <= 60.0,
+                               "wall_le_20s_issue16": ours["wall_s"] <= 20.0}
     if sb3 is not None:
         speedup = sb3["wall_s"] / ours["wall_s"]
         out["speedup_vs_sb3"] = speedup
