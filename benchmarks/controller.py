@@ -15,7 +15,6 @@ Run: ``tv bench controller`` (or ``python benchmarks/controller.py`` after sourc
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tv_bringup.commands.bench import report
 from tv_controller.allocation import allocate_nb
 from tv_controller.closed_loop import BatchClosedLoop, ClosedLoop
 from tv_controller.controller import TorqueVectoringController, controller_step_nb
@@ -148,10 +148,7 @@ def main(args: argparse.Namespace) -> int:
         },
         f"batch_{n}": batch,
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json is not None:
-        args.json.write_text(text + "\n")
+    report(result, args.json)
     return 0
 
 

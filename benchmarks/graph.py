@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tv_bringup.commands.bench import report
+
 TICKS = os.sysconf("SC_CLK_TCK")
 
 
@@ -426,10 +428,7 @@ def main(args: argparse.Namespace) -> int:
             key: [run.get(key) for run in runs] for key, runs in (
                 ("missed_deadlines", (realtime, rt_fx)), ("latency_ms_p50", (realtime, rt_fx)),
                 ("latency_ms_p99", (realtime, rt_fx)), ("x_real_time", (lockstep, ls_fx)))}
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json is not None:
-        args.json.write_text(text + "\n")
+    report(result, args.json)
     return 0
 
 

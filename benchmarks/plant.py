@@ -10,7 +10,6 @@ Measures, after a numba warm-up, the median wall time of:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -20,6 +19,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from tv_bringup.commands.bench import report
 from tv_sim.integrate import advance_batch_nb, advance_nb
 from tv_sim.manoeuvres import make_manoeuvre
 from tv_sim.params import SimConfig, load_params
@@ -144,10 +144,7 @@ def main(args: argparse.Namespace) -> int:
             "load_avg_1min": round(os.getloadavg()[0], 2),
         },
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        args.json.write_text(text + "\n")
+    report(result, args.json)
     return 0
 
 

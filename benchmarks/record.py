@@ -27,6 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from tv_bringup.commands.bench import report
 from tv_bringup.supervisor import stop_process
 
 DEFAULT_RATES = (1000, 2000, 5000, 10000, 15000, 20000, 30000, 40000)
@@ -223,11 +224,7 @@ def main(args: argparse.Namespace) -> int:
         result["synthetic"] = synthetic(work, args.rates, args.phase, env)
     if not args.no_graph:
         result["graph"] = graph(work, args.duration, env)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    report(result, args.json)
     ok = result.get("synthetic", {}).get("target_met", True) and \
         result.get("graph", {}).get("zero_loss", True)
     return 0 if ok else 1

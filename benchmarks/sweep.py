@@ -28,6 +28,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tv_bringup.commands.bench import report
+
 TARGET_RATIO = 0.6
 
 
@@ -137,9 +139,5 @@ def main(args: argparse.Namespace) -> int:
     finally:
         if args.out is None:
             shutil.rmtree(root, ignore_errors=True)
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    report(out, args.json)
     return 0

@@ -26,7 +26,6 @@ are then that objective's rewards, ``paper``: paper units). SB3 is optional
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -35,6 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from tv_bringup.commands.bench import report
 
 SB3_INSTALL = ".venv/bin/pip install -r requirements-bench.txt -c constraints.txt"
 TARGET_WALL_S = 120.0
@@ -276,9 +277,5 @@ def main(args: argparse.Namespace) -> int:
         targets["speedup_ge_2x"] = speedup >= TARGET_SPEEDUP
         targets["eval_ge_sb3"] = ours["eval_mean"] >= sb3["eval_mean"]
     out["targets_met"] = targets
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    report(out, args.json)
     return 0

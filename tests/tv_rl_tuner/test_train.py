@@ -283,3 +283,15 @@ def test_policy_meta_script_describes_a_run(tmp_path):
     np.testing.assert_allclose(meta["eval_returns"], ev, rtol=1e-9)
     assert meta["seed"] == 5 and meta["command"].startswith("tv train")
     assert meta["eval_objective"] == "paper"
+
+
+def test_bench_report_prints_and_writes_the_same_json(tmp_path, capsys):
+    from tv_bringup.commands.bench import report
+
+    result = {"wall_s": 1.5, "nested": {"ok": True}, "list": [1, 2]}
+    path = tmp_path / "deeper" / "bench.json"
+    report(result, path)
+    assert json.loads(capsys.readouterr().out) == result == json.loads(path.read_text())
+    assert sorted(p.name for p in path.parent.iterdir()) == ["bench.json"]  # no temp file left
+    report({"wall_s": 2.0}, None)  # printed only
+    assert json.loads(capsys.readouterr().out) == {"wall_s": 2.0}

@@ -15,10 +15,12 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 from tv_bringup.errors import Parser
 
@@ -36,6 +38,19 @@ PASS_THROUGH = True  # `tv bench plant --json X`: the benchmark parses its own o
 def benchmarks_dir() -> Path:
     """The repository's ``benchmarks/`` folder (``$TV_ROOT/benchmarks``, else ``./benchmarks``)."""
     return Path(os.environ.get("TV_ROOT", Path.cwd())) / "benchmarks"
+
+
+def report(result: dict[str, Any], path: Path | None) -> None:
+    """A benchmark's result: printed as JSON and, with ``--json PATH``, written there too
+    (its folder created; written to a temporary file first and renamed, so an interrupted
+    write never leaves half a file)."""
+    text = json.dumps(result, indent=2)
+    print(text)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text + "\n")
+        os.replace(tmp, path)
 
 
 def load_benchmark(name: str) -> ModuleType:
