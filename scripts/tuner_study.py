@@ -28,6 +28,7 @@ from tqdm import tqdm
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
+from tv_rl_tuner.env.spaces import observation_name
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner
 from tv_rl_tuner.training.returns import evaluation_conditions
 from tv_rl_tuner.tuners import PolicyTuner
@@ -85,7 +86,9 @@ def main() -> int:
         setting = {"controller_params": preset, "objective": objective,
                    "reward_scale": cfg["ddpg"]["reward_scale"],
                    "noise_sigma": cfg["ddpg"]["noise_sigma"],
-                   "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"]}
+                   "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"],
+                   "initial_action": cfg["ddpg"].get("initial_action"),
+                   "observation": observation_name(cfg["ddpg"]["obs_scale"]) or "custom"}
         v = validate(run / "policy.pt", preset, conditions)
         results.append({"run": str(run), "seed": cfg.get("seed"), "setting": setting, **v})
     groups: dict[str, list[dict]] = {}

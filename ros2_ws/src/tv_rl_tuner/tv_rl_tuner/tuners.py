@@ -32,6 +32,8 @@ from tv_rl_tuner.env.spaces import (
     W_MAX,
     W_MIN,
     action_to_weights,
+    observation_name,
+    observation_scale,
     scale_observation,
 )
 
@@ -146,12 +148,16 @@ class DeployedPolicyTuner(Tuner):
                         bounds: tuple[float, float] = (W_MIN, W_MAX)) -> DeployedPolicyTuner:
         """Load the actor of a `tv train` checkpoint without torch; raises
         `numpy_actor.PolicyFileError` (one line) for a bad file or one whose observation/action
-        sizes or scalings are not this code's (`env.spaces`) with the W_df ``bounds``."""
-        from tv_rl_tuner.rl.numpy_actor import PolicySpec, load_policy
+        sizes or scalings are not this code's (`env.spaces`: one of its observation variants)
+        with the W_df ``bounds``."""
+        from tv_rl_tuner.rl.numpy_actor import PolicySpec, check_spec, load_policy
 
-        expected = PolicySpec(OBS_DIM, ACTION_DIM, tuple(OBS_SCALE), tuple(OBS_OFFSET),
-                              float(bounds[0]), float(bounds[1]))
-        return cls(load_policy(path, expected), source=str(path))
+        policy = load_policy(path)
+        variant = observation_name(policy.spec.obs_scale) or "paper"  # else: refused below
+        expected = PolicySpec(OBS_DIM, ACTION_DIM, observation_scale(variant),
+                              tuple(OBS_OFFSET), float(bounds[0]), float(bounds[1]))
+        check_spec(policy, expected, path)
+        return cls(policy, source=str(path))
 
     def batch(self, obs: ArrayLike) -> NDArray[np.float64]:
         return self.policy(np.asarray(obs, dtype=np.float64))

@@ -11,6 +11,11 @@ agree. The W_df bounds are the controller's (`tv_controller.params.ControllerPar
 * Observations: ``s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y]`` in SI units is fed to the
   networks as ``(s − OBS_OFFSET) / OBS_SCALE`` (forces and moment / 1e3, speeds / 30,
   angles and rates unscaled, positions / 500).
+* Observation variants (`OBSERVATIONS`, ``tv train --observation``): ``paper`` feeds all nine;
+  ``no_pose`` (beyond the paper) masks the pose ψ, X, Y with the scale `MASKED_SCALE`, so the
+  networks see 0 there and the policy depends only on the force errors and the body motion —
+  the pose of a real stack's odometry starts wherever its odom frame does, and the paper's
+  policy reads it as an input (docs/design.md, "MDP and observation").
 """
 
 from __future__ import annotations
@@ -30,6 +35,33 @@ OBS_UNITS = ("N", "N", "N*m", "m/s", "m/s", "rad", "rad/s", "m", "m")
 OBS_SCALE = (1e3, 1e3, 1e3, 30.0, 30.0, 1.0, 1.0, 500.0, 500.0)
 OBS_OFFSET = (0.0,) * 9
 OBS_DIM = len(OBS_NAMES)
+#: scale of a masked observation entry: (s − offset) / 1e300 is 0.0 in float32 for every
+#: |s| < 1e255 (a finite number, so the scalings stay plain JSON)
+MASKED_SCALE = 1e300
+POSE = ("psi", "X", "Y")
+OBSERVATIONS = {
+    "paper": OBS_SCALE,
+    "no_pose": tuple(MASKED_SCALE if name in POSE else scale
+                     for name, scale in zip(OBS_NAMES, OBS_SCALE, strict=True)),
+}
+
+
+def observation_scale(name: str) -> tuple[float, ...]:
+    """The observation scale of variant ``name`` (`OBSERVATIONS`); ValueError if unknown."""
+    try:
+        return OBSERVATIONS[name]
+    except KeyError:
+        raise ValueError(f"unknown observation {name!r} (known: "
+                         f"{', '.join(OBSERVATIONS)})") from None
+
+
+def observation_name(scale: ArrayLike) -> str | None:
+    """The variant whose scale ``scale`` is (to float rounding), or None."""
+    s = np.asarray(scale, dtype=np.float64)
+    for name, ref in OBSERVATIONS.items():
+        if s.shape == (len(ref),) and np.allclose(s, ref, rtol=1e-12, atol=0.0):
+            return name
+    return None
 
 
 def action_to_weights(
