@@ -10,7 +10,14 @@ condition: the ratios to manual of max |e_x|, the change of max |β| (°) and of
 "win without a trade" when max |e_x| ≤ manual, max |β| ≤ manual and RMS e_y ≤ manual.
 
 Per setting (over seeds): median and spread (min … max) of the wins and of the mean e_x ratio.
-The shipped policy of a preset is the run with the most wins, then the lowest mean e_x ratio.
+The shipped policy of a preset is the run with the most wins, then the lowest mean e_x ratio,
+among the runs with the observation ``--ship-observation PRESET=OBS`` asks for (the shipped
+``envelope`` policy is deployed next to vehicle stacks, so it must not depend on where a stack's
+odometry frame starts: ``envelope=no_pose``; with the paper's observation an odom origin 200 m
+away made its max |e_x| 2.4× manual on these validation conditions, scripts/odom_frame_check.py).
+
+Usage of record (docs/study/validation.json): ``python scripts/tuner_study.py SWEEPS…
+--ship-observation envelope=no_pose --json docs/study/validation.json``.
 
 Usage: ``python scripts/tuner_study.py runs/sweep-envelope runs/sweep-paper --json out.json``
 """
@@ -73,6 +80,9 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folders", type=Path, nargs="+", help="tv sweep / tv train output folders")
     ap.add_argument("--json", type=Path, default=None, help="write the study here")
+    ap.add_argument("--ship-observation", action="append", default=[], metavar="PRESET=OBS",
+                    help="pick the shipped policy of PRESET among runs with observation OBS "
+                         "(repeatable; default: any observation)")
     args = ap.parse_args()
     conditions = validation_conditions()
     runs = [r for f in args.folders for r in runs_of(f)]
@@ -107,9 +117,12 @@ def main() -> int:
               f"[{min(wins)}…{max(wins)}] of {rs[0]['n']}, mean e_x ratio median "
               f"{statistics.median(ratio):.3f} [{min(ratio):.3f}…{max(ratio):.3f}], "
               f"spins {sum(r['spins'] for r in rs)}")
+    required = dict(item.split("=", 1) for item in args.ship_observation)
     best = {}
     for r in results:
         p = r["setting"]["controller_params"]
+        if required.get(p, r["setting"]["observation"]) != r["setting"]["observation"]:
+            continue
         key = (r["wins"], -r["mean_ex_ratio"])
         if p not in best or key > best[p][0]:
             best[p] = (key, r)
