@@ -98,3 +98,18 @@ def test_tv_train_observation_option():
     for name, scale in OBSERVATIONS.items():
         cfg = train_cli._config(parser.parse_args(["--out", "x", "--observation", name]))
         assert cfg.obs_scale == scale
+
+
+def test_shipped_envelope_policy_does_not_depend_on_the_odometry_frame():
+    """The recommended configuration's policy is deployed next to stacks whose odom frame starts
+    anywhere: its W_df must not change when the pose (ψ, X, Y) does."""
+    from tv_rl_tuner.shipped import shipped_policy
+    from tv_rl_tuner.tuners import DeployedPolicyTuner
+
+    tuner = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
+    rng = np.random.default_rng(7)
+    obs = rng.normal(size=(64, 9)) * np.array([150, 3000, 20, 3, 1, 0.2, 0.1, 200, 20])
+    obs[:, 3] += 27.0
+    moved = obs.copy()
+    moved[:, [5, 7, 8]] += rng.normal(size=(64, 3)) * np.array([3.0, 5e3, 5e3])
+    np.testing.assert_array_equal(tuner.batch(moved), tuner.batch(obs))
