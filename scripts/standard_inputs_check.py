@@ -30,18 +30,21 @@ import numpy as np
 
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, make_grid
-from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY
+from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY, shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
 WEIGHTS = ("manual", "policy")
 
 
-def launch(cond: EvalCondition, weights: str, inputs: str, workdir: Path, policy: Path) -> dict:
+def launch(cond: EvalCondition, weights: str, inputs: str, workdir: Path, policy: Path,
+           preset: str = "paper") -> dict:
     """Metrics of one lockstep ``tv launch`` (its summary JSON)."""
     out = workdir / f"{cond.scenario}-{cond.mu}-{cond.v0_kmh}-{weights}-{inputs}"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
+           "--controller-params", preset,
            "--scenario", cond.scenario, "--mu", str(cond.mu), "--v0", str(cond.v0_kmh),
            "--weights", weights, "--inputs", inputs, "--summary-json", str(out / "summary.json"),
            "--log-dir", str(out / "logs"), *(["--policy", str(policy)] if weights == "policy"
@@ -81,28 +84,37 @@ def main() -> int:
     ap.add_argument("--yaw-acceleration", default="bdf2", choices=("bdf2", "backward"))
     ap.add_argument("--no-wheel-model", action="store_true",
                     help="T_act = the last command, anti-windup off (in-process only)")
-    ap.add_argument("--policy", type=Path, default=PAPER_REPRODUCTION_POLICY,
-                    help="checkpoint of the policy weights (default: the paper reproduction "
-                         "policy, ddpg_default.pt, whatever the preset ships)")
+    ap.add_argument("--controller-params", default="paper", metavar="NAME",
+                    help="controller preset of every run (default: paper)")
+    ap.add_argument("--policy", type=Path, default=None,
+                    help="checkpoint of the policy weights (default: with the paper preset "
+                         "the paper reproduction policy, ddpg_default.pt; otherwise the "
+                         "preset's shipped policy)")
     ap.add_argument("--json", type=Path, default=None, help="write the table as JSON here")
     args = ap.parse_args()
     variant = args.yaw_acceleration != "bdf2" or args.no_wheel_model
     if variant and not args.in_process:
         ap.error("--yaw-acceleration/--no-wheel-model need --in-process (the launcher runs the "
                  "controller's defaults)")
+    if args.policy is None:
+        args.policy = PAPER_REPRODUCTION_POLICY if args.controller_params == "paper" else \
+            shipped_policy(args.controller_params)
+    cp = load_controller_params(args.controller_params)
     policy = DeployedPolicyTuner.from_checkpoint(args.policy)
     schedules = {"manual": None, "policy": lambda _j, obs: policy(obs)}
-    std_loop = StandardInputLoop(yaw_acceleration=args.yaw_acceleration,
+    std_loop = StandardInputLoop(controller_params=cp, yaw_acceleration=args.yaw_acceleration,
                                  wheel_model=not args.no_wheel_model)
     rows = []
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="tv-standard-") as tmp:
         for cond in make_grid("paper").conditions():
             for weights in WEIGHTS:
-                ref = launch(cond, weights, "vehicle_state", Path(tmp), args.policy) \
-                    if args.graph_reference else in_process(ClosedLoop(), cond, schedules[weights])
+                ref = launch(cond, weights, "vehicle_state", Path(tmp), args.policy,
+                             args.controller_params) if args.graph_reference else \
+                    in_process(ClosedLoop(controller_params=cp), cond, schedules[weights])
                 std = in_process(std_loop, cond, schedules[weights]) if args.in_process \
-                    else launch(cond, weights, "standard", Path(tmp), args.policy)
+                    else launch(cond, weights, "standard", Path(tmp), args.policy,
+                                args.controller_params)
                 row = {"scenario": cond.scenario, "mu": cond.mu, "v0_kmh": cond.v0_kmh,
                        "weights": weights, "vehicle_state": ref, "standard": std,
                        **compare(ref, std, args.tolerance)}
@@ -119,7 +131,7 @@ def main() -> int:
                "reference": "graph (tv launch, lockstep)" if args.graph_reference else
                "in-process ClosedLoop (= the default-input graph bit for bit)",
                "yaw_acceleration": args.yaw_acceleration, "wheel_model": not args.no_wheel_model,
-               "policy": args.policy.name,
+               "controller_params": args.controller_params, "policy": args.policy.name,
                "passed": n_pass, "cases": len(rows),
                "max_abs_d_max_abs_ex": float(np.max(np.abs([r["d_max_abs_ex"] for r in rows]))),
                "max_abs_d_max_abs_beta": float(np.max(np.abs([r["d_max_abs_beta"]
