@@ -113,3 +113,11 @@ def test_shipped_envelope_policy_does_not_depend_on_the_odometry_frame():
     moved = obs.copy()
     moved[:, [5, 7, 8]] += rng.normal(size=(64, 3)) * np.array([3.0, 5e3, 5e3])
     np.testing.assert_array_equal(tuner.batch(moved), tuner.batch(obs))
+
+
+def test_deployed_tuner_says_whether_it_reads_the_pose():
+    from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY, shipped_policy
+    from tv_rl_tuner.tuners import DeployedPolicyTuner
+
+    assert not DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope")).reads_pose
+    assert DeployedPolicyTuner.from_checkpoint(PAPER_REPRODUCTION_POLICY).reads_pose

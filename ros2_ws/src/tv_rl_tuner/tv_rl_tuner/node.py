@@ -137,6 +137,12 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
                                 preset=cfg["preset"])
         self.source = {"manual": "manual", "ga": "ga", "policy": "ddpg",
                        "random": "random"}[cfg["mode"]]
+        if cfg["inputs"] == "standard" and getattr(self.tuner, "reads_pose", False):
+            self.get_logger().warning(
+                "this policy reads the pose (psi, X, Y) of /tv/odom, and it was trained with the "
+                "odom origin at the start of every run: on a stack whose odometry starts "
+                "elsewhere its weights change (max |e_x| 2.4x manual's with the origin 200 m "
+                "away, docs/results.md); a policy of 'tv train --observation no_pose' does not")
         self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
         obs = self.observation(VehicleState(vx=20.0), None)  # compiles the CIM kernels now
         self.cim.reset()

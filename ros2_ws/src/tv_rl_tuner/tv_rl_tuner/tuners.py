@@ -159,6 +159,12 @@ class DeployedPolicyTuner(Tuner):
         check_spec(policy, expected, path)
         return cls(policy, source=str(path))
 
+    @property
+    def reads_pose(self) -> bool:
+        """Whether the policy's input holds the pose ψ, X, Y (the paper's observation) — then
+        its W_df depend on where the odometry frame starts (`env.spaces`)."""
+        return observation_name(self.policy.spec.obs_scale) != "no_pose"
+
     def batch(self, obs: ArrayLike) -> NDArray[np.float64]:
         return self.policy(np.asarray(obs, dtype=np.float64))
 
