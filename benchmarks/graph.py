@@ -6,13 +6,15 @@
   rate it reports, and each node's peak RSS (its run summary);
 - **lockstep**: one 15 s run each (processes, composed, processes with ``--rt``): speed-up over
   real time, CPU per step;
-- **realtime** at 100 Hz for ``--realtime-s`` seconds, on the normal scheduler and with ``--rt``
-  (SCHED_FIFO, mlockall; `tv_bringup.rt`): latency from the sim's ``/tv/vehicle_state``
-  publish to its receipt of the answering ``/tv/wheel_torques`` (p50, p99, max), missed
-  deadlines and which process made each one late (`tv_bringup.deadlines`, from the sim's and the
-  controller's per-step logs), the longest run of consecutive misses, the tuner's period jitter,
-  each node's CPU share and peak RSS, and a bare Python 100 Hz timer run *at the same time* in a
-  process of its own with the same scheduling (the floor of that very run; ratios against it).
+- **realtime** at 100 Hz for ``--realtime-s`` seconds, on the normal scheduler, with ``--rt``
+  (SCHED_FIFO, mlockall; `tv_bringup.rt`) and on the normal scheduler with the CPU wake-up latency
+  held at 0 µs (``tv launch --cpu-latency 0``, `tv_common.realtime.CpuLatency`): latency from the
+  sim's ``/tv/vehicle_state`` publish to its receipt of the answering ``/tv/wheel_torques`` (p50,
+  p99, max), missed deadlines and which process made each one late (`tv_bringup.deadlines`, from
+  the sim's and the controller's per-step logs), the longest run of consecutive misses, the
+  tuner's period jitter, each node's CPU share and peak RSS, and a bare Python 100 Hz timer run
+  *at the same time* in a process of its own with the same scheduling (the floor of that very run;
+  ratios against it).
 
 ``--foxglove`` runs realtime and lockstep once more with the ``tv_foxglove`` bridge and a
 WebSocket client subscribed to every topic it serves (the bridge's cost to the control loop).
@@ -351,6 +353,19 @@ def timer_baseline(seconds: float, period: float = 0.01) -> dict:
             "share_later_than_10ms": float(np.mean(ms > 10.0))}
 
 
+def realtime_with_cpu_latency(seconds: float, workdir: Path) -> dict:
+    """The realtime run on the normal scheduler with the CPU wake-up latency held at 0 µs (as
+    ``tv launch --cpu-latency 0``: idle CPUs poll; its bare timer runs under the same limit);
+    ``{"skipped": why}`` where /dev/cpu_dma_latency cannot be held."""
+    from tv_common.realtime import CpuLatency
+
+    try:
+        with CpuLatency(0):
+            return run_graph("realtime", seconds, workdir)
+    except OSError as exc:
+        return {"skipped": str(exc)}
+
+
 def main(args: argparse.Namespace) -> int:
     from tv_common.realtime import RtConfig
 
@@ -376,6 +391,7 @@ def main(args: argparse.Namespace) -> int:
     lockstep_rt = run_graph("lockstep", args.lockstep_s, workdir, rt=rt)
     realtime = run_graph("realtime", args.realtime_s, workdir)
     realtime_rt = run_graph("realtime", args.realtime_s, workdir, rt=rt)
+    realtime_latency = realtime_with_cpu_latency(args.realtime_s, workdir)
     tuner_rss = launch["processes"]["peak_rss_mb_max"].get("tuner")
     result = {
         "startup": {key: {k: v for k, v in run.items() if k != "runs"} | {
@@ -387,6 +403,7 @@ def main(args: argparse.Namespace) -> int:
         "lockstep_rt": lockstep_rt,
         "realtime": realtime,
         "realtime_rt": realtime_rt,
+        "realtime_cpu_latency_0": realtime_latency,
         "rt_effect": {  # [without, with] --rt, each against its own bare timer
             key: [run.get(key) for run in (realtime, realtime_rt)] for key in (
                 "missed_deadline_share", "latency_ms_p50", "latency_ms_p99", "latency_ms_max",
@@ -416,6 +433,9 @@ def main(args: argparse.Namespace) -> int:
             "missed_deadlines_rt": realtime_rt.get("missed_deadline_share", 1.0) <= 0.001,
             "latency_p99": realtime["latency_ms_p99"] <= 2.0,
             "latency_p99_rt": realtime_rt["latency_ms_p99"] <= 2.0,
+            "latency_p99_cpu_latency_0": realtime_latency.get("latency_ms_p99", 99.0) <= 2.0,
+            "missed_deadlines_cpu_latency_0":
+                realtime_latency.get("missed_deadline_share", 1.0) <= 0.001,
         },
         "environment": env_note,
     }

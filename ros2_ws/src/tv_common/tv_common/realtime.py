@@ -136,3 +136,49 @@ def to_arguments(config: RtConfig | None) -> list[str]:
     if not config.lock_memory:
         out.append("--rt-no-mlock")
     return out
+
+
+#: the PM QoS device: while a process holds it open with a value written, no CPU enters an idle
+#: state whose exit latency exceeds that many microseconds (Documentation/power/pm_qos_interface)
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+
+
+class CpuLatency:
+    """Hold the machine's CPU wake-up latency limit at ``us`` µs while in the ``with`` block
+    (``tv launch --cpu-latency US``).
+
+    ``0`` keeps idle CPUs polling instead of halting: on this VM (cpuidle driver ``haltpoll``,
+    states POLL and haltpoll) a halted vCPU takes a hypervisor exit to wake, which is most of a
+    cross-process hop in realtime mode; measured in docs/design.md. The cost is that idle CPUs
+    spin (100 % busy) for as long as the limit is held. The limit ends when the file is closed,
+    also when the process dies. ``OSError`` with the device's name when it is missing or not
+    writable (root or CAP_SYS_ADMIN is needed)."""
+
+    def __init__(self, us: int, device: str = CPU_LATENCY_DEVICE) -> None:
+        if not 0 <= int(us) <= 2_000_000_000:
+            raise ValueError(f"CPU latency must be in [0, 2e9] µs, got {us}")
+        self.us, self.device = int(us), device
+        self._fd: int | None = None
+
+    def __enter__(self) -> CpuLatency:
+        try:
+            self._fd = os.open(self.device, os.O_WRONLY)
+            os.write(self._fd, int(self.us).to_bytes(4, "little", signed=True))
+        except OSError as exc:
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
+            raise OSError(exc.errno, f"cannot hold {self.device} at {self.us} µs: "
+                          f"{exc.strerror} (needs root or CAP_SYS_ADMIN)") from None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def current_cpu_latency(device: str = CPU_LATENCY_DEVICE) -> int:
+    """The machine's current CPU latency limit, µs (the device's value)."""
+    with open(device, "rb") as f:
+        return int.from_bytes(f.read(4), "little", signed=True)

@@ -12,6 +12,7 @@ the controller node was started with.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -108,6 +109,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "executor (no cross-process hops per step; the recorder, bridge "
                              "and monitor stay separate processes)")
     realtime.add_arguments(parser)
+    parser.add_argument("--cpu-latency", type=int, default=None, metavar="US",
+                        help="hold the machine's CPU wake-up latency limit at US µs for the run "
+                             "(/dev/cpu_dma_latency, root; 0: idle CPUs poll instead of halting, "
+                             "the fastest wake-ups at full CPU use; docs/design.md)")
     parser.add_argument("--verbose", action="store_true",
                         help="echo the nodes' output (and on an error the Python traceback)")
 
@@ -227,6 +232,18 @@ def main(args: argparse.Namespace) -> int:
         print(f"tv launch: {problem}", file=sys.stderr)
         return 2
     setup = check_graph(args)  # CliError (exit 2, one line) before any process starts
+    latency = contextlib.ExitStack()
+    if args.cpu_latency is not None:
+        try:
+            latency.enter_context(realtime.CpuLatency(args.cpu_latency))
+        except (OSError, ValueError) as exc:
+            raise CliError(f"--cpu-latency: {exc}") from None
+    with latency:
+        return _run(args, setup, launched_at)
+
+
+def _run(args: argparse.Namespace, setup: dict, launched_at: float) -> int:
+    """`main` once the inputs are checked (and the CPU latency limit, if asked for, held)."""
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="tv-launch-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     if args.record is not None:
