@@ -8,8 +8,8 @@ shifted — odom origin 200 m behind or beside the car, heading offset 90° — 
 with the manual W_df (which does not read the pose): a policy that does not depend on the frame
 gives the same numbers in every row (`tv train --observation no_pose` masks the pose).
 
-Conditions: the 20 validation conditions of scripts/tuner_study.py (default) or, with
-``--test``, the paper's 13 distinct test conditions.
+Conditions: the 20 validation conditions (`evaluation.evaluate.validation_conditions`, default)
+or, with ``--test``, the paper's 13 distinct test conditions.
 
 Usage: ``python scripts/odom_frame_check.py POLICY.pt [POLICY.pt …] [--test] [--json OUT]``
 """
@@ -17,7 +17,6 @@ Usage: ``python scripts/odom_frame_check.py POLICY.pt [POLICY.pt …] [--test] [
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 from pathlib import Path
 
@@ -27,7 +26,7 @@ from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.observation import OBS_NAMES
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.evaluation.evaluate import make_grid
+from tv_rl_tuner.evaluation.evaluate import make_grid, validation_conditions
 from tv_rl_tuner.tuners import PolicyTuner
 
 SHIFTS = {  # name: (ΔX m, ΔY m, Δψ rad) added to the observation the policy reads
@@ -37,15 +36,6 @@ SHIFTS = {  # name: (ΔX m, ΔY m, Δψ rad) added to the observation the policy
     "heading offset +90°": (0.0, 0.0, np.pi / 2),
 }
 IX, IY, IPSI = (OBS_NAMES.index(n) for n in ("X", "Y", "psi"))
-
-
-def validation_conditions() -> list:
-    path = Path(__file__).with_name("tuner_study.py")
-    spec = importlib.util.spec_from_file_location("tuner_study", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.validation_conditions()
 
 
 def check(policy_path: Path, preset: str, conditions: list) -> dict:

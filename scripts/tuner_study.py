@@ -35,16 +35,9 @@ from tqdm import tqdm
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.env.spaces import observation_name
-from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner
-from tv_rl_tuner.training.returns import evaluation_conditions
+from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_name
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, validation_conditions
 from tv_rl_tuner.tuners import PolicyTuner
-
-
-def validation_conditions() -> list[EvalCondition]:
-    """20 (μ, v0) pairs from the training distribution, fixed seeds, disjoint from the test grid."""
-    pairs = evaluation_conditions(10, 12_345) + evaluation_conditions(10, 54_321)
-    return [EvalCondition(mu, v0) for mu, v0 in pairs]
 
 
 def validate(policy_path: Path, preset: str, conditions: list[EvalCondition]) -> dict:
@@ -75,12 +68,22 @@ def runs_of(folder: Path) -> list[Path]:
                   if (p.parent / "config.json").is_file())
 
 
+def preset_observation(text: str) -> tuple[str, str]:
+    """``--ship-observation PRESET=OBS`` → (preset, observation variant)."""
+    preset, sep, observation = text.partition("=")
+    if not sep or not preset or observation not in OBSERVATIONS:
+        raise argparse.ArgumentTypeError(
+            f"expected PRESET=OBS with OBS one of {', '.join(OBSERVATIONS)}, got {text!r}")
+    return preset, observation
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folders", type=Path, nargs="+", help="tv sweep / tv train output folders")
     ap.add_argument("--json", type=Path, default=None, help="write the study here")
     ap.add_argument("--ship-observation", action="append", default=[], metavar="PRESET=OBS",
+                    type=preset_observation,
                     help="pick the shipped policy of PRESET among runs with observation OBS "
                          "(repeatable; default: any observation)")
     args = ap.parse_args()
@@ -117,7 +120,7 @@ def main() -> int:
               f"[{min(wins)}…{max(wins)}] of {rs[0]['n']}, mean e_x ratio median "
               f"{statistics.median(ratio):.3f} [{min(ratio):.3f}…{max(ratio):.3f}], "
               f"spins {sum(r['spins'] for r in rs)}")
-    required = dict(item.split("=", 1) for item in args.ship_observation)
+    required = dict(args.ship_observation)
     best = {}
     for r in results:
         p = r["setting"]["controller_params"]

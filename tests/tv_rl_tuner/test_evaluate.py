@@ -183,3 +183,17 @@ def test_reward_curve_png(tmp_path):
     png = plot_reward_curve(csv, tmp_path / "curve.png", window=5)
     assert png.stat().st_size > 1000
     np.testing.assert_allclose(moving_average(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1, 2, 4, 6])
+
+
+def test_validation_conditions_are_training_draws_disjoint_from_the_test_grid():
+    from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
+    from tv_rl_tuner.evaluation.evaluate import make_grid, validation_conditions
+    from tv_rl_tuner.training.returns import evaluation_conditions
+
+    conds = validation_conditions()
+    assert len(conds) == 20 and len({(c.mu, c.v0_kmh) for c in conds}) == 20
+    assert [(c.mu, c.v0_kmh) for c in conds[:10]] == evaluation_conditions(10, 12_345)
+    assert all(MU_RANGE[0] <= c.mu <= MU_RANGE[1] and V0_KMH_RANGE[0] <= c.v0_kmh
+               <= V0_KMH_RANGE[1] and c.scenario == "paper" for c in conds)
+    test = {(c.mu, c.v0_kmh) for c in make_grid("paper").conditions()}
+    assert not test & {(c.mu, c.v0_kmh) for c in conds}

@@ -91,6 +91,16 @@ def make_grid(name: str = "paper") -> Grid:
     raise ValueError(f"unknown grid {name!r}; known: {', '.join(GRIDS)}")
 
 
+def validation_conditions() -> list[EvalCondition]:
+    """The 20 validation conditions that choose learner settings and shipped policies (never
+    the test grid): the ``tv bench train`` evaluation episodes (10 (μ, v0) draws from the
+    training distribution, seed 12345) plus 10 more (seed 54321), paper manoeuvre."""
+    from tv_rl_tuner.training.returns import evaluation_conditions
+
+    pairs = evaluation_conditions(10, 12_345) + evaluation_conditions(10, 54_321)
+    return [EvalCondition(mu, v0) for mu, v0 in pairs]
+
+
 # ----------------------------------------------------------------------------- running
 @dataclass
 class Run:
