@@ -110,22 +110,12 @@ def file_parameters(path: str | os.PathLike[str], node: str) -> dict[str, object
     return dict((data.get(node) or {}).get("ros__parameters") or {})
 
 
-def sim_scenario(name: str, manoeuvre_args: list[str]) -> dict[str, object]:
-    """The sim node's scenario parameters for ``tv launch --scenario NAME`` (checked before any
-    process starts): `tv_sim.manoeuvres.scenario_parameters`, as ``tv run`` maps them."""
-    from tv_sim.manoeuvres import scenario_parameters
-
-    try:
-        return scenario_parameters(name, manoeuvre_args)
-    except ValueError as exc:
-        raise ValueError(f"--scenario: {exc}" if str(exc).startswith("unknown") else
-                         str(exc)) from None
-
-
 def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
     """The graph's processes for ``tv launch`` options ``args``: sim (first), controller, tuner
     and, with ``--record``, the recorder, with ``--foxglove`` the Foxglove bridge; their output
     goes to ``log_dir/<name>.log``. The sim waits for every one of them to subscribe."""
+    from tv_sim.manoeuvres import scenario_parameters
+
     lockstep = args.mode == "lockstep"
     foxglove = getattr(args, "foxglove", None)
     # --inputs standard: controller and tuner read /tv/odom + /tv/imu (not the state): the sim
@@ -135,7 +125,8 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
                                      + (args.record is not None) + (foxglove is not None)}
     if standard:
         sim_params["min_odom_subscribers"] = 2
-    sim_params.update(sim_scenario(args.scenario, getattr(args, "manoeuvre_arg", [])))
+    # as tv run maps them; a bad name, key or value is refused here, before any process starts
+    sim_params.update(scenario_parameters(args.scenario, getattr(args, "manoeuvre_arg", [])))
     for key, value in (("mu", args.mu), ("v0_kmh", args.v0), ("duration", args.duration)):
         if value is not None:
             sim_params[key] = float(value)

@@ -456,7 +456,8 @@ def scenario_parameters(name: str, manoeuvre_args: Sequence[str] = ()) -> dict[s
         return {"scenario": name}
     if name not in MANOEUVRES:
         known = sorted(set(SCENARIOS) | set(MANOEUVRES))
-        raise ValueError(f"unknown scenario or manoeuvre {name!r} (known: {', '.join(known)})")
+        raise ValueError(f"--scenario: unknown scenario or manoeuvre {name!r} (known: "
+                         f"{', '.join(known)})")
     parse_manoeuvre_args(name, items)  # refuse a bad key or value now
     return {"scenario": "paper", "manoeuvre": name, "manoeuvre_args": ";".join(items)}
 
