@@ -40,6 +40,7 @@ from tv_bringup.arguments import (
 )
 from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
+from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_scale
 from tv_rl_tuner.rl.ddpg import DDPGConfig
 
 
@@ -52,10 +53,7 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
                                    ("initial_action", args.initial_action)) if v is not None}
     if overrides.get("initial_action") == RANDOM_INIT:
         overrides["initial_action"] = None  # torch's default initialisation
-    if args.observation != "paper":
-        from tv_rl_tuner.env.spaces import observation_scale
-
-        overrides["obs_scale"] = observation_scale(args.observation)
+    overrides["obs_scale"] = observation_scale(args.observation)
     return default_config(args.objective, **overrides)
 
 
@@ -106,7 +104,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
                         "study; with --objective paper: random, the paper's)")
-    parser.add_argument("--observation", choices=("paper", "no_pose"), default="paper",
+    parser.add_argument("--observation", choices=tuple(OBSERVATIONS), default="paper",
                         help="what the networks see: paper (all nine entries) or no_pose (ψ, X, "
                         "Y masked: a policy independent of the odometry frame; beyond the "
                         "paper, docs/design.md) (default: %(default)s)")
