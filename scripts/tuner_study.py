@@ -35,6 +35,7 @@ from tqdm import tqdm
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
+from tv_rl_tuner.env.objective import RELATIVE_TERMS
 from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_name
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, validation_conditions
 from tv_rl_tuner.tuners import PolicyTuner
@@ -96,7 +97,11 @@ def main() -> int:
         cfg = json.loads((run / "config.json").read_text())
         preset = str(cfg.get("controller_params") or "paper")
         objective = str((cfg.get("env") or {}).get("objective") or "paper")
+        terms = (cfg.get("env") or {}).get("objective_terms")  # absent before the option:
+        if terms is None and objective == "relative":  # those runs had the default terms
+            terms = list(RELATIVE_TERMS)
         setting = {"controller_params": preset, "objective": objective,
+                   "objective_terms": terms if objective == "relative" else None,
                    "reward_scale": cfg["ddpg"]["reward_scale"],
                    "noise_sigma": cfg["ddpg"]["noise_sigma"],
                    "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"],

@@ -43,6 +43,24 @@ def test_relative_cost_terms_by_hand():
         obj.period_cost(_stats(1.0, 1.0, 0.0), 0, None)
 
 
+def test_objective_terms_by_hand():
+    """``--objective-terms λ_β,λ_y,m``: the hinge starts m·B below the manual's max |β|."""
+    ref = Reference([_stats(200.0, 2.5e6, 0.03)], max_abs_ex=200.0, max_abs_beta=0.03,
+                    mean_sq_ey=2.5e6)
+    obj = make_objective("relative", terms=(300.0, 30.0, 0.1))
+    # β 0.028 rad: below B = 0.03, above (1 − 0.1) B = 0.027 → hinge 300 · 0.001 / 0.03
+    want = 0.25 + 300.0 * 0.001 / 0.03 + 30.0 * (3.0e6 - 2.5e6) / 2.5e6
+    assert obj.period_cost(_stats(100.0, 3.0e6, 0.028), 0, ref) == pytest.approx(want, rel=1e-12)
+    assert obj.period_cost(_stats(100.0, 2.5e6, 0.026), 0, ref) == pytest.approx(0.25)
+    # the default terms are the documented λ_β, λ_y and no margin
+    assert make_objective("relative").terms == (HINGE_WEIGHT, EY_WEIGHT, 0.0)
+    for bad in ((1.0, 2.0), (-1.0, 10.0, 0.0), (100.0, 10.0, 1.0), (np.nan, 1.0, 0.0)):
+        with pytest.raises(ValueError, match="objective terms"):
+            make_objective("relative", terms=bad)
+    with pytest.raises(ValueError, match="relative objective only"):
+        make_objective("paper", terms=(1.0, 1.0, 0.0))
+
+
 def test_unknown_objective_is_refused():
     with pytest.raises(ValueError, match="unknown objective"):
         make_objective("nope")

@@ -24,6 +24,19 @@ def error_weights_arg(text: str) -> ErrorWeights:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def objective_terms_arg(text: str) -> tuple[float, float, float]:
+    """argparse ``type=`` for ``--objective-terms``: ``"BETA,EY,MARGIN"`` → validated terms of
+    the relative objective (`tv_rl_tuner.env.objective.check_objective_terms`)."""
+    from tv_rl_tuner.env.objective import check_objective_terms
+
+    try:
+        return check_objective_terms([float(x) for x in text.split(",")])
+    except ValueError as exc:
+        msg = str(exc) if "objective terms" in str(exc) else \
+            f"expected three numbers BETA,EY,MARGIN, got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
 # ------------------------------------------------------------------ numbers and strings
 def _number(text: str, kind: type = float) -> float:
     try:

@@ -34,6 +34,7 @@ from tv_bringup.arguments import (
     nonempty,
     nonnegative_float,
     nonnegative_int,
+    objective_terms_arg,
     output_dir,
     positive_float,
     positive_int,
@@ -100,6 +101,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what the agent is rewarded for: relative (improvement over the "
                         "manual tuning, docs/design.md) or paper (the paper's reward) "
                         "(default: %(default)s)")
+    parser.add_argument("--objective-terms", type=objective_terms_arg, default=None,
+                        metavar="BETA,EY,MARGIN",
+                        help="the relative objective's β-hinge weight, e_y weight and β margin "
+                        "(default 100,10,0; docs/design.md)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -128,6 +133,9 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.reward_weights is not None and args.objective != "paper":
         print("tv train: --reward-weights applies to --objective paper only", file=sys.stderr)
+        return 2
+    if args.objective_terms is not None and args.objective != "relative":
+        print("tv train: --objective-terms applies to --objective relative only", file=sys.stderr)
         return 2
     if args.offline is not None and args.reward_weights is not None:
         print("tv train: --reward-weights does not apply to --offline (the rewards come from the "
@@ -165,6 +173,10 @@ def _online(args: argparse.Namespace) -> int:
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["controller_params"] = load_controller_params(args.controller_params)
     env_kwargs["objective"] = args.objective
+    if args.objective_terms is not None:
+        from tv_rl_tuner.env.objective import make_objective
+
+        env_kwargs["objective"] = make_objective(args.objective, terms=args.objective_terms)
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,

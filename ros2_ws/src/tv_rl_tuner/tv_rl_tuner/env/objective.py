@@ -12,10 +12,15 @@ preset: one in-process run, ~10 ms) gives the scales M_x = max |e_x|, B = max |�
 Y = mean ē_y² of the episode and ē_y,j² of each period j; then
 
     c_j = (max_j |e_x| / M_x)²                                  what W_df moves: the paper's metric
-        + λ_β · max(0, max_j |β| − B) / B                       never more sideslip than manual
+        + λ_β · max(0, max_j |β| − (1 − m) B) / B               never more sideslip than manual
         + λ_y · (ē_y,j² − ē_y,j²,ref) / Y                       lateral error against manual's
         + C_term · [terminated in period j]
-    r_j = −c_j ,   λ_β = 100,  λ_y = 10,  C_term = 50.
+    r_j = −c_j ,   λ_β = 100,  λ_y = 10,  m = 0,  C_term = 50.
+
+``(λ_β, λ_y, m)`` are the objective's ``terms`` (``tv train --objective-terms``; the defaults are
+the values above; m is a margin below the manual run's max |β| where the hinge starts). Heavier
+λ_β, λ_y and margins of 1–3 % were measured in the seed study and did worse on validation
+(docs/results.md, "Seed study").
 
 The e_x term rewards every reduction of the force-error peaks (normalised, so every condition
 counts alike); the β hinge costs nothing as long as no period's sideslip exceeds the manual
@@ -40,6 +45,8 @@ OBJECTIVES = ("relative", "paper")
 DEFAULT_OBJECTIVE = "relative"
 HINGE_WEIGHT = 100.0  # λ_β
 EY_WEIGHT = 10.0  # λ_y
+BETA_MARGIN = 0.0  # m
+RELATIVE_TERMS = (HINGE_WEIGHT, EY_WEIGHT, BETA_MARGIN)
 TERMINATION_COST = 50.0
 
 
@@ -75,15 +82,20 @@ class Reference:
 
 @dataclass(frozen=True)
 class Objective:
-    """A named objective; ``error_weights`` only for ``paper`` (its reward's (10, 5, 5))."""
+    """A named objective; ``error_weights`` only for ``paper`` (its reward's (10, 5, 5)),
+    ``terms`` (λ_β, λ_y, m) only for ``relative``."""
 
     name: str
     error_weights: tuple[float, float, float] = field(default=ERROR_WEIGHTS)
+    terms: tuple[float, float, float] = field(default=RELATIVE_TERMS)
 
     def __post_init__(self) -> None:
         if self.name not in OBJECTIVES:
             raise ValueError(f"unknown objective {self.name!r}; known: {', '.join(OBJECTIVES)}")
         object.__setattr__(self, "error_weights", check_error_weights(self.error_weights))
+        object.__setattr__(self, "terms", check_objective_terms(self.terms))
+        if self.name == "paper" and self.terms != RELATIVE_TERMS:
+            raise ValueError("objective terms apply to the relative objective only")
 
     @property
     def needs_reference(self) -> bool:
@@ -107,9 +119,11 @@ class Objective:
         if ref is None:
             raise ValueError("the relative objective needs the episode's manual reference run")
         r = ref.periods[min(j, len(ref.periods) - 1)]
+        hinge_weight, ey_weight, margin = self.terms
         cost = (stats.max_abs_error[0] / ref.max_abs_ex) ** 2
-        cost += HINGE_WEIGHT * max(0.0, stats.max_abs_beta - ref.max_abs_beta) / ref.max_abs_beta
-        cost += EY_WEIGHT * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
+        cost += hinge_weight * max(0.0, stats.max_abs_beta - (1.0 - margin) * ref.max_abs_beta) \
+            / ref.max_abs_beta
+        cost += ey_weight * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
         if stats.terminated:
             cost += TERMINATION_COST
         return float(cost)
@@ -119,10 +133,23 @@ class Objective:
         return float(-sum(self.period_reward(p, j, ref) for j, p in enumerate(periods)))
 
 
-def make_objective(name: str = DEFAULT_OBJECTIVE,
-                   error_weights: ArrayLike = ERROR_WEIGHTS) -> Objective:
+def check_objective_terms(terms: ArrayLike) -> tuple[float, float, float]:
+    """(λ_β, λ_y, m) as floats: three finite numbers, weights ≥ 0, 0 ≤ m < 1; else ValueError."""
+    t = np.asarray(terms, dtype=np.float64)
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise ValueError(f"objective terms must be three finite numbers BETA,EY,MARGIN, got "
+                         f"{np.asarray(terms).tolist()}")
+    if t[0] < 0 or t[1] < 0 or not 0.0 <= t[2] < 1.0:
+        raise ValueError(f"objective terms: weights must be >= 0 and the margin in [0, 1), got "
+                         f"{t.tolist()}")
+    return (float(t[0]), float(t[1]), float(t[2]))
+
+
+def make_objective(name: str = DEFAULT_OBJECTIVE, error_weights: ArrayLike = ERROR_WEIGHTS,
+                   terms: ArrayLike = RELATIVE_TERMS) -> Objective:
     """The objective ``name`` (``relative`` or ``paper``)."""
-    return Objective(str(name), tuple(np.asarray(error_weights, dtype=np.float64).tolist()))
+    return Objective(str(name), tuple(np.asarray(error_weights, dtype=np.float64).tolist()),
+                     check_objective_terms(terms))
 
 
 def trace_periods(trace, steps_per_agent: int) -> tuple[list[PeriodStats], list[int]]:

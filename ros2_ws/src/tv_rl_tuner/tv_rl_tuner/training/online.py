@@ -144,7 +144,8 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
     return {"scenario": env.scenario, "mu_range": list(env.mu_range),
             "v0_kmh_range": list(env.v0_kmh_range), "duration_s": env.duration,
             "max_episode_steps": env.max_episode_steps,
-            "reward_weights": list(env.reward_weights), "objective": env.objective.name}
+            "reward_weights": list(env.reward_weights), "objective": env.objective.name,
+            "objective_terms": list(env.objective.terms)}
 
 
 def train(
