@@ -12,6 +12,11 @@ alone moves max |e_x| of the tyre-force loop by 40 %), and the yaw acceleration 
 yaw rates cannot see the steering step the plant applies at the sample (even the exact
 left-hand ṙ misses by 8–13 % there). They are strict xfails: if they start to pass, the
 documentation is out of date.
+
+The recommended configuration — what ``tv launch --inputs standard`` runs by default: preset
+``envelope`` with its shipped policy — meets 5 % in 27 of 28 runs; the miss is the OOD case with
+manual weights (max |e_x| +12.5 %: the yaw acceleration from yaw-rate samples again), a strict
+xfail too.
 """
 
 from __future__ import annotations
@@ -20,22 +25,23 @@ import pytest
 
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.evaluation.evaluate import make_grid
-from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY
+from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY, shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
 KNOWN_MISSES = {("paper", 0.4, 120.0, "policy"), ("paper", 0.4, 130.0, "policy"),
                 ("ood", 0.3, 80.0, "policy")}
+KNOWN_MISSES_RECOMMENDED = {("ood", 0.3, 80.0, "manual")}
 
 
-def _cases() -> list[object]:
+def _cases(known: set[tuple], reason: str) -> list[object]:
     out = []
     for cond in make_grid("paper").conditions():
         for weights in ("manual", "policy"):
             key = (cond.scenario, cond.mu, cond.v0_kmh, weights)
-            marks = [pytest.mark.xfail(strict=True, reason="policy flips: docs/design.md")] \
-                if key in KNOWN_MISSES else []
+            marks = [pytest.mark.xfail(strict=True, reason=reason)] if key in known else []
             out.append(pytest.param(*key, marks=marks, id="-".join(map(str, key))))
     return out
 
@@ -45,12 +51,35 @@ def policy() -> DeployedPolicyTuner:
     return DeployedPolicyTuner.from_checkpoint(PAPER_REPRODUCTION_POLICY)  # pinned
 
 
-@pytest.mark.parametrize(("scenario", "mu", "v0", "weights"), _cases())
+@pytest.mark.parametrize(("scenario", "mu", "v0", "weights"),
+                         _cases(KNOWN_MISSES, "policy flips: docs/design.md"))
 def test_standard_inputs_within_5_percent(scenario: str, mu: float, v0: float, weights: str,
                                           policy: DeployedPolicyTuner) -> None:
     schedule = None if weights == "manual" else (lambda _j, obs: policy(obs))
     _, ref = ClosedLoop().run(mu, kmh_to_mps(v0), scenario, w_df=schedule)
     _, std = StandardInputLoop().run(mu, kmh_to_mps(v0), scenario, w_df=schedule)
+    assert std.terminated == ref.terminated
+    assert std.max_abs_ex == pytest.approx(ref.max_abs_ex, rel=0.05)
+    assert std.max_abs_beta_deg == pytest.approx(ref.max_abs_beta_deg, rel=0.05)
+
+
+@pytest.fixture(scope="module")
+def envelope_policy() -> DeployedPolicyTuner:
+    return DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
+
+
+@pytest.mark.parametrize(("scenario", "mu", "v0", "weights"),
+                         _cases(KNOWN_MISSES_RECOMMENDED, "yaw acceleration: docs/design.md"))
+def test_recommended_configuration_within_5_percent(scenario: str, mu: float, v0: float,
+                                                    weights: str,
+                                                    envelope_policy: DeployedPolicyTuner) -> None:
+    """Preset envelope with its shipped (pose-free) policy, what ``tv launch --inputs standard``
+    runs by default."""
+    cp = load_controller_params("envelope")
+    schedule = None if weights == "manual" else (lambda _j, obs: envelope_policy(obs))
+    _, ref = ClosedLoop(controller_params=cp).run(mu, kmh_to_mps(v0), scenario, w_df=schedule)
+    _, std = StandardInputLoop(controller_params=cp).run(mu, kmh_to_mps(v0), scenario,
+                                                         w_df=schedule)
     assert std.terminated == ref.terminated
     assert std.max_abs_ex == pytest.approx(ref.max_abs_ex, rel=0.05)
     assert std.max_abs_beta_deg == pytest.approx(ref.max_abs_beta_deg, rel=0.05)
