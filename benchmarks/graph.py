@@ -1,11 +1,11 @@
 """``tv bench graph``: start-up, memory and timing of the ROS 2 node graph, printed as JSON.
 
 - **start-up and memory**: ``tv launch`` (lockstep, paper scenario, shipped policy) run
-  ``--launch-runs`` times each as a user runs it: separate processes, ``--composed`` and
-  ``--rt``: seconds from the start of the ``tv launch`` process to the receipt of step 0, the
-  rate it reports, and each node's peak RSS (its run summary);
-- **lockstep**: one 15 s run each (processes, composed, processes with ``--rt``): speed-up over
-  real time, CPU per step;
+  ``--launch-runs`` times each as a user runs it: separate processes, ``--composed``, ``--rt``
+  and ``--cpu-latency 0``: seconds from the start of the ``tv launch`` process to the receipt of
+  step 0, the rate it reports, and each node's peak RSS (its run summary);
+- **lockstep**: one 15 s run each (processes, composed, processes with ``--rt``, processes with
+  the CPU wake-up latency held at 0 µs): speed-up over real time, CPU per step;
 - **realtime** at 100 Hz for ``--realtime-s`` seconds, on the normal scheduler, with ``--rt``
   (SCHED_FIFO, mlockall; `tv_bringup.rt`) and on the normal scheduler with the CPU wake-up latency
   held at 0 µs (``tv launch --cpu-latency 0``, `tv_common.realtime.CpuLatency`): latency from the
@@ -353,15 +353,15 @@ def timer_baseline(seconds: float, period: float = 0.01) -> dict:
             "share_later_than_10ms": float(np.mean(ms > 10.0))}
 
 
-def realtime_with_cpu_latency(seconds: float, workdir: Path) -> dict:
-    """The realtime run on the normal scheduler with the CPU wake-up latency held at 0 µs (as
-    ``tv launch --cpu-latency 0``: idle CPUs poll; its bare timer runs under the same limit);
-    ``{"skipped": why}`` where /dev/cpu_dma_latency cannot be held."""
+def with_cpu_latency(mode: str, seconds: float, workdir: Path) -> dict:
+    """The run of ``mode`` (separate processes, normal scheduler) with the CPU wake-up latency
+    held at 0 µs (as ``tv launch --cpu-latency 0``: idle CPUs poll; in realtime its bare timer
+    runs under the same limit); ``{"skipped": why}`` where /dev/cpu_dma_latency cannot be held."""
     from tv_common.realtime import CpuLatency
 
     try:
         with CpuLatency(0):
-            return run_graph("realtime", seconds, workdir)
+            return run_graph(mode, seconds, workdir)
     except OSError as exc:
         return {"skipped": str(exc)}
 
@@ -377,7 +377,8 @@ def main(args: argparse.Namespace) -> int:
                 "loadavg_at_start": list(os.getloadavg()),
                 "note": "a 2-core machine shared with other engineers' tests: realtime figures "
                         "are noisy; compare within one run (ratios to the bare timer)"}
-    print(f"tv bench graph: tv launch x{args.launch_runs} (processes, --composed, --rt), lockstep "
+    print(f"tv bench graph: tv launch x{args.launch_runs} (processes, --composed, --rt, "
+          f"--cpu-latency 0), lockstep "
           f"{args.lockstep_s} s, realtime {args.realtime_s} s without and with --rt (logs in "
           f"{workdir})", file=sys.stderr)
     rt = RtConfig(priority=args.rt_priority, cpus=args.rt_cpus)
@@ -385,13 +386,16 @@ def main(args: argparse.Namespace) -> int:
         ["--rt-cpus", ",".join(map(str, rt.cpus))] if rt.cpus else [])
     launch = {"processes": launch_runs(args.launch_runs, [], "processes", workdir),
               "composed": launch_runs(args.launch_runs, ["--composed"], "composed", workdir),
-              "processes_rt": launch_runs(args.launch_runs, rt_flags, "processes_rt", workdir)}
+              "processes_rt": launch_runs(args.launch_runs, rt_flags, "processes_rt", workdir),
+              "processes_cpu_latency_0": launch_runs(args.launch_runs, ["--cpu-latency", "0"],
+                                                     "processes_cpu_latency_0", workdir)}
     lockstep = run_graph("lockstep", args.lockstep_s, workdir)
     lockstep_composed = run_graph("lockstep", args.lockstep_s, workdir, composed=True)
     lockstep_rt = run_graph("lockstep", args.lockstep_s, workdir, rt=rt)
+    lockstep_latency = with_cpu_latency("lockstep", args.lockstep_s, workdir)
     realtime = run_graph("realtime", args.realtime_s, workdir)
     realtime_rt = run_graph("realtime", args.realtime_s, workdir, rt=rt)
-    realtime_latency = realtime_with_cpu_latency(args.realtime_s, workdir)
+    realtime_latency = with_cpu_latency("realtime", args.realtime_s, workdir)
     tuner_rss = launch["processes"]["peak_rss_mb_max"].get("tuner")
     result = {
         "startup": {key: {k: v for k, v in run.items() if k != "runs"} | {
@@ -401,6 +405,7 @@ def main(args: argparse.Namespace) -> int:
         "lockstep": lockstep,
         "lockstep_composed": lockstep_composed,
         "lockstep_rt": lockstep_rt,
+        "lockstep_cpu_latency_0": lockstep_latency,
         "realtime": realtime,
         "realtime_rt": realtime_rt,
         "realtime_cpu_latency_0": realtime_latency,
@@ -423,11 +428,14 @@ def main(args: argparse.Namespace) -> int:
             "lockstep_processes": (lockstep["x_real_time"] or 0.0) >= 10.0,
             "lockstep_composed": (lockstep_composed["x_real_time"] or 0.0) >= 10.0,
             "lockstep_rt": (lockstep_rt["x_real_time"] or 0.0) >= 10.0,
+            "lockstep_cpu_latency_0": (lockstep_latency.get("x_real_time") or 0.0) >= 10.0,
             "lockstep_tv_launch": (launch["processes"]["x_real_time_median"] or 0.0) >= 10.0,
             "lockstep_tv_launch_composed":
                 (launch["composed"]["x_real_time_median"] or 0.0) >= 10.0,
             "lockstep_tv_launch_rt":
                 (launch["processes_rt"]["x_real_time_median"] or 0.0) >= 10.0,
+            "lockstep_tv_launch_cpu_latency_0":
+                (launch["processes_cpu_latency_0"]["x_real_time_median"] or 0.0) >= 10.0,
             "tuner_rss": tuner_rss is not None and tuner_rss <= 150.0,
             "missed_deadlines": realtime.get("missed_deadline_share", 1.0) <= 0.001,
             "missed_deadlines_rt": realtime_rt.get("missed_deadline_share", 1.0) <= 0.001,
