@@ -137,10 +137,14 @@ def test_standalone_bridge_discovers_topics_reports_diagnostics_and_stops_cleanl
 
             def got_extra(_g: object) -> bool:
                 pub.publish(String(data="after subscribe"))
-                return bool(client.payloads("/tv/extra"))
+                return any(decode_str(p[1]).data == "after subscribe"
+                           for p in client.payloads("/tv/extra"))
 
+            # a "hello" still on its way when the client subscribed may come first: every
+            # payload decodes with the advertised schema, and the new message arrives
             assert client.wait_for(got_extra, 10.0)
-            assert decode_str(client.payloads("/tv/extra")[0][1]).data == "after subscribe"
+            assert all(decode_str(p[1]).data.startswith(("hello ", "after subscribe"))
+                       for p in client.payloads("/tv/extra"))
             # the bridge's own counters on /diagnostics, decoded from the advertised schema
             decode = generate_dynamic(DIAGNOSTICS_TYPE, client.channel(DIAGNOSTICS)["schema"])[
                 DIAGNOSTICS_TYPE]
