@@ -55,12 +55,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 # ----------------------------------------------------------------------------- ours
+def training_env(objective: str) -> dict[str, Any]:
+    """``tv train``'s environment settings for ``objective`` (both learners train on it)."""
+    from tv_rl_tuner.training.online import default_action_cost
+
+    return {"objective": objective, "action_cost": default_action_cost(objective)}
+
+
 def bench_ours(episodes: int, seed: int, conditions: list, objective: str) -> dict[str, Any]:
     from tv_rl_tuner.training.online import default_config, make_env, train
     from tv_rl_tuner.training.returns import evaluate_returns, greedy
 
     t0 = time.perf_counter()
-    res = train(default_config(objective), episodes, seed, env_kwargs={"objective": objective})
+    res = train(default_config(objective), episodes, seed, env_kwargs=training_env(objective))
     wall = time.perf_counter() - t0
     ev = evaluate_returns(greedy(res.agent), conditions, make_env({"objective": objective}))
     t = res.timing
@@ -118,7 +125,7 @@ def make_sb3_env(config, counters: dict[str, float], objective: str):
             counters["sim_s"] += time.perf_counter() - t0
             return self._obs(obs), r * config.reward_scale, term, trunc, info
 
-    return SB3View(make_env({"objective": objective}))
+    return SB3View(make_env(training_env(objective)))
 
 
 def bench_sb3(episodes: int, seed: int, conditions: list, objective: str) -> dict[str, Any]:

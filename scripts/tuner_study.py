@@ -102,6 +102,7 @@ def main() -> int:
             terms = list(RELATIVE_TERMS)
         setting = {"controller_params": preset, "objective": objective,
                    "objective_terms": terms if objective == "relative" else None,
+                   "action_cost": (cfg.get("env") or {}).get("action_cost", 0.0),
                    "reward_scale": cfg["ddpg"]["reward_scale"],
                    "noise_sigma": cfg["ddpg"]["noise_sigma"],
                    "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"],

@@ -100,6 +100,33 @@ def test_ga_relative_cost_equals_the_env_return():
     assert cost == pytest.approx(-ret, rel=1e-12)
 
 
+def test_action_cost_is_the_log_distance_to_manual_and_leaves_the_objective_alone():
+    """``action_cost`` λ_a: each period's reward loses λ_a · mean ln(W/100)² (W clipped to the
+    bounds), computed here by hand; the trajectory and the objective's part stay as without."""
+    w = np.array([40.0, 300.0, 2000.0, 100.0])  # 2000 is clipped to 1000
+    shaping = 0.25 * 0.1 * (np.log(0.4) ** 2 + np.log(3.0) ** 2 + np.log(10.0) ** 2)
+    plain = TorqueVectoringEnv(objective="relative", duration=2.0)
+    shaped = TorqueVectoringEnv(objective="relative", duration=2.0, action_cost=0.1)
+    for env in (plain, shaped):
+        env.reset(options={"mu": 0.5, "v0_kmh": 100.0})
+    for _ in range(4):
+        o1, r1, *_ = plain.step(w)
+        o2, r2, *_ = shaped.step(w)
+        assert np.array_equal(o1, o2)
+        assert r2 == pytest.approx(r1 - shaping, rel=1e-12, abs=1e-12)
+    # at the manual W_df the regularisation costs nothing
+    envs = [TorqueVectoringEnv(objective="relative", duration=3.0, action_cost=lam)
+            for lam in (0.0, 5.0)]
+    for env in envs:
+        env.reset(options={"mu": 0.5, "v0_kmh": 100.0})
+    for _ in range(6):
+        assert envs[0].step(np.full(4, 100.0))[1] == envs[1].step(np.full(4, 100.0))[1]
+    with pytest.raises(ValueError, match="beyond the paper"):
+        TorqueVectoringEnv(objective="paper", action_cost=0.1)
+    with pytest.raises(ValueError, match="action_cost"):
+        TorqueVectoringEnv(objective="relative", action_cost=-1.0)
+
+
 def test_paper_objective_is_the_paper_reward():
     env = TorqueVectoringEnv(objective="paper", duration=3.0)
     env.reset(options={"mu": 0.45, "v0_kmh": 110.0})

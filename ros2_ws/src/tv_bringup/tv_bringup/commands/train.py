@@ -2,7 +2,8 @@
 
 Examples::
 
-    tv train --episodes 650 --seed 0 --out runs/ddpg-0/            # the paper's training
+    tv train --objective paper --episodes 650 --seed 0 --out runs/ddpg-0/   # the paper's training
+    tv train --controller-params envelope --observation no_pose --out runs/env/  # recommended
     tv train --offline data.npz --updates 20000 --init runs/ddpg-0/checkpoint.pt --out runs/off/
     tv train --reward-weights 10,0,5 --out runs/ddpg-ctrl-0/       # beyond the paper (see below)
 
@@ -19,6 +20,12 @@ simulator and prints the critic TD loss over the dataset before and after.
 ``−0.01 (WX ē_x² + WY ē_y² + WMZ ē_Mz²) + 6 M + N`` (docs/beyond_paper.md); the weights are
 recorded as ``reward_weights`` in the checkpoints' extra and config.json. Offline training takes
 its rewards from the dataset (``tv bag dataset --reward-weights``), so the option is refused there.
+
+For the objectives beyond the paper's (default ``relative``) the learner settings default to the
+seed study's (docs/results.md): the actor started at the manual W_df, σ decay 1e-4, and an action
+cost ``--action-cost 0.1`` (each period's reward loses 0.1 · mean ln(W/W_manual)²; a learner
+term, not part of the objective that ``tv eval`` and the GA report). ``--objective paper`` keeps
+the paper's settings, bit for bit.
 """
 
 from __future__ import annotations
@@ -105,6 +112,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="BETA,EY,MARGIN",
                         help="the relative objective's β-hinge weight, e_y weight and β margin "
                         "(default 100,10,0; docs/design.md)")
+    parser.add_argument("--action-cost", type=nonnegative_float, default=None, metavar="LAMBDA",
+                        help="the learner's action regularisation: each period's reward loses "
+                        "LAMBDA * mean ln(W/W_manual)^2 (default 0.1, chosen by the seed study; "
+                        "with --objective paper: 0 and nothing else allowed)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -133,6 +144,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.reward_weights is not None and args.objective != "paper":
         print("tv train: --reward-weights applies to --objective paper only", file=sys.stderr)
+        return 2
+    if args.action_cost and args.objective == "paper":
+        print("tv train: --action-cost applies to the objectives beyond the paper's",
+              file=sys.stderr)
         return 2
     if args.objective_terms is not None and args.objective != "relative":
         print("tv train: --objective-terms applies to --objective relative only", file=sys.stderr)
@@ -164,7 +179,7 @@ def _online(args: argparse.Namespace) -> int:
     from tv_controller.params import load_controller_params
     from tv_rl_tuner.training.artefacts import write_outputs
     from tv_rl_tuner.training.offline import load_agent
-    from tv_rl_tuner.training.online import train
+    from tv_rl_tuner.training.online import default_action_cost, train
 
     agent = None
     if args.init is not None:
@@ -173,6 +188,8 @@ def _online(args: argparse.Namespace) -> int:
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["controller_params"] = load_controller_params(args.controller_params)
     env_kwargs["objective"] = args.objective
+    env_kwargs["action_cost"] = default_action_cost(args.objective) \
+        if args.action_cost is None else args.action_cost
     if args.objective_terms is not None:
         from tv_rl_tuner.env.objective import make_objective
 

@@ -97,13 +97,20 @@ class _Common:
 
     def _init_common(self, vehicle_params, controller_params, sim_config, scenario, mu_range,
                      v0_kmh_range, duration, reward_weights=ERROR_WEIGHTS,
-                     objective: str | Objective = DEFAULT_OBJECTIVE) -> None:
+                     objective: str | Objective = DEFAULT_OBJECTIVE,
+                     action_cost: float = 0.0) -> None:
         self.reward_weights = check_error_weights(reward_weights)
         self.objective = objective if isinstance(objective, Objective) else \
             make_objective(objective, self.reward_weights)
         if self.objective.name != "paper" and self.reward_weights != ERROR_WEIGHTS:
             raise ValueError("reward_weights apply to the paper objective only")
+        self.action_cost = float(action_cost)
+        if not (np.isfinite(self.action_cost) and self.action_cost >= 0.0):
+            raise ValueError(f"action_cost must be a finite number >= 0, got {action_cost}")
+        if self.action_cost and self.objective.name == "paper":
+            raise ValueError("action_cost applies to the objectives beyond the paper's only")
         self.controller_params = controller_params or ControllerParams()
+        self._w_manual = np.asarray(self.controller_params.w_df_manual, dtype=np.float64)
         self.sim_config = sim_config or SimConfig()
         self.vehicle_params = vehicle_params
         self.scenario = scenario
@@ -114,6 +121,15 @@ class _Common:
         self.max_episode_steps = int(np.ceil(steps - 1e-9))
         self.ref_loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config) \
             if self.objective.needs_reference else None
+
+    def _shaped(self, reward: float, w_df: NDArray[np.float64]) -> float:
+        """``reward − λ_a · mean_i ln(W_i / W_manual,i)²`` (``action_cost`` λ_a, W clipped to
+        the bounds): the learner's action regularisation towards the manual W_df."""
+        if not self.action_cost:
+            return reward
+        cp = self.controller_params
+        dev = np.log(np.clip(w_df, cp.w_df_min, cp.w_df_max) / self._w_manual)
+        return reward - self.action_cost * float(np.mean(dev ** 2))
 
     def _reference(self, mu: float, v0_kmh: float, scenario: Any) -> Reference | None:
         """The manual run of this episode (``relative`` objective), else None."""
@@ -141,6 +157,10 @@ class TorqueVectoringEnv(_Common, gym.Env):
         reward_weights: error weights (w_x, w_y, w_Mz) of the paper objective's reward; default
             (10, 5, 5) = the paper's (other values: docs/beyond_paper.md).
         objective: ``relative`` (default) or ``paper`` (`tv_rl_tuner.env.objective`).
+        action_cost: λ_a ≥ 0 of the learner's action regularisation (beyond the paper; not
+            with ``paper``): every period's reward loses λ_a · mean_i ln(W_i / W_manual,i)², so
+            weights away from manual must pay for themselves; 0 = none (the env's default).
+            The objective itself (`tv eval`, the GA) does not contain it.
     """
 
     metadata = {"render_modes": []}
@@ -156,10 +176,11 @@ class TorqueVectoringEnv(_Common, gym.Env):
         duration: float = EPISODE_DURATION_S,
         reward_weights: ArrayLike = ERROR_WEIGHTS,
         objective: str | Objective = DEFAULT_OBJECTIVE,
+        action_cost: float = 0.0,
     ) -> None:
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration, reward_weights, objective)
+                          v0_kmh_range, duration, reward_weights, objective, action_cost)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
         self.observation_space = _observation_space()
         self.action_space = _action_space(self.controller_params)
@@ -185,14 +206,16 @@ class TorqueVectoringEnv(_Common, gym.Env):
     def step(self, action: ArrayLike) -> tuple[NDArray[np.float64], float, bool, bool, dict]:
         if self._over:
             raise RuntimeError("episode is over; call reset()")
-        res = self.loop.run_agent_period(np.asarray(action, dtype=np.float64))
+        action = np.asarray(action, dtype=np.float64)
+        res = self.loop.run_agent_period(action)
         if self.objective.name == "paper":
             terms = reward_terms(res.mean_sq_error, res.max_abs_error, res.terminated,
                                  self.reward_weights).as_dict()
         else:
             stats = PeriodStats(res.mean_sq_error, res.max_abs_error, res.max_abs_beta,
                                 bool(res.terminated))
-            r = self.objective.period_reward(stats, int(res.agent_step), self.ref)
+            r = self._shaped(self.objective.period_reward(stats, int(res.agent_step), self.ref),
+                             action)
             terms = {"reward": r, "cost": -r}
         terminated, truncated = bool(res.terminated), bool(res.truncated)
         self._over = terminated or truncated or self.loop.done
@@ -245,12 +268,13 @@ class BatchTorqueVectoringEnv(_Common):
         parallel: bool = False,
         reward_weights: ArrayLike = ERROR_WEIGHTS,
         objective: str | Objective = DEFAULT_OBJECTIVE,
+        action_cost: float = 0.0,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration, reward_weights, objective)
+                          v0_kmh_range, duration, reward_weights, objective, action_cost)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
         self.single_observation_space = _observation_space()
@@ -306,7 +330,8 @@ class BatchTorqueVectoringEnv(_Common):
             for i in np.flatnonzero(active):
                 stats = PeriodStats(res.mean_sq_error[i], res.max_abs_error[i],
                                     float(res.max_abs_beta[i]), bool(terminated[i]))
-                rew[i] = self.objective.period_reward(stats, int(res.agent_step), self.refs[i])
+                rew[i] = self._shaped(
+                    self.objective.period_reward(stats, int(res.agent_step), self.refs[i]), w[i])
             terms = {"reward": rew, "cost": -rew}
         self.active = active & ~terminated & ~truncated
         info = self._info_base()

@@ -53,6 +53,16 @@ DEFAULT_REWARD_SCALE = 1e-5
 #: W_df (a randomly initialised actor sits near W ≈ 520 and σ 30 never explores down to the
 #: region that beats manual) and σ decays ten times slower than the paper's 1e-3 per step.
 STUDY_SETTINGS: dict[str, Any] = {"initial_action": 100.0, "noise_sigma_decay": 1e-4}
+#: The learner's action regularisation towards the manual W_df (`TorqueVectoringEnv`
+#: ``action_cost``) of ``tv train`` for the objectives beyond the paper's, chosen by the same
+#: seed study (docs/results.md: over 10 seeds 18.5 [0 … 20] validation wins and mean max |e_x|
+#: ratio 0.956 against 17 [4 … 20] and 0.986 without).
+STUDY_ACTION_COST = 0.1
+
+
+def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
+    """``tv train``'s action cost for ``objective``: 0 for ``paper``, else `STUDY_ACTION_COST`."""
+    return 0.0 if objective == "paper" else STUDY_ACTION_COST
 
 
 def default_config(objective: str = DEFAULT_OBJECTIVE, **overrides: Any) -> DDPGConfig:
@@ -145,7 +155,7 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
             "v0_kmh_range": list(env.v0_kmh_range), "duration_s": env.duration,
             "max_episode_steps": env.max_episode_steps,
             "reward_weights": list(env.reward_weights), "objective": env.objective.name,
-            "objective_terms": list(env.objective.terms)}
+            "objective_terms": list(env.objective.terms), "action_cost": env.action_cost}
 
 
 def train(
