@@ -1,0 +1,81 @@
+#!/usr/bin/env python3
+"""Held-out manoeuvres for tuners trained on the paper manoeuvre: a look at behaviour outside the
+training distribution that is *not* the handling suite (issue 13's out-of-distribution test).
+
+The handling suite (`tv handling`) runs FMVSS 126 sine with dwell and ISO 7401 step steer at
+80 km/h. These cases run the same manoeuvres at 100 km/h (sine with dwell on μ 0.5 and 0.7 at
+2A and 4A, step steer on μ 0.5 and 0.8; A from the same slowly-increasing-steer calibration), so
+a learner setting can be compared out of distribution without looking at the test. Per policy
+(its training preset from the run's config.json, else ``--controller-params``): max |e_x| as a
+ratio to the manual weights on the same case, spins where manual completes.
+
+Usage: ``python scripts/ood_validation.py RUN_DIR… [--json P]`` (folders with policy.pt)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+from tqdm import tqdm
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.evaluation.handling import Case, run_case, steering_calibration
+from tv_rl_tuner.tuners import PolicyTuner
+from tv_sim.params import load_params
+
+SPEED_KMH = 100.0
+
+
+def held_out_cases(calibration: dict[str, float]) -> list[Case]:
+    """The six held-out cases (module docstring)."""
+    a = calibration["A_deg"]
+    cases = [Case("sine_with_dwell", mu, SPEED_KMH, k * a, k) for mu in (0.5, 0.7)
+             for k in (2.0, 4.0)]
+    return cases + [Case("step_steer", mu, SPEED_KMH, calibration["step_deg"])
+                    for mu in (0.5, 0.8)]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", type=Path, nargs="+", help="run folders holding policy.pt")
+    ap.add_argument("--controller-params", default="envelope",
+                    help="preset of runs without a config.json (default envelope)")
+    ap.add_argument("--json", type=Path, default=None, help="write the rows here")
+    args = ap.parse_args()
+    vp = load_params("paper")
+    cases = held_out_cases(steering_calibration(vp))
+    out = []
+    for run in tqdm(args.runs, desc="held-out manoeuvres", unit="run"):
+        cfg_path = run / "config.json"
+        preset = args.controller_params
+        if cfg_path.is_file():
+            preset = str(json.loads(cfg_path.read_text()).get("controller_params") or preset)
+        loop = ClosedLoop(controller_params=load_controller_params(preset))
+        tuner = PolicyTuner.from_checkpoint(run / "policy.pt")
+        ratios, spins = [], 0
+        for case in cases:
+            manual = run_case(case, "manual", loop, vp).metrics
+            policy = run_case(case, "policy", loop, vp, tuner).metrics
+            ratios.append(policy["max_abs_ex"] / manual["max_abs_ex"])
+            spins += int(policy["terminated"] and not manual["terminated"])
+        out.append({"run": str(run), "preset": preset, "ex_ratios": ratios,
+                    "median_ex_ratio": statistics.median(ratios),
+                    "worse_than_manual": sum(r > 1.0 for r in ratios), "n": len(ratios),
+                    "spins_where_manual_completes": spins})
+        tqdm.write(f"{run}: max |e_x| / manual {' '.join(f'{r:.2f}' for r in ratios)} (median "
+              f"{statistics.median(ratios):.2f}, worse in {out[-1]['worse_than_manual']}/"
+              f"{len(ratios)}), spins {spins}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"cases": [c.__dict__ for c in cases], "runs": out},
+                                        indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
