@@ -16,7 +16,7 @@ documentation is out of date.
 The recommended configuration — what ``tv launch --inputs standard`` runs by default: preset
 ``envelope`` with its shipped policy — meets 5 % in 27 of 28 runs; the miss is the OOD case with
 manual weights (max |e_x| +12.5 %: the yaw acceleration from yaw-rate samples again), a strict
-xfail too.
+xfail too. The ``paper`` preset with its shipped (``relative``-objective) policy: 28 of 28.
 """
 
 from __future__ import annotations
@@ -64,19 +64,30 @@ def test_standard_inputs_within_5_percent(scenario: str, mu: float, v0: float, w
 
 
 @pytest.fixture(scope="module")
-def envelope_policy() -> DeployedPolicyTuner:
-    return DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
+def shipped_policies() -> dict[str, DeployedPolicyTuner]:
+    return {p: DeployedPolicyTuner.from_checkpoint(shipped_policy(p))
+            for p in ("envelope", "paper")}
 
 
-@pytest.mark.parametrize(("scenario", "mu", "v0", "weights"),
-                         _cases(KNOWN_MISSES_RECOMMENDED, "yaw acceleration: docs/design.md"))
-def test_recommended_configuration_within_5_percent(scenario: str, mu: float, v0: float,
-                                                    weights: str,
-                                                    envelope_policy: DeployedPolicyTuner) -> None:
-    """Preset envelope with its shipped (pose-free) policy, what ``tv launch --inputs standard``
-    runs by default."""
-    cp = load_controller_params("envelope")
-    schedule = None if weights == "manual" else (lambda _j, obs: envelope_policy(obs))
+def _preset_cases() -> list[object]:
+    out = []
+    for preset, known in (("envelope", KNOWN_MISSES_RECOMMENDED), ("paper", set())):
+        for case in _cases(known, "yaw acceleration: docs/design.md"):
+            out.append(pytest.param(preset, *case.values, marks=case.marks,
+                                    id=f"{preset}-{case.id}"))
+    return out
+
+
+@pytest.mark.parametrize(("preset", "scenario", "mu", "v0", "weights"), _preset_cases())
+def test_shipped_presets_within_5_percent(preset: str, scenario: str, mu: float, v0: float,
+                                          weights: str,
+                                          shipped_policies: dict[str, DeployedPolicyTuner]
+                                          ) -> None:
+    """Each preset with its shipped policy: envelope (what ``tv launch --inputs standard`` runs
+    by default, pose-free) and paper (its ``relative``-objective policy)."""
+    cp = load_controller_params(preset)
+    policy = shipped_policies[preset]
+    schedule = None if weights == "manual" else (lambda _j, obs: policy(obs))
     _, ref = ClosedLoop(controller_params=cp).run(mu, kmh_to_mps(v0), scenario, w_df=schedule)
     _, std = StandardInputLoop(controller_params=cp).run(mu, kmh_to_mps(v0), scenario,
                                                          w_df=schedule)
