@@ -17,6 +17,7 @@ from tv_rl_tuner.env.objective import (
     PeriodStats,
     Reference,
     make_objective,
+    parse_objective_terms,
 )
 from tv_rl_tuner.env.reward import reward_terms
 
@@ -59,6 +60,12 @@ def test_objective_terms_by_hand():
             make_objective("relative", terms=bad)
     with pytest.raises(ValueError, match="relative objective only"):
         make_objective("paper", terms=(1.0, 1.0, 0.0))
+    assert parse_objective_terms(" 300, 30 ,0.1") == (300.0, 30.0, 0.1)
+    for bad in ("1,2", "1,x,0", "1,,0", "1,2,3,4"):
+        with pytest.raises(ValueError, match="three comma-separated numbers BETA,EY,MARGIN"):
+            parse_objective_terms(bad)
+    with pytest.raises(ValueError, match="objective terms"):
+        parse_objective_terms("100,10,1")
 
 
 def test_unknown_objective_is_refused():

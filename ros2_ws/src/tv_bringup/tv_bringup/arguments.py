@@ -26,15 +26,13 @@ def error_weights_arg(text: str) -> ErrorWeights:
 
 def objective_terms_arg(text: str) -> tuple[float, float, float]:
     """argparse ``type=`` for ``--objective-terms``: ``"BETA,EY,MARGIN"`` → validated terms of
-    the relative objective (`tv_rl_tuner.env.objective.check_objective_terms`)."""
-    from tv_rl_tuner.env.objective import check_objective_terms
+    the relative objective (`tv_rl_tuner.env.objective.parse_objective_terms`)."""
+    from tv_rl_tuner.env.objective import parse_objective_terms
 
     try:
-        return check_objective_terms([float(x) for x in text.split(",")])
+        return parse_objective_terms(text)
     except ValueError as exc:
-        msg = str(exc) if "objective terms" in str(exc) else \
-            f"expected three numbers BETA,EY,MARGIN, got {text!r}"
-        raise argparse.ArgumentTypeError(msg) from None
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 # ------------------------------------------------------------------ numbers and strings

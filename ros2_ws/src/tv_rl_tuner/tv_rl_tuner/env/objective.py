@@ -39,7 +39,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights, reward_terms
+from tv_rl_tuner.env.reward import (
+    ERROR_WEIGHTS,
+    check_error_weights,
+    parse_three_numbers,
+    reward_terms,
+)
 
 OBJECTIVES = ("relative", "paper")
 DEFAULT_OBJECTIVE = "relative"
@@ -143,6 +148,11 @@ def check_objective_terms(terms: ArrayLike) -> tuple[float, float, float]:
         raise ValueError(f"objective terms: weights must be >= 0 and the margin in [0, 1), got "
                          f"{t.tolist()}")
     return (float(t[0]), float(t[1]), float(t[2]))
+
+
+def parse_objective_terms(text: str) -> tuple[float, float, float]:
+    """``"BETA,EY,MARGIN"`` (e.g. ``"100,10,0"``) → validated terms; raises ValueError."""
+    return check_objective_terms(parse_three_numbers(text, "BETA,EY,MARGIN"))
 
 
 def make_objective(name: str = DEFAULT_OBJECTIVE, error_weights: ArrayLike = ERROR_WEIGHTS,

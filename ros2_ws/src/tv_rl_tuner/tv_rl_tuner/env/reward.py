@@ -50,17 +50,20 @@ def check_error_weights(weights: ArrayLike) -> ErrorWeights:
     return (float(w[0]), float(w[1]), float(w[2]))
 
 
+def parse_three_numbers(text: str, names: str) -> list[float]:
+    """``"A,B,C"`` → three floats; ValueError naming the expected ``names`` (e.g. WX,WY,WMZ)."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        if len(parts) == 3 and all(parts):
+            return [float(p) for p in parts]
+    except ValueError:
+        pass
+    raise ValueError(f"expected three comma-separated numbers {names}, got {text!r}")
+
+
 def parse_error_weights(text: str) -> ErrorWeights:
     """``"WX,WY,WMZ"`` (e.g. ``"10,0,5"``) → validated weights; raises ValueError."""
-    parts = [p.strip() for p in str(text).split(",")]
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f"expected three comma-separated numbers WX,WY,WMZ, got {text!r}")
-    try:
-        values = [float(p) for p in parts]
-    except ValueError as exc:
-        raise ValueError(f"expected three comma-separated numbers WX,WY,WMZ, got {text!r}"
-                         ) from exc
-    return check_error_weights(values)
+    return check_error_weights(parse_three_numbers(text, "WX,WY,WMZ"))
 
 
 def period_cost(mean_sq_error: ArrayLike,
