@@ -224,10 +224,10 @@ def _online(args: argparse.Namespace) -> int:
     for name, path in paths.items():
         print(f"  {name}: {path}", file=sys.stderr)
     if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
-        print("note: with the paper preset this objective trained weak policies in the "
-              "seed study (median 0 of 20 validation conditions won, docs/results.md); the "
-              "recommended set-up is --controller-params envelope --observation no_pose",
-              file=sys.stderr)
+        print("note: with the paper preset this objective trained unreliable policies in the "
+              "seed study (median 1 of 20 validation conditions won with the default action "
+              "cost, 0 without; docs/results.md); the recommended set-up is "
+              "--controller-params envelope --observation no_pose", file=sys.stderr)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)
