@@ -49,17 +49,23 @@ def main() -> int:
     args = ap.parse_args()
     vp = load_params("paper")
     cases = held_out_cases(steering_calibration(vp))
+    loops: dict[str, ClosedLoop] = {}
+    manuals: dict[tuple[str, Case], dict] = {}  # the same for every policy of a preset
     out = []
     for run in tqdm(args.runs, desc="held-out manoeuvres", unit="run"):
         cfg_path = run / "config.json"
         preset = args.controller_params
         if cfg_path.is_file():
             preset = str(json.loads(cfg_path.read_text()).get("controller_params") or preset)
-        loop = ClosedLoop(controller_params=load_controller_params(preset))
+        if preset not in loops:
+            loops[preset] = ClosedLoop(controller_params=load_controller_params(preset))
+        loop = loops[preset]
         tuner = PolicyTuner.from_checkpoint(run / "policy.pt")
         ratios, spins = [], 0
         for case in cases:
-            manual = run_case(case, "manual", loop, vp).metrics
+            if (preset, case) not in manuals:
+                manuals[preset, case] = run_case(case, "manual", loop, vp).metrics
+            manual = manuals[preset, case]
             policy = run_case(case, "policy", loop, vp, tuner).metrics
             ratios.append(policy["max_abs_ex"] / manual["max_abs_ex"])
             spins += int(policy["terminated"] and not manual["terminated"])

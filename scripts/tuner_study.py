@@ -25,6 +25,7 @@ Usage: ``python scripts/tuner_study.py runs/sweep-envelope runs/sweep-paper --js
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 from pathlib import Path
@@ -41,14 +42,26 @@ from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, validation
 from tv_rl_tuner.tuners import PolicyTuner
 
 
+@functools.cache
+def preset_loop(preset: str) -> ClosedLoop:
+    """One closed loop per controller preset (a run resets it)."""
+    return ClosedLoop(controller_params=load_controller_params(preset))
+
+
+@functools.cache
+def manual_metrics(preset: str, cond: EvalCondition):
+    """The manual run of ``cond`` with ``preset``: the same for every policy, so run once."""
+    return preset_loop(preset).run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario)[1]
+
+
 def validate(policy_path: Path, preset: str, conditions: list[EvalCondition]) -> dict:
     """The policy against manual on ``conditions`` with controller preset ``preset``."""
-    loop = ClosedLoop(controller_params=load_controller_params(preset))
+    loop = preset_loop(preset)
     tuner = PolicyTuner.from_checkpoint(policy_path)
     rows = []
     for cond in conditions:
         _, m = run_tuner(loop, tuner, cond)
-        _, ref = loop.run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario)
+        ref = manual_metrics(preset, cond)
         ex = m.max_abs_ex / ref.max_abs_ex
         dbeta = m.max_abs_beta_deg - ref.max_abs_beta_deg
         dey = m.rms_ey - ref.rms_ey
