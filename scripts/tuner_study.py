@@ -16,6 +16,10 @@ among the runs with the observation ``--ship-observation PRESET=OBS`` asks for (
 odometry frame starts: ``envelope=no_pose``; with the paper's observation an odom origin 200 m
 away made its max |e_x| 2.4× manual on these validation conditions, scripts/odom_frame_check.py).
 
+``--mu-range``/``--v0-range`` draw the 20 validation conditions (same seeds) from a wider
+training distribution instead (``tv train --mu-range --v0-range``): the comparison of training
+ranges, docs/study/validation_wide.json, validates every run on the wider range.
+
 Usage of record (docs/study/validation.json): ``python scripts/tuner_study.py SWEEPS…
 --ship-observation envelope=no_pose --json docs/study/validation.json``.
 
@@ -36,6 +40,7 @@ from tqdm import tqdm
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
+from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
 from tv_rl_tuner.env.objective import RELATIVE_TERMS
 from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_name
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, validation_conditions
@@ -100,8 +105,13 @@ def main() -> int:
                     type=preset_observation,
                     help="pick the shipped policy of PRESET among runs with observation OBS "
                          "(repeatable; default: any observation)")
+    ap.add_argument("--mu-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                    help="draw the validation conditions from this μ range (default: the "
+                         "paper's training distribution, 0.4 0.6)")
+    ap.add_argument("--v0-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                    help="… and this v0 range in km/h (default 80 130)")
     args = ap.parse_args()
-    conditions = validation_conditions()
+    conditions = validation_conditions(args.mu_range, args.v0_range)
     runs = [r for f in args.folders for r in runs_of(f)]
     if not runs:
         ap.error("no trained runs (policy.pt + config.json) below the given folders")
@@ -120,7 +130,10 @@ def main() -> int:
                    "noise_sigma": cfg["ddpg"]["noise_sigma"],
                    "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"],
                    "initial_action": cfg["ddpg"].get("initial_action"),
-                   "observation": observation_name(cfg["ddpg"]["obs_scale"]) or "custom"}
+                   "observation": observation_name(cfg["ddpg"]["obs_scale"]) or "custom",
+                   "mu_range": (cfg.get("env") or {}).get("mu_range", list(MU_RANGE)),
+                   "v0_kmh_range": (cfg.get("env") or {}).get("v0_kmh_range",
+                                                              list(V0_KMH_RANGE))}
         v = validate(run / "policy.pt", preset, conditions)
         results.append({"run": str(run), "seed": cfg.get("seed"), "setting": setting, **v})
     groups: dict[str, list[dict]] = {}

@@ -13,6 +13,7 @@ from tv_bringup.commands import train as train_cli
 from tv_bringup.commands.bench import load_benchmark
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
 from tv_rl_tuner.env.spaces import W_MAX, W_MIN
+from tv_rl_tuner.evaluation.evaluate import validation_conditions
 from tv_rl_tuner.rl.checkpoint import CheckpointError, load_actor, load_checkpoint
 from tv_rl_tuner.training import online as train_mod
 from tv_rl_tuner.training.artefacts import write_outputs
@@ -108,6 +109,24 @@ def test_tv_train_writes_loadable_outputs(tmp_path):
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError):
         load_checkpoint(bad)
+
+
+def test_tv_train_training_range_is_drawn_from_and_recorded(tmp_path):
+    """--mu-range/--v0-range: every episode's (μ, v0) lies in the given ranges (outside the
+    paper's), and config.json records them; the validation conditions follow the range."""
+    out = tmp_path / "wide"
+    assert run_tv_train(out, "--episodes", "8", "--mu-range", "0.7,0.8",
+                        "--v0-range", "60,70") == 0
+    with open(out / "returns.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8
+    assert all(0.7 <= float(r["mu"]) <= 0.8 and 60 <= float(r["v0_kmh"]) <= 70 for r in rows)
+    env = json.loads((out / "config.json").read_text())["env"]
+    assert env["mu_range"] == [0.7, 0.8] and env["v0_kmh_range"] == [60.0, 70.0]
+    wide = validation_conditions((0.7, 0.8), (60.0, 70.0))
+    assert len(wide) == 20 and all(0.7 <= c.mu <= 0.8 and 60 <= c.v0_kmh <= 70 for c in wide)
+    paper = validation_conditions()
+    assert all(0.4 <= c.mu <= 0.6 and 80 <= c.v0_kmh <= 130 for c in paper)
 
 
 def test_tv_train_init_warm_start(tmp_path):

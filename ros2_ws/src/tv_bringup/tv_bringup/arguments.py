@@ -35,6 +35,18 @@ def objective_terms_arg(text: str) -> tuple[float, float, float]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def range_arg(text: str) -> tuple[float, float]:
+    """argparse ``type=`` for ``--mu-range`` / ``--v0-range``: ``"LO,HI"`` → two finite numbers
+    with LO <= HI."""
+    parts = [t.strip() for t in text.split(",")]
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected LO,HI (two numbers), got {text!r}")
+    lo, hi = (_number(t) for t in parts)
+    if lo > hi:
+        raise argparse.ArgumentTypeError(f"expected LO <= HI, got {text!r}")
+    return (lo, hi)
+
+
 # ------------------------------------------------------------------ numbers and strings
 def _number(text: str, kind: type = float) -> float:
     try:

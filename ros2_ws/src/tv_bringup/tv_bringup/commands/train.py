@@ -21,6 +21,10 @@ simulator and prints the critic TD loss over the dataset before and after.
 recorded as ``reward_weights`` in the checkpoints' extra and config.json. Offline training takes
 its rewards from the dataset (``tv bag dataset --reward-weights``), so the option is refused there.
 
+``--mu-range LO,HI`` and ``--v0-range LO,HI`` (km/h) replace the paper's training distribution
+μ ~ U[0.4, 0.6], v0 ~ U[80, 130] km/h (SPEC §5); they are recorded in config.json, and
+``scripts/tuner_study.py --mu-range --v0-range`` validates on the same wider range.
+
 For the objectives beyond the paper's (default ``relative``) the learner settings default to the
 seed study's (docs/results.md): the actor started at the manual W_df, σ decay 1e-4, and an action
 cost ``--action-cost 0.1`` (each period's reward loses 0.1 · mean ln(W/W_manual)²; a learner
@@ -45,6 +49,7 @@ from tv_bringup.arguments import (
     output_dir,
     positive_float,
     positive_int,
+    range_arg,
 )
 from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
@@ -129,6 +134,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
                         help="σ decay per agent step (default 1e-4, chosen by the seed study; "
                         "with --objective paper: 1e-3, the paper's)")
+    parser.add_argument("--mu-range", type=range_arg, default=None, metavar="LO,HI",
+                        help="training distribution of the road friction μ (default 0.4,0.6, the "
+                        "paper's)")
+    parser.add_argument("--v0-range", type=range_arg, default=None, metavar="LO,HI",
+                        help="training distribution of the initial speed in km/h (default "
+                        "80,130, the paper's)")
     parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
                         help="controller preset (paper, envelope, …) or YAML path the agent is "
                         "trained with (default: paper)")
@@ -196,6 +207,10 @@ def _online(args: argparse.Namespace) -> int:
         env_kwargs["objective"] = make_objective(args.objective, terms=args.objective_terms)
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
+    if args.mu_range is not None:
+        env_kwargs["mu_range"] = args.mu_range
+    if args.v0_range is not None:
+        env_kwargs["v0_kmh_range"] = args.v0_range
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once
 

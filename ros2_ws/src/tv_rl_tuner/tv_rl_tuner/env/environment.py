@@ -75,8 +75,8 @@ def _action_space(cp: ControllerParams) -> spaces.Box:
 
 def _check_range(name: str, rng: tuple[float, float]) -> tuple[float, float]:
     lo, hi = float(rng[0]), float(rng[1])
-    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-        raise ValueError(f"{name} must be a finite (low, high) with low <= high, got {rng!r}")
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo <= hi):
+        raise ValueError(f"{name} must be a finite (low, high) with 0 < low <= high, got {rng!r}")
     return lo, hi
 
 

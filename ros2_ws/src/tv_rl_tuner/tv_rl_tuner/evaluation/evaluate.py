@@ -91,13 +91,19 @@ def make_grid(name: str = "paper") -> Grid:
     raise ValueError(f"unknown grid {name!r}; known: {', '.join(GRIDS)}")
 
 
-def validation_conditions() -> list[EvalCondition]:
+def validation_conditions(mu_range: tuple[float, float] | None = None,
+                          v0_kmh_range: tuple[float, float] | None = None,
+                          ) -> list[EvalCondition]:
     """The 20 validation conditions that choose learner settings and shipped policies (never
     the test grid): the ``tv bench train`` evaluation episodes (10 (μ, v0) draws from the
-    training distribution, seed 12345) plus 10 more (seed 54321), paper manoeuvre."""
+    training distribution, seed 12345) plus 10 more (seed 54321), paper manoeuvre. The
+    distribution defaults to the paper's; a wider training range (``tv train --mu-range
+    --v0-range``) draws its validation conditions from that range with the same seeds."""
+    from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
     from tv_rl_tuner.training.returns import evaluation_conditions
 
-    pairs = evaluation_conditions(10, 12_345) + evaluation_conditions(10, 54_321)
+    ranges = (mu_range or MU_RANGE, v0_kmh_range or V0_KMH_RANGE)
+    pairs = evaluation_conditions(10, 12_345, *ranges) + evaluation_conditions(10, 54_321, *ranges)
     return [EvalCondition(mu, v0) for mu, v0 in pairs]
 
 

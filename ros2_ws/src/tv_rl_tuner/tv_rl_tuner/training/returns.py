@@ -16,11 +16,15 @@ EVAL_SEED = 12_345
 EVAL_EPISODES = 10
 
 
-def evaluation_conditions(n: int = EVAL_EPISODES,
-                          seed: int = EVAL_SEED) -> list[tuple[float, float]]:
-    """``n`` fixed (μ, v0 km/h) pairs drawn from the training distribution by ``seed``."""
+def evaluation_conditions(n: int = EVAL_EPISODES, seed: int = EVAL_SEED,
+                          mu_range: tuple[float, float] = MU_RANGE,
+                          v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
+                          ) -> list[tuple[float, float]]:
+    """``n`` fixed (μ, v0 km/h) pairs drawn by ``seed`` from a training distribution (default:
+    the paper's, μ ~ U[0.4, 0.6], v0 ~ U[80, 130] km/h)."""
     rng = np.random.default_rng(seed)
-    return [(float(rng.uniform(*MU_RANGE)), float(rng.uniform(*V0_KMH_RANGE))) for _ in range(n)]
+    return [(float(rng.uniform(*mu_range)), float(rng.uniform(*v0_kmh_range)))
+            for _ in range(n)]
 
 
 def evaluate_returns(policy: Callable[[NDArray[np.float64]], NDArray[np.float64]],
