@@ -47,3 +47,30 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     data = json.loads(summary.read_text())
     assert data["max_abs_ex"] == pytest.approx(metrics.max_abs_ex, rel=1e-9)
     assert data["terminated"] is False
+
+
+def test_domain_guard_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
+    """``tv launch --domain-guard``: the tuner node computes the same box as the in-process
+    `GuardedTuner` and sends the manual W_df in the same periods (FMVSS 126 at μ 1, which the
+    policy never saw): the graph equals the in-process loop and the guard did act."""
+    from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_box
+    from tv_rl_tuner.tuners import MANUAL_W_DF
+
+    trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
+    cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
+           "--scenario", "sine_with_dwell", "--manoeuvre-arg", "amplitude_deg=93",
+           "--mu", "1.0", "--v0", "80", "--duration", "4", "--controller-params", "envelope",
+           "--weights", "policy", "--domain-guard", "--trace", str(trace),
+           "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs")]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    graph = dict(np.load(trace))
+    cp = load_controller_params("envelope")
+    policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
+    guard = GuardedTuner(policy, calibrate_box(policy, cp))
+    loop = ClosedLoop(controller_params=cp)
+    ref, _ = loop.run(1.0, kmh_to_mps(80), make_manoeuvre("sine_with_dwell", amplitude_deg=93.0),
+                      w_df=lambda _j, obs: guard(obs), duration=4.0)
+    assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
+    assert 0 < guard.replaced < guard.periods
+    assert np.any(np.all(ref.w_df == MANUAL_W_DF, axis=1))

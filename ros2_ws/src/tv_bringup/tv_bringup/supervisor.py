@@ -137,6 +137,8 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
         tuner_params["policy_path"] = str(args.policy.resolve())
     if args.ga is not None:
         tuner_params["ga_path"] = str(args.ga.resolve())
+    if getattr(args, "domain_guard", False):
+        tuner_params["domain_guard"] = True
     # wait_for_sim: the controller subscribes to the state once the sim hears its answers
     ctrl_params = {**common, "wait_for_weights": lockstep, "wait_for_sim": True}
     preset = getattr(args, "controller_params", None)

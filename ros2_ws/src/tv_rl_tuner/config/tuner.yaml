@@ -10,6 +10,8 @@ tv_tuner:
     manual_w_df: [100.0, 100.0, 100.0, 100.0]
     ga_path: ""                        # tv ga result JSON (mode ga)
     policy_path: ""                    # tv train checkpoint (mode policy); "" = shipped policy
+    domain_guard: false                # mode policy: manual W_df where the observation leaves
+                                       # the policy's training box (tv_rl_tuner/domain_guard.py)
     seed: 0                            # mode random
     trigger: timer                     # timer: every agent_period on the node clock;
                                        # state: on each /tv/vehicle_state whose step starts an

@@ -58,6 +58,9 @@ PARAMS = [
     Param("ga_path", "", "tv ga result JSON (mode ga); empty: the shipped result of the preset"),
     Param("policy_path", "", "tv train checkpoint (mode policy); empty: the shipped policy of "
           "the preset"),
+    Param("domain_guard", False, "mode policy: manual W_df in agent periods whose observation "
+          "leaves the box the policy meets on its training distribution (computed at configure, "
+          "~2 s; beyond the paper, tv_rl_tuner/domain_guard.py)"),
     Param("seed", 0, "seed of mode random", 0, 2**31 - 1),
     Param("trigger", "timer", "when to publish", choices=("timer", "state")),
     Param("agent_period", 0.5, "agent period [s]", 0.01, 60.0),
@@ -137,6 +140,12 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
                                 preset=cfg["preset"])
         self.source = {"manual": "manual", "ga": "ga", "policy": "ddpg",
                        "random": "random"}[cfg["mode"]]
+        self.guard = None
+        if cfg["domain_guard"] and cfg["mode"] == "policy":
+            from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_box
+
+            box = calibrate_box(self.tuner, cparams, vehicle_params=load_params(cfg["vehicle"]))
+            self.tuner = self.guard = GuardedTuner(self.tuner, box, self.manual)
         if cfg["inputs"] == "standard" and getattr(self.tuner, "reads_pose", False):
             self.get_logger().warning(
                 "this policy reads the pose (psi, X, Y) of /tv/odom, and it was trained with the "
@@ -177,6 +186,8 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
             self.create_timer(cfg["agent_period"], self._on_timer)
         Diagnostics(self, lambda: {"mode": cfg["mode"], "published": self.published,
                                    "fallbacks": self.fallbacks, "active": self.active,
+                                   "domain_guard_replaced": self.guard.replaced
+                                   if self.guard is not None else 0,
                                    "inputs": cfg["inputs"],
                                    "rejected_vehicle_state": self.in_state.rejected,
                                    "rejected_driver_input": self.in_input.rejected,
@@ -255,7 +266,8 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         self.pending = None
         step = agent_step if agent_step is not None else st.step // self.n_agent
         w = self.tuner(self.observation(st, di))
-        self._publish(w, self.source, step)
+        guarded = self.guard is not None and self.guard.last_replaced
+        self._publish(w, "domain_guard" if guarded else self.source, step)
         self.agent_step = step + 1
 
     def _publish(self, w: np.ndarray, source: str, step: int) -> None:

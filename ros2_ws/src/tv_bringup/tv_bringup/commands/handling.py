@@ -5,6 +5,7 @@ controllers with manual weights, the preset under test and optionally a policy (
 Example::
 
     tv handling --controller-params envelope --json runs/handling.json --plots runs/handling
+    tv handling --policy policies/ddpg_envelope.pt --guard --json runs/handling_guard.json
 
 Prints one table per manoeuvre and the stability-envelope targets (pass/fail with the numbers).
 """
@@ -26,6 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="controller preset or YAML under test (default: envelope)")
     parser.add_argument("--policy", type=input_file, default=None, metavar="CKPT",
                         help="also run this DDPG checkpoint with the preset under test")
+    parser.add_argument("--guard", action="store_true",
+                        help="run the policy behind the domain guard: manual W_df in agent "
+                        "periods whose observation leaves the box the policy meets on its "
+                        "training distribution (beyond the paper; tv_rl_tuner.domain_guard)")
     parser.add_argument("--vehicle", type=nonempty, default="paper",
                         help="vehicle parameter set or YAML")
     parser.add_argument("--json", type=output_file, default=None, metavar="PATH",
@@ -58,6 +63,13 @@ def main(args: argparse.Namespace) -> int:
     if args.policy is not None:
         tuner = load_policy(args.policy, cp)
         tuner.name = "ddpg"
+        if args.guard:
+            from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_box
+
+            tuner = GuardedTuner(tuner, calibrate_box(tuner, cp))
+            tuner.name = "ddpg_guarded"
+    elif args.guard:
+        raise CliError("--guard needs --policy")
     t0 = time.perf_counter()
     n_variants = 3 + (args.controller_params not in ("paper", "envelope")) + (tuner is not None)
     calibration = steering_calibration(vp)

@@ -82,6 +82,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where W_df comes from (default: %(default)s)")
     parser.add_argument("--policy", type=input_file, default=None,
                         help="DDPG checkpoint for --weights policy (default: the shipped policy)")
+    parser.add_argument("--domain-guard", action="store_true",
+                        help="with --weights policy: the tuner sends the manual W_df in agent "
+                        "periods whose observation leaves the box the policy meets on its "
+                        "training distribution (beyond the paper; docs/results.md)")
     parser.add_argument("--ga", type=input_file, default=None,
                         help="tv ga result JSON for --weights ga")
     parser.add_argument("--seed", type=parameter_type("tv_tuner", "seed"), default=0,
@@ -136,6 +140,8 @@ def check_inputs(args: argparse.Namespace) -> str | None:
             read_ga_result(args.ga)
         except GAResultError as exc:
             return str(exc)
+    if getattr(args, "domain_guard", False) and args.weights != "policy":
+        return "--domain-guard applies to --weights policy"
     if args.weights == "policy":
         from tv_rl_tuner.shipped import shipped_policy
 

@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Would a domain guard make a policy safe outside its training distribution? (issue 13: "no
+worse than manual on max |e_x| outside the training distribution")
+
+The guard (`tv_rl_tuner.domain_guard`): the policy acts only while its observation lies inside the
+box of the observations it meets on its own training distribution (per entry e_x, e_y, e_Mz,
+vx, vy, r: min … max over greedy runs on ``--calibration`` draws, widened by ``margin`` × the
+span); outside, the tuner sends the manual W_df. Measured on the held-out manoeuvres of
+`ood_validation.py` (never the handling suite) and the 20 validation conditions (never the test
+table): the max |e_x| ratio to manual with and without the guard, and the share of agent periods
+it replaced. This measurement chose the default margin (`domain_guard.DEFAULT_MARGIN`).
+
+Usage: ``python scripts/domain_guard_check.py POLICY.pt [--margins 0,0.1,0.25] [--json P]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from ood_validation import held_out_cases
+
+from tv_common.units import kmh_to_mps
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.domain_guard import GUARDED_INDEX, GuardedTuner, ObservationBox
+from tv_rl_tuner.evaluation.evaluate import validation_conditions
+from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
+from tv_rl_tuner.training.returns import evaluation_conditions
+from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_sim.params import load_params
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("policy", type=Path)
+    ap.add_argument("--margins", default="0,0.1,0.25")
+    ap.add_argument("--calibration", type=int, default=200, help="training-distribution runs")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    policy = DeployedPolicyTuner.from_checkpoint(args.policy)
+    loop = ClosedLoop(controller_params=load_controller_params("envelope"))
+    seen: list[np.ndarray] = []
+
+    def record(_j: int, obs: np.ndarray) -> np.ndarray:
+        seen.append(obs.copy())
+        return policy(obs)
+
+    for mu, v0 in evaluation_conditions(args.calibration, 777):
+        loop.run(mu, kmh_to_mps(v0), "paper", w_df=record)
+    tight = ObservationBox.of(seen, margin=0.0)  # = tv_rl_tuner.domain_guard.calibrate_box
+    lo, hi = np.array(tight.low), np.array(tight.high)
+    vp = load_params("paper")
+    cases = held_out_cases(steering_calibration(vp))
+    manual_cases = [run_case(c, "manual", loop, vp).metrics["max_abs_ex"] for c in cases]
+    raw_cases = [run_case(c, "DDPG", loop, vp, policy).metrics["max_abs_ex"] for c in cases]
+    conds = validation_conditions()
+    manual_val = [loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper")[1] for c in conds]
+    out = {"policy": str(args.policy), "entries": list(GUARDED_INDEX), "box_low": lo.tolist(),
+           "box_high": hi.tolist(),
+           "held_out_raw_ex_ratio": [r / m for r, m in zip(raw_cases, manual_cases, strict=True)],
+           "margins": []}
+    for margin in (float(m) for m in args.margins.split(",")):
+        span = hi - lo
+        box = ObservationBox(tuple(lo - margin * span), tuple(hi + margin * span))
+        guard = GuardedTuner(policy, box)
+        ratios = [run_case(c, "DDPG", loop, vp, guard).metrics["max_abs_ex"] / m
+                  for c, m in zip(cases, manual_cases, strict=True)]
+        replaced_held_out = guard.replaced / guard.periods
+        guard.periods = guard.replaced = 0
+        wins, val_ratio = 0, []
+        for c, m in zip(conds, manual_val, strict=True):
+            r = loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper", w_df=lambda _j, o, g=guard: g(o))[1]
+            val_ratio.append(r.max_abs_ex / m.max_abs_ex)
+            wins += (r.max_abs_ex <= m.max_abs_ex and r.max_abs_beta_deg <= m.max_abs_beta_deg
+                     and r.rms_ey <= m.rms_ey)
+        row = {"margin": margin, "held_out_ex_ratio": ratios,
+               "held_out_periods_replaced": replaced_held_out, "validation_wins": wins,
+               "validation_mean_ex_ratio": float(np.mean(val_ratio)),
+               "validation_periods_replaced": guard.replaced / guard.periods}
+        out["margins"].append(row)
+        print(f"margin {margin}: held-out max|e_x| ratio {np.round(ratios, 3).tolist()} "
+              f"(unguarded {np.round(out['held_out_raw_ex_ratio'], 3).tolist()}), "
+              f"{replaced_held_out:.0%} of its periods manual; validation {wins}/20 wins, "
+              f"mean ratio {np.mean(val_ratio):.3f}, {row['validation_periods_replaced']:.1%} "
+              "manual")
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
