@@ -25,10 +25,9 @@ from ood_validation import held_out_cases
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.domain_guard import GUARDED_INDEX, GuardedTuner, ObservationBox
+from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_box
 from tv_rl_tuner.evaluation.evaluate import validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
-from tv_rl_tuner.training.returns import evaluation_conditions
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 from tv_sim.params import load_params
 
@@ -42,31 +41,21 @@ def main() -> int:
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     policy = DeployedPolicyTuner.from_checkpoint(args.policy)
-    loop = ClosedLoop(controller_params=load_controller_params("envelope"))
-    seen: list[np.ndarray] = []
-
-    def record(_j: int, obs: np.ndarray) -> np.ndarray:
-        seen.append(obs.copy())
-        return policy(obs)
-
-    for mu, v0 in evaluation_conditions(args.calibration, 777):
-        loop.run(mu, kmh_to_mps(v0), "paper", w_df=record)
-    tight = ObservationBox.of(seen, margin=0.0)  # = tv_rl_tuner.domain_guard.calibrate_box
-    lo, hi = np.array(tight.low), np.array(tight.high)
+    cp = load_controller_params("envelope")
+    loop = ClosedLoop(controller_params=cp)
+    tight = calibrate_box(policy, cp, margin=0.0, runs=args.calibration)
     vp = load_params("paper")
     cases = held_out_cases(steering_calibration(vp))
     manual_cases = [run_case(c, "manual", loop, vp).metrics["max_abs_ex"] for c in cases]
     raw_cases = [run_case(c, "DDPG", loop, vp, policy).metrics["max_abs_ex"] for c in cases]
     conds = validation_conditions()
     manual_val = [loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper")[1] for c in conds]
-    out = {"policy": str(args.policy), "entries": list(GUARDED_INDEX), "box_low": lo.tolist(),
-           "box_high": hi.tolist(),
+    out = {"policy": str(args.policy), "entries": list(GUARDED), "box_low": list(tight.low),
+           "box_high": list(tight.high),
            "held_out_raw_ex_ratio": [r / m for r, m in zip(raw_cases, manual_cases, strict=True)],
            "margins": []}
     for margin in (float(m) for m in args.margins.split(",")):
-        span = hi - lo
-        box = ObservationBox(tuple(lo - margin * span), tuple(hi + margin * span))
-        guard = GuardedTuner(policy, box)
+        guard = GuardedTuner(policy, tight.widened(margin))
         ratios = [run_case(c, "DDPG", loop, vp, guard).metrics["max_abs_ex"] / m
                   for c, m in zip(cases, manual_cases, strict=True)]
         replaced_held_out = guard.replaced / guard.periods

@@ -57,11 +57,16 @@ class ObservationBox:
         obs = np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX]
         if len(obs) == 0 or not np.all(np.isfinite(obs)):
             raise ValueError("an observation box needs at least one finite observation")
+        return cls(tuple(obs.min(axis=0).tolist()), tuple(obs.max(axis=0).tolist())).widened(margin)
+
+    def widened(self, margin: float) -> ObservationBox:
+        """This box widened by ``margin`` × its span on each side."""
         if not (np.isfinite(margin) and margin >= 0.0):
             raise ValueError(f"margin must be a finite number >= 0, got {margin}")
-        lo, hi = obs.min(axis=0), obs.max(axis=0)
+        lo, hi = np.asarray(self.low), np.asarray(self.high)
         span = hi - lo
-        return cls(tuple((lo - margin * span).tolist()), tuple((hi + margin * span).tolist()))
+        return ObservationBox(tuple((lo - margin * span).tolist()),
+                              tuple((hi + margin * span).tolist()))
 
     def contains(self, observations: ArrayLike) -> NDArray[np.bool_]:
         """Whether each observation (9,) or (N, 9) lies inside the box (non-finite: outside)."""
