@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from tv_bringup.arguments import range_arg
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
@@ -105,11 +106,11 @@ def main() -> int:
                     type=preset_observation,
                     help="pick the shipped policy of PRESET among runs with observation OBS "
                          "(repeatable; default: any observation)")
-    ap.add_argument("--mu-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
-                    help="draw the validation conditions from this μ range (default: the "
-                         "paper's training distribution, 0.4 0.6)")
-    ap.add_argument("--v0-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
-                    help="… and this v0 range in km/h (default 80 130)")
+    ap.add_argument("--mu-range", type=range_arg, default=None, metavar="LO,HI",
+                    help="draw the validation conditions from this μ range, as tv train's "
+                         "(default: the paper's training distribution, 0.4,0.6)")
+    ap.add_argument("--v0-range", type=range_arg, default=None, metavar="LO,HI",
+                    help="… and this v0 range in km/h (default 80,130)")
     args = ap.parse_args()
     conditions = validation_conditions(args.mu_range, args.v0_range)
     runs = [r for f in args.folders for r in runs_of(f)]
