@@ -11,8 +11,9 @@ and 190 MB of memory). This module is pure numpy and never imports torch:
   deployment file of ``save_actor`` and the full checkpoint of ``save_checkpoint``).
 * `NumpyActor` is the actor network of `tv_rl_tuner.rl.networks.Actor`
   (Linear → ReLU → Linear → ReLU → Linear → tanh) in float32, as torch computes it; it equals
-  the torch actor to ~1e-7 (a different BLAS sums the products in a different order), not
-  bit for bit (``tests/tv_rl_tuner/test_numpy_actor.py``).
+  the torch actor to ≤ 4.2e-7 on the observations of closed-loop runs (a different BLAS sums
+  the products in a different order), not bit for bit; on inputs far beyond them both are
+  ~1e-6 from the exact MLP (``tests/tv_rl_tuner/test_numpy_actor.py``).
 * `NumpyPolicy` adds the checkpoint's observation and action scalings: SI observation → W_df.
   `load_policy` refuses, with one line naming the file and the mismatch, a checkpoint whose
   format, observation/action sizes, layer shapes or scalings are not what the caller expects.
