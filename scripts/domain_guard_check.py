@@ -5,10 +5,14 @@ worse than manual on max |e_x| outside the training distribution")
 The guard (`tv_rl_tuner.domain_guard`): the policy acts only while its observation lies inside the
 box of the observations it meets on its own training distribution (per entry e_x, e_y, e_Mz,
 vx, vy, r: min … max over greedy runs on ``--calibration`` draws, widened by ``margin`` × the
-span); outside, the tuner sends the manual W_df. Measured on the held-out manoeuvres of
-`ood_validation.py` (never the handling suite) and the 20 validation conditions (never the test
-table): the max |e_x| ratio to manual with and without the guard, and the share of agent periods
-it replaced. This measurement chose the default margin (`domain_guard.DEFAULT_MARGIN`).
+span); outside, the tuner sends the manual W_df. Its second half, in the controller, does the
+same at every control step with the box of the steps the policy meets: from the first step of
+an agent period outside it, that period runs on the manual W_df. Measured on the held-out
+manoeuvres of `ood_validation.py` (never the handling suite) and the 20 validation conditions
+(never the test table), for the tuner's half alone ("period") and both ("period+step"): the max
+|e_x| ratio to manual with and without the guard, and the share of agent periods / control steps
+it replaced. This measurement chose the default margin (`domain_guard.DEFAULT_MARGIN`) and the
+in-period half.
 
 Usage: ``python scripts/domain_guard_check.py POLICY.pt [--margins 0,0.1,0.25] [--json P]``
 """
@@ -25,7 +29,7 @@ from ood_validation import held_out_cases
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_box
+from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_boxes
 from tv_rl_tuner.evaluation.evaluate import validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
 from tv_rl_tuner.tuners import DeployedPolicyTuner
@@ -43,39 +47,55 @@ def main() -> int:
     policy = DeployedPolicyTuner.from_checkpoint(args.policy)
     cp = load_controller_params("envelope")
     loop = ClosedLoop(controller_params=cp)
-    tight = calibrate_box(policy, cp, margin=0.0, runs=args.calibration)
+    tight = calibrate_boxes(policy, cp, margin=0.0, runs=args.calibration)
     vp = load_params("paper")
     cases = held_out_cases(steering_calibration(vp))
     manual_cases = [run_case(c, "manual", loop, vp).metrics["max_abs_ex"] for c in cases]
     raw_cases = [run_case(c, "DDPG", loop, vp, policy).metrics["max_abs_ex"] for c in cases]
     conds = validation_conditions()
     manual_val = [loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper")[1] for c in conds]
-    out = {"policy": str(args.policy), "entries": list(GUARDED), "box_low": list(tight.low),
-           "box_high": list(tight.high),
+    out = {"policy": str(args.policy), "entries": list(GUARDED),
+           "box_low": list(tight.period.low), "box_high": list(tight.period.high),
+           "step_box_low": list(tight.step.low), "step_box_high": list(tight.step.high),
            "held_out_raw_ex_ratio": [r / m for r, m in zip(raw_cases, manual_cases, strict=True)],
            "margins": []}
     for margin in (float(m) for m in args.margins.split(",")):
-        guard = GuardedTuner(policy, tight.widened(margin))
-        ratios = [run_case(c, "DDPG", loop, vp, guard).metrics["max_abs_ex"] / m
-                  for c, m in zip(cases, manual_cases, strict=True)]
-        replaced_held_out = guard.replaced / guard.periods
-        guard.periods = guard.replaced = 0
-        wins, val_ratio = 0, []
-        for c, m in zip(conds, manual_val, strict=True):
-            r = loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper", w_df=lambda _j, o, g=guard: g(o))[1]
-            val_ratio.append(r.max_abs_ex / m.max_abs_ex)
-            wins += (r.max_abs_ex <= m.max_abs_ex and r.max_abs_beta_deg <= m.max_abs_beta_deg
-                     and r.rms_ey <= m.rms_ey)
-        row = {"margin": margin, "held_out_ex_ratio": ratios,
-               "held_out_periods_replaced": replaced_held_out, "validation_wins": wins,
-               "validation_mean_ex_ratio": float(np.mean(val_ratio)),
-               "validation_periods_replaced": guard.replaced / guard.periods}
-        out["margins"].append(row)
-        print(f"margin {margin}: held-out max|e_x| ratio {np.round(ratios, 3).tolist()} "
-              f"(unguarded {np.round(out['held_out_raw_ex_ratio'], 3).tolist()}), "
-              f"{replaced_held_out:.0%} of its periods manual; validation {wins}/20 wins, "
-              f"mean ratio {np.mean(val_ratio):.3f}, {row['validation_periods_replaced']:.1%} "
-              "manual")
+        boxes = tight.widened(margin)
+        for halves in ("period", "period+step"):
+            guard = GuardedTuner(policy, boxes.period)
+            gloop = ClosedLoop(controller_params=cp)
+            if halves == "period+step":
+                gloop.set_in_period_guard(boxes.step)
+            ratios, steps, n_steps = [], 0, 0
+            for c, m in zip(cases, manual_cases, strict=True):
+                r = run_case(c, "DDPG", gloop, vp, guard)
+                ratios.append(r.metrics["max_abs_ex"] / m)
+                steps, n_steps = steps + gloop.guard_steps, n_steps + len(r.trace.data)
+            replaced_held_out = guard.replaced / guard.periods
+            held_out_steps = steps / n_steps
+            guard.periods = guard.replaced = 0
+            wins, val_ratio, steps, n_steps = 0, [], 0, 0
+            for c, m in zip(conds, manual_val, strict=True):
+                tr, r = gloop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper",
+                                  w_df=lambda _j, o, g=guard: g(o))
+                steps, n_steps = steps + gloop.guard_steps, n_steps + len(tr.data)
+                val_ratio.append(r.max_abs_ex / m.max_abs_ex)
+                wins += (r.max_abs_ex <= m.max_abs_ex and r.max_abs_beta_deg <= m.max_abs_beta_deg
+                         and r.rms_ey <= m.rms_ey)
+            row = {"margin": margin, "guard": halves, "held_out_ex_ratio": ratios,
+                   "held_out_periods_replaced": replaced_held_out,
+                   "held_out_steps_replaced": held_out_steps, "validation_wins": wins,
+                   "validation_mean_ex_ratio": float(np.mean(val_ratio)),
+                   "validation_periods_replaced": guard.replaced / guard.periods,
+                   "validation_steps_replaced": steps / n_steps}
+            out["margins"].append(row)
+            print(f"margin {margin}, {halves}: held-out max|e_x| ratio "
+                  f"{np.round(ratios, 4).tolist()} (unguarded "
+                  f"{np.round(out['held_out_raw_ex_ratio'], 3).tolist()}), {replaced_held_out:.0%} "
+                  f"of its periods and {held_out_steps:.0%} of its steps manual; validation "
+                  f"{wins}/20 wins, mean ratio {np.mean(val_ratio):.3f}, "
+                  f"{row['validation_periods_replaced']:.1%} of the periods and "
+                  f"{row['validation_steps_replaced']:.1%} of the steps manual")
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=1) + "\n")
     return 0

@@ -2,7 +2,8 @@
 # The README's main job: the ROS 2 node graph (sim, controller, tuner as separate processes, and
 # the MCAP recorder) on the default scenario -- lockstep, paper manoeuvre, mu 0.4, 100 km/h --
 # with the recommended controller preset (envelope: docs/design.md, chosen by `tv handling`) and
-# its shipped DDPG policy; prints the run's summary. Expects `source scripts/env.sh`.
+# its shipped DDPG policy behind the domain guard; prints the run's summary. Expects
+# `source scripts/env.sh`.
 set -euo pipefail
 out=${1:-runs/main}
 mkdir -p "$out"
@@ -12,6 +13,10 @@ args=(--mode lockstep --scenario paper --mu 0.4 --v0 100 --controller-params "$p
 policy=$(python -c "from tv_rl_tuner.shipped import shipped_policy; print(shipped_policy('$preset'))")
 if [[ -f "$policy" ]]; then
   args+=(--weights policy)
+  # behind the domain guard when the policy has its boxes (tv guard; docs/results.md)
+  if [[ -f "${policy%.pt}.guard.json" ]]; then
+    args+=(--domain-guard)
+  fi
 else
   echo "main job: no shipped DDPG policy yet ($policy): using the manual weights" >&2
   args+=(--weights manual)

@@ -20,6 +20,7 @@ from tv_bringup.cli import main as tv
 
 TIMEOUT = 60  # s per subprocess (each fails at start-up, in about a second)
 ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = ROOT / "ros2_ws/src/tv_rl_tuner/tv_rl_tuner/policies/ddpg_envelope.pt"
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -120,6 +121,9 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["launch", "--foxglove", "70000"], "--foxglove: 70000 is out of range"),
         (["launch", "--foxglove-host", ""], "--foxglove-host: must not be empty"),
         (["launch", "--timeout", "0"], "--timeout"),
+        (["launch", "--domain-guard"], "--domain-guard applies to --weights policy"),
+        (["launch", "--weights", "policy", "--domain-guard", "--controller-params", "paper"],
+         "ddpg_paper.guard.json beside the policy: make it with 'tv guard"),
         (["launch", "--mode", "fast"], "invalid choice: 'fast'"),
         (["launch", "--scenario", ""], "--scenario: must not be empty"),
         (["launch", "--scenario", "nosuch"], "nosuch"),
@@ -188,6 +192,14 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["eval", "--no-policy", "--reward-csv", str(f.missing)], "--reward-csv"),
         (["eval", "--no-policy", "--grid", "huge"], "invalid choice: 'huge'"),
         (["eval", "--no-policy", "--controller-params", str(f.bad_yaml)], "not valid YAML"),
+        # tv guard
+        (["guard", str(f.corrupt)], "not a tv checkpoint"),
+        (["guard", str(f.wrong_bounds)], "trained for W_df"),
+        (["guard", str(f.corrupt) + ".nope"], "no such file"),
+        (["guard", str(SHIPPED), "--margin", "-1"], "--margin must be in [0, 10)"),
+        (["guard", str(SHIPPED), "--runs", "0"], "--runs"),
+        (["guard", str(SHIPPED), "--controller-params", "nosuch"], "nosuch.yaml not found"),
+        (["guard", str(SHIPPED), "--out", d], "--out"),
         # tv handling
         (["handling", "--policy", str(f.corrupt)], "not a tv checkpoint"),
         (["handling", "--policy", str(f.wrong_bounds)], "trained for W_df"),

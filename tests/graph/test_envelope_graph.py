@@ -49,28 +49,71 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     assert data["terminated"] is False
 
 
-def test_domain_guard_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
-    """``tv launch --domain-guard``: the tuner node computes the same box as the in-process
-    `GuardedTuner` and sends the manual W_df in the same periods (FMVSS 126 at μ 1, which the
-    policy never saw): the graph equals the in-process loop and the guard did act."""
-    from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_box
-    from tv_rl_tuner.tuners import MANUAL_W_DF
-
-    trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
-    cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
-           "--scenario", "sine_with_dwell", "--manoeuvre-arg", "amplitude_deg=93",
-           "--mu", "1.0", "--v0", "80", "--duration", "4", "--controller-params", "envelope",
-           "--weights", "policy", "--domain-guard", "--trace", str(trace),
-           "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs")]
+def _launch_guarded(tmp_path: Path, *args: str) -> dict:
+    """``tv launch --domain-guard`` (lockstep, envelope, the shipped policy) with ``args``: the
+    recorded arrays."""
+    trace = tmp_path / "trace.npz"
+    cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", *args,
+           "--controller-params", "envelope", "--weights", "policy", "--domain-guard",
+           "--trace", str(trace), "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
-    graph = dict(np.load(trace))
-    cp = load_controller_params("envelope")
+    return dict(np.load(trace))
+
+
+def _guarded(loop_type: type) -> tuple:
+    """(loop with the controller's half, the tuner's half, the bare policy) of the shipped
+    envelope policy's guard file, in-process."""
+    from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
+
     policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
-    guard = GuardedTuner(policy, calibrate_box(policy, cp))
-    loop = ClosedLoop(controller_params=cp)
+    boxes = GuardBoxes.load(guard_path(shipped_policy("envelope")))
+    loop = loop_type(controller_params=load_controller_params("envelope"))
+    loop.set_in_period_guard(boxes.step)
+    return loop, GuardedTuner(policy, boxes.period), policy
+
+
+def test_domain_guard_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
+    """``tv launch --domain-guard``: the tuner node and the controller node read the policy's
+    guard file (``ddpg_envelope.guard.json``) and send / apply the manual W_df in the same
+    periods and control steps as the in-process `GuardedTuner` + `ClosedLoop` with the
+    in-period guard (FMVSS 126 at μ 1, which the policy never saw): the graph equals the
+    in-process loop and both halves acted."""
+    from tv_rl_tuner.tuners import MANUAL_W_DF
+
+    graph = _launch_guarded(tmp_path, "--scenario", "sine_with_dwell", "--manoeuvre-arg",
+                            "amplitude_deg=93", "--mu", "1.0", "--v0", "80", "--duration", "4")
+    loop, guard, _ = _guarded(ClosedLoop)
     ref, _ = loop.run(1.0, kmh_to_mps(80), make_manoeuvre("sine_with_dwell", amplitude_deg=93.0),
                       w_df=lambda _j, obs: guard(obs), duration=4.0)
     assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
     assert 0 < guard.replaced < guard.periods
-    assert np.any(np.all(ref.w_df == MANUAL_W_DF, axis=1))
+    manual = np.all(ref.w_df == MANUAL_W_DF, axis=1)
+    assert loop.guard_steps > 0
+    # the controller's half acted inside a period: a period that starts on the policy's
+    # weights and ends on the manual ones
+    per = manual.reshape(-1, loop.steps_per_agent)
+    assert np.any(~per[:, 0] & per[:, -1])
+
+
+def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: Path) -> None:
+    """``tv launch --inputs standard --domain-guard``: the controller's half runs on the
+    errors it computes from Odometry + IMU, as `StandardInputLoop` with the in-period guard
+    does: a step steer at μ 0.5 (held out from training) equals the in-process loop and comes
+    back to the manual weights' max |e_x| (the policy alone: ~3× manual's)."""
+    from tv_controller.standard_loop import StandardInputLoop
+
+    graph = _launch_guarded(tmp_path, "--inputs", "standard", "--scenario", "step_steer",
+                            "--manoeuvre-arg", "amplitude_deg=32", "--mu", "0.5", "--v0", "100",
+                            "--duration", "3")
+    loop, guard, policy = _guarded(StandardInputLoop)
+    man = make_manoeuvre("step_steer", amplitude_deg=32.0)
+    ref, guarded = loop.run(0.5, kmh_to_mps(100), man, w_df=lambda _j, obs: guard(obs),
+                            duration=3.0)
+    assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
+    assert loop.guard_steps > 0
+    _, manual = loop.run(0.5, kmh_to_mps(100), man, duration=3.0)
+    loop.set_in_period_guard(None)
+    _, raw = loop.run(0.5, kmh_to_mps(100), man, w_df=lambda _j, obs: policy(obs), duration=3.0)
+    assert raw.max_abs_ex > 1.5 * manual.max_abs_ex
+    assert guarded.max_abs_ex <= manual.max_abs_ex * (1 + 1e-9)

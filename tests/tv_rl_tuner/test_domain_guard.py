@@ -1,5 +1,7 @@
-"""The domain guard: its box, the fallback to manual weights, and what it does on a manoeuvre the
-policy never saw (with the shipped envelope policy and the envelope preset)."""
+"""The domain guard: its boxes and their file, the fallback to manual weights in the tuner (agent
+periods) and in the controller (from a control step outside the box to the end of its period),
+and what it does on manoeuvres the policy never saw (with the shipped envelope policy and the
+envelope preset)."""
 
 from __future__ import annotations
 
@@ -10,12 +12,26 @@ import pytest
 
 from tv_bringup.cli import main as tv_main
 from tv_controller.closed_loop import ClosedLoop
+from tv_controller.controller import TorqueVectoringController
+from tv_controller.observation_box import InPeriodGuard, load_step_box
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.domain_guard import GUARDED_INDEX, GuardedTuner, ObservationBox, calibrate_box
+from tv_controller.scenario import sample_driver_inputs
+from tv_controller.trace import T_ERR, T_STATE, T_TORQUE, T_WDF
+from tv_rl_tuner.domain_guard import (
+    GUARDED_INDEX,
+    GuardBoxes,
+    GuardedTuner,
+    ObservationBox,
+    calibrate_boxes,
+    guard_path,
+)
 from tv_rl_tuner.evaluation.handling import Case, run_case, steering_calibration
 from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import MANUAL_W_DF, ConstantTuner, DeployedPolicyTuner
+from tv_sim.integrate import advance_nb
+from tv_sim.manoeuvres import make_manoeuvre
 from tv_sim.params import load_params
+from tv_sim.vehicle import S_R, S_TACT, S_VX, S_VY, initial_state, tyre_forces_nb
 
 
 def test_box_bounds_margin_and_contains():
@@ -66,40 +82,153 @@ def test_guarded_tuner_falls_back_to_manual_outside_only():
 def envelope_policy():
     cp = load_controller_params("envelope")
     policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
-    return cp, policy, calibrate_box(policy, cp, runs=40)
+    return cp, policy, calibrate_boxes(policy, cp, runs=40)
+
+
+def _step_rows(trace) -> np.ndarray:
+    """Full observations (N, 9) of every control step of a trace: error and six states."""
+    return np.concatenate([trace.data[:, T_ERR:T_ERR + 3], trace.data[:, T_STATE:T_STATE + 6]],
+                          axis=1)
+
+
+def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
+    """`ClosedLoop.set_in_period_guard` (numba kernel) against the controller node's way: a
+    Python loop calling `TorqueVectoringController.step(choose=InPeriodGuard.choose)` and the
+    plant step by step. A box around a gentle sine leaves the steering step of a harsher one
+    outside: both give the same trace bit for bit, the fallback starts at the first step outside
+    and holds to the end of its period only, and a box that holds everything changes nothing."""
+    cp = load_controller_params("envelope")
+    vp = load_params("paper")
+    loop = ClosedLoop(vp, cp)
+    gentle, _ = loop.run(0.8, 25.0, make_manoeuvre("sine_with_dwell", amplitude_deg=20.0),
+                         w_df=[300.0] * 4, duration=3.0)
+    box = ObservationBox.of(_step_rows(gentle))
+    harsh = make_manoeuvre("sine_with_dwell", amplitude_deg=60.0)
+    w_policy = np.array([300.0, 600.0, 900.0, 1000.0])
+    fallback = cp.w_df_manual_array
+    loop.set_in_period_guard(box)
+    ref, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
+
+    # the node's way: controller + InPeriodGuard, plant stepped in Python
+    n = len(ref.data)
+    delta_seq, tff_seq = sample_driver_inputs(harsh, n, loop.dt_control)
+    ctrl = TorqueVectoringController(vp, cp, dt_control=loop.dt_control)
+    guard = InPeriodGuard(box, fallback, loop.steps_per_agent)
+    x, fx, fy, p = initial_state(25.0), np.empty(4), np.empty(4), vp.as_array()
+    torques, weights, outside = np.empty((n, 4)), np.empty((n, 4)), np.zeros(n, bool)
+    for k in range(n):
+        tyre_forces_nb(x, delta_seq[k], 0.8, p, fx, fy)
+        vx, vy, r = x[S_VX], x[S_VY], x[S_R]
+        out = ctrl.step(delta_seq[k], tff_seq[k], vx, vy, r, fx, fy, x[S_TACT:S_TACT + 4],
+                        w_policy, choose=lambda e, w, k=k, vx=vx, vy=vy, r=r:
+                        guard.choose(k, w, e, vx, vy, r))
+        outside[k] = not box.contains_step(out.error, x[S_VX], x[S_VY], x[S_R])
+        torques[k], weights[k] = out.torque, out.w_df
+        advance_nb(x, delta_seq[k], out.torque, 0.8, p, loop.dt_physics, loop.n_sub)
+    np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
+    np.testing.assert_array_equal(weights, ref.data[:, T_WDF:T_WDF + 4])
+    assert loop.guard_steps == guard.steps_replaced > 0
+    # the rule: manual from the first step outside to the end of that period, the policy before
+    n_per = loop.steps_per_agent
+    on_fallback = np.all(weights == fallback, axis=1)
+    for j in range(-(-n // n_per)):
+        sl = slice(j * n_per, min((j + 1) * n_per, n))
+        first = np.flatnonzero(outside[sl])
+        expect = np.zeros(sl.stop - sl.start, bool)
+        if len(first):
+            expect[first[0]:] = True
+        assert on_fallback[sl].tolist() == expect.tolist(), f"period {j}"
+    assert not on_fallback[:n_per].all() and on_fallback.any()
+    # a box holding everything: bit for bit the unguarded run
+    loop.set_in_period_guard(ObservationBox((-1e9,) * 6, (1e9,) * 6))
+    wide, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
+    loop.set_in_period_guard(None)
+    plain, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
+    np.testing.assert_array_equal(wide.data, plain.data)
+    assert not np.array_equal(plain.data, ref.data)
+
+
+def test_guard_file_round_trip_and_bad_files(tmp_path):
+    lo, hi = (-1.0, -2.0, -3.0, 10.0, -1.0, -0.2), (1.0, 2.0, 3.0, 40.0, 1.0, 0.2)
+    boxes = GuardBoxes(ObservationBox(lo, hi), ObservationBox(lo, tuple(2 * v for v in hi)),
+                       controller_params="envelope")
+    path = guard_path(tmp_path / "policy.pt")
+    assert path.name == "policy.guard.json"
+    boxes.save(path)
+    assert GuardBoxes.load(path) == boxes
+    assert load_step_box(path) == boxes.step  # the controller's reader (no tv_rl_tuner)
+    assert not list(tmp_path.glob("*.tmp"))
+    with pytest.raises(ValueError, match="not found"):
+        GuardBoxes.load(tmp_path / "none.guard.json")
+    bad = tmp_path / "bad.guard.json"
+    for text in ("{", json.dumps({"format": "other"}),
+                 json.dumps({**boxes.to_dict(), "step": {"entries": ["e_x"]}})):
+        bad.write_text(text)
+        with pytest.raises(ValueError, match="bad.guard.json"):
+            GuardBoxes.load(bad)
+        with pytest.raises(ValueError, match="bad.guard.json"):
+            load_step_box(bad)
 
 
 def test_calibrated_box_holds_the_training_distribution(envelope_policy):
     """Greedy runs of the policy on fresh draws of its training distribution stay inside the
     (widened) box nearly everywhere, so the guard leaves the trained behaviour alone."""
-    cp, policy, box = envelope_policy
+    cp, policy, boxes = envelope_policy
+    box = boxes.period
     guard = GuardedTuner(policy, box)
     loop = ClosedLoop(controller_params=cp)
+    loop.set_in_period_guard(boxes.step)
     rng = np.random.default_rng(3)
+    steps = total = 0
     for mu, v0 in zip(rng.uniform(0.4, 0.6, 10), rng.uniform(80, 130, 10), strict=True):
-        loop.run(mu, v0 / 3.6, "paper", w_df=lambda _j, o: guard(o))
+        trace, _ = loop.run(mu, v0 / 3.6, "paper", w_df=lambda _j, o: guard(o))
+        steps, total = steps + loop.guard_steps, total + len(trace.data)
     assert guard.replaced <= 0.02 * guard.periods
+    assert steps <= 0.02 * total
     # the box covers the calibration observations' speed range and is no wider than margin says
     vx = GUARDED_INDEX.index(3)
     assert box.low[vx] < 80 / 3.6 and box.high[vx] > 125 / 3.6 and box.high[vx] < 45.0
 
 
-def test_guard_brings_an_unseen_manoeuvre_back_to_manual(envelope_policy):
-    """Sine with dwell at μ 1 (the policy saw only the paper manoeuvre at μ 0.4–0.6): unguarded
-    its max |e_x| is well above manual's; guarded, the steering periods run on manual weights
-    and max |e_x| comes within 1 % of manual's."""
-    cp, policy, box = envelope_policy
+def test_guard_brings_unseen_manoeuvres_back_to_manual(envelope_policy):
+    """Sine with dwell at μ 1 and a step steer at μ 0.5 (the policy saw only the paper manoeuvre
+    at μ 0.4–0.6): unguarded their max |e_x| is well above manual's. The tuner's half alone
+    brings the sine within 1 % of manual but not the step steer, which starts inside an agent
+    period whose observation was inside the box; with the controller's half both come back to
+    manual's max |e_x|."""
+    cp, policy, boxes = envelope_policy
     vp = load_params("paper")
-    a = steering_calibration(vp)["A_deg"]
-    case = Case("sine_with_dwell", 1.0, 80.0, 4.0 * a, 4.0)
+    cal = steering_calibration(vp)
     loop = ClosedLoop(vp, cp)
-    manual = run_case(case, "manual", loop, vp).metrics["max_abs_ex"]
-    raw = run_case(case, "ddpg", loop, vp, policy).metrics["max_abs_ex"]
-    guard = GuardedTuner(policy, box)
-    guarded = run_case(case, "ddpg", loop, vp, guard).metrics["max_abs_ex"]
-    assert raw > 1.5 * manual
-    assert guard.replaced > 0
-    assert guarded <= 1.01 * manual
+    both = ClosedLoop(vp, cp)
+    both.set_in_period_guard(boxes.step)
+    for case, period_alone_ok in ((Case("sine_with_dwell", 1.0, 80.0, 4.0 * cal["A_deg"], 4.0),
+                                   True),
+                                  (Case("step_steer", 0.5, 100.0, cal["step_deg"]), False)):
+        manual = run_case(case, "manual", loop, vp).metrics["max_abs_ex"]
+        raw = run_case(case, "ddpg", loop, vp, policy).metrics["max_abs_ex"]
+        guard = GuardedTuner(policy, boxes.period)
+        period = run_case(case, "ddpg", loop, vp, guard).metrics["max_abs_ex"]
+        full = run_case(case, "ddpg", both, vp, GuardedTuner(policy, boxes.period))
+        assert raw > 1.5 * manual, case.key
+        assert (period <= 1.01 * manual) == period_alone_ok, (case.key, period / manual)
+        assert both.guard_steps > 0
+        assert full.metrics["max_abs_ex"] <= manual * (1 + 1e-9), case.key
+
+
+def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
+    policy = tmp_path / "p.pt"
+    policy.write_bytes(shipped_policy("envelope").read_bytes())
+    assert tv_main(["guard", str(policy), "--runs", "5"]) == 0
+    boxes = GuardBoxes.load(guard_path(policy))
+    assert boxes.runs == 5 and boxes.controller_params == "envelope"
+    assert "wrote" in capsys.readouterr().err
+    assert tv_main(["handling", "--fast", "--policy", str(policy), "--guard",
+                    "--json", str(tmp_path / "h.json")]) == 0
+    err = capsys.readouterr().err
+    assert "calibrating" not in err  # it used the file
+    rows = json.loads((tmp_path / "h.json").read_text())["rows"]
+    assert {r["variant"] for r in rows} >= {"ddpg_guarded", "envelope"}
 
 
 def test_tv_handling_guard_needs_a_policy(capsys):

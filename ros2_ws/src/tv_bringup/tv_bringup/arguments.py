@@ -209,3 +209,29 @@ def load_policy(path: Path, controller_params: object = None, flag: str = "--pol
                            f"[{tuner.low:g}, {tuner.high:g}], the controller preset bounds "
                            f"W_df to [{lo:g}, {hi:g}]: train it with that preset")
     return tuner
+
+
+def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
+                preset_name: str) -> object:
+    """The `tv_rl_tuner.domain_guard.GuardBoxes` of a policy: its ``POLICY.guard.json`` when
+    that was made with controller preset ``preset_name``, else calibrated now (~2 s, said on
+    stderr); a malformed file is a `CliError`."""
+    import sys
+
+    from tv_bringup.errors import CliError
+    from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_boxes, guard_path
+
+    path = guard_path(policy_path)
+    if path.is_file():
+        try:
+            boxes = GuardBoxes.load(path)
+        except ValueError as exc:
+            raise CliError(str(exc)) from exc
+        if boxes.controller_params in ("", preset_name):
+            return boxes
+        print(f"{path} was made for controller preset {boxes.controller_params!r}, not "
+              f"{preset_name!r}: calibrating the domain guard now", file=sys.stderr)
+    else:
+        print(f"no {path}: calibrating the domain guard now (tv guard {policy_path} stores it)",
+              file=sys.stderr)
+    return calibrate_boxes(tuner, controller_params, preset_name=preset_name)

@@ -32,6 +32,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "evaluate DDPG, GA and manual tuners (paper tables, figures)"),
     "handling": ("tv_bringup.commands.handling",
                  "handling suite: FMVSS 126, ISO 7401, paper conditions, no TV vs TV"),
+    "guard": ("tv_bringup.commands.guard",
+              "calibrate a policy's domain guard (beyond the paper), stored beside it"),
     "bag": ("tv_bringup.commands.bag", "MCAP recordings: info, play, eval, dataset, recover"),
     "bench": ("tv_bringup.commands.bench", "benchmarks that print JSON"),
 }
@@ -46,6 +48,7 @@ EXAMPLES: dict[str, str] = {
     "eval": "tv eval --policy runs/ddpg-0/policy.pt --ga runs/ga-0.json --json eval.json "
             "--plots figs/",
     "handling": "tv handling --json runs/handling.json --plots runs/handling",
+    "guard": "tv guard runs/ddpg-0/policy.pt --controller-params envelope",
     "bag": "tv bag info runs/main/run.mcap",
     "bench": "tv bench plant",
 }

@@ -24,6 +24,15 @@ STOP_TIMEOUT = 5.0  # s a child gets to exit after SIGINT before SIGKILL
 POLL_PERIOD = 0.05  # s between two looks at the children
 
 
+def domain_guard_file(args: argparse.Namespace) -> Path:
+    """The guard file (`tv guard`) of the policy ``tv launch --domain-guard`` runs."""
+    from tv_rl_tuner.domain_guard import guard_path
+    from tv_rl_tuner.shipped import shipped_policy
+
+    return guard_path(Path(args.policy or shipped_policy(getattr(args, "controller_params",
+                                                                      "paper"))))
+
+
 def stop_process(proc: subprocess.Popen, timeout: float = STOP_TIMEOUT) -> int:
     """SIGINT a node process, wait ``timeout`` s, then SIGKILL; return its exit code."""
     if proc.poll() is None:
@@ -137,10 +146,12 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
         tuner_params["policy_path"] = str(args.policy.resolve())
     if args.ga is not None:
         tuner_params["ga_path"] = str(args.ga.resolve())
-    if getattr(args, "domain_guard", False):
-        tuner_params["domain_guard"] = True
     # wait_for_sim: the controller subscribes to the state once the sim hears its answers
     ctrl_params = {**common, "wait_for_weights": lockstep, "wait_for_sim": True}
+    if getattr(args, "domain_guard", False):  # both halves, from the policy's guard file
+        tuner_params["domain_guard"] = True
+        tuner_params["domain_guard_box"] = ctrl_params["domain_guard_box"] = \
+            str(domain_guard_file(args).resolve())
     preset = getattr(args, "controller_params", None)
     if preset:  # the controller and the tuner's observation use one controller parameter set
         preset = str(Path(preset).resolve()) if Path(preset).suffix in (".yaml", ".yml") \

@@ -14,6 +14,8 @@ tv_controller:
     wait_for_sim: false                # subscribe to the state once /tv/wheel_torques has a
                                        # subscriber, the sim (tv launch sets it)
     stats_path: ""                     # per-step timing JSON written at shutdown (benchmarks)
+    domain_guard_box: ""               # beyond the paper: tv guard's file; manual W_df for the
+                                       # rest of an agent period after a step outside its box
     inputs: vehicle_state              # vehicle_state (/tv/vehicle_state) | standard (/tv/odom +
                                        # /tv/imu + /tv/driver_input: a vehicle stack's messages)
     input_qos: reliable                # standard inputs: reliable | sensor_data (best effort)

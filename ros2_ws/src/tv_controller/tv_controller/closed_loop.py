@@ -35,10 +35,12 @@ from tv_controller.loop_kernels import (
     errors_nb,
     run_batch_nb,
     run_batch_par_nb,
+    run_steps_guarded_nb,
     run_steps_nb,
 )
 from tv_controller.metrics import Metrics, compute_metrics
 from tv_controller.observation import N_OBS, OBS_NAMES  # noqa: F401 - re-exported
+from tv_controller.observation_box import ObservationBox
 from tv_controller.params import (
     ControllerParams,
     controller_array,
@@ -106,6 +108,24 @@ class _Base:
         self.dt_physics = self.sim_config.dt_physics
         self.scenario: ResolvedScenario | None = None
 
+    in_period_guard: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # low, high, w
+    guard_box: ObservationBox | None = None
+    guard_steps = 0  # control steps of this episode the in-period guard ran on the fallback
+
+    def set_in_period_guard(self, box: ObservationBox | None,
+                            fallback: Any = None) -> None:
+        """From now on, from the first control step of an agent period whose force error and
+        (vx, vy, r) leave ``box``, the rest of that period runs on ``fallback`` (default the
+        manual W_df), as the controller node with ``domain_guard_box`` does
+        (`observation_box.InPeriodGuard`; the controller's half of the domain guard, beyond the
+        paper); None removes the guard. Single-vehicle loops only."""
+        if box is None:
+            self.in_period_guard = self.guard_box = None
+            return
+        w, _ = self._w(self.controller_params.w_df_manual if fallback is None else fallback)
+        self.in_period_guard = (*box.arrays(), w)
+        self.guard_box = box
+
     def _w(self, w: Any) -> tuple[np.ndarray, int]:
         cp = self.controller_params
         return validate_w_df(w, cp.w_df_min, cp.w_df_max)
@@ -132,6 +152,8 @@ class ClosedLoop(_Base):
         trace, metrics = cl.trace(), cl.metrics()
 
     or a whole run: ``trace, metrics = cl.run(0.4, 27.8, "paper", w_df=[100] * 4)``.
+
+    `set_in_period_guard` adds the controller's half of the domain guard (beyond the paper).
     """
 
     def reset(self, mu: float | None = None, v0: float | None = None, scenario: Any = "paper",
@@ -156,6 +178,7 @@ class ClosedLoop(_Base):
         self.agent_step = 0
         self.terminated = False
         self.n_clipped = 0
+        self.guard_steps = 0
         return self.observation()
 
     @property
@@ -172,10 +195,18 @@ class ClosedLoop(_Base):
         return np.concatenate([err, self.x[:6]])
 
     def _run_to(self, k1: int, w: np.ndarray) -> None:
-        kn, term = run_steps_nb(
-            self.x, self.u, self.est, self.mu, self.p, self.c, self.delta_seq, self.tff_seq, w,
-            self.k, k1, self.n_sub, self.dt_physics, self.dt_control, self.tv_enabled, self.buf,
-        )
+        if self.in_period_guard is not None:
+            low, high, fallback = self.in_period_guard
+            kn, term, replaced = run_steps_guarded_nb(
+                self.x, self.u, self.est, self.mu, self.p, self.c, self.delta_seq, self.tff_seq,
+                w, fallback, low, high, self.steps_per_agent, self.k, k1, self.n_sub,
+                self.dt_physics, self.dt_control, self.tv_enabled, self.buf)
+            self.guard_steps += int(replaced)
+        else:
+            kn, term = run_steps_nb(
+                self.x, self.u, self.est, self.mu, self.p, self.c, self.delta_seq, self.tff_seq,
+                w, self.k, k1, self.n_sub, self.dt_physics, self.dt_control, self.tv_enabled,
+                self.buf)
         self.k = int(kn)
         self.terminated = bool(term)
 

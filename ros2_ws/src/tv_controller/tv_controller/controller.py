@@ -26,6 +26,7 @@ ignored); the anti-windup runs on given wheel forces f_x (estimated) and is off 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,9 @@ from tv_controller.params import (
     initial_estimate,
     validate_w_df,
 )
+
+#: ``choose(error (3,), w_df (4,)) -> w_df``: W_df picked once a step's error is known
+Choose = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 @njit(cache=True)
@@ -73,10 +77,24 @@ def step_from_actual_nb(
     N m): the kernel of `controller_step_nb` and of the measured-force path. ``wheel_forces``
     True: ``fx`` holds the wheel-frame longitudinal tyre forces (4,) N (measured or estimated)
     and the anti-windup (if enabled in c) uses them; False: fx is ignored and the anti-windup is
-    off. Returns P."""
+    off. Returns P. The two halves, `cim_error_nb` and `command_nb`, run apart where W_df is
+    chosen after seeing the error (the in-period domain guard)."""
+    cim_error_nb(delta, tff, vx, vy, r, actual, t_act, est, c, desired, error)
+    return command_nb(delta, tff, error, fx, t_act, w_df, u, c, tv_on, wheel_forces, torque)
+
+
+@njit(cache=True)
+def cim_error_nb(delta, tff, vx, vy, r, actual, t_act, est, c, desired, error):
+    """First half of a step: desired forces F* (CIM; updates est) and the error E = F* − F."""
     cim_step_nb(delta, tff, vx, vy, r, actual, t_act, est, c, desired)
     for a in range(3):
         error[a] = desired[a] - actual[a]
+
+
+@njit(cache=True)
+def command_nb(delta, tff, error, fx, t_act, w_df, u, c, tv_on, wheel_forces, torque):
+    """Second half of a step: allocation of ``error`` with ``w_df``, accumulated correction u
+    (updated) with the anti-windup, and the command ``torque``. Returns P."""
     tmax = c[C_TMAX]
     if not tv_on:
         for i in range(4):
@@ -172,13 +190,24 @@ class TorqueVectoringController:
         t_act: np.ndarray,
         w_df: np.ndarray | None = None,
         checked: bool = False,
+        choose: Choose | None = None,
     ) -> ControlOutput:
         """One control step. w_df None → manual weights; values outside the bounds are clipped
         (counted in `n_clipped`); non-finite or wrong-length W_df raises ValueError.
 
         ``checked=True`` skips that check: the caller guarantees a float64 (4,) array inside the
-        bounds (the ROS node validates weights once, on receipt, not 100 times a second)."""
+        bounds (the ROS node validates weights once, on receipt, not 100 times a second).
+        ``choose(error (3,), w) -> w``: the W_df actually used, picked once this step's error
+        is known (the in-period domain guard, `observation_box.InPeriodGuard`); it must return
+        ``w`` or validated weights."""
         w = self._weights(w_df, checked)
+        if choose is not None:
+            fxa = np.ascontiguousarray(fx, dtype=np.float64)
+            cg_forces_nb(fxa, np.ascontiguousarray(fy, dtype=np.float64), float(delta), self.c,
+                         self._act)
+            return self._two_halves(delta, tff, vx, vy, r, fxa,
+                                    np.ascontiguousarray(t_act, dtype=np.float64), w, True,
+                                    choose)
         p = controller_step_nb(
             float(delta),
             np.ascontiguousarray(tff, dtype=np.float64),
@@ -212,15 +241,22 @@ class TorqueVectoringController:
         fx: np.ndarray | None = None,
         w_df: np.ndarray | None = None,
         checked: bool = False,
+        choose: Choose | None = None,
     ) -> ControlOutput:
         """One control step from measured C.G. forces ``actual`` (3,) (Fx N, Fy N, Gz N m; e.g.
         `tv_controller.measured.ImuForces`) instead of tyre forces. ``t_act`` (4,) N m: the
         delivered wheel torques; None → this controller's last command (`last_command`: the
         motor lag ignored). ``fx`` (4,) N: wheel-frame longitudinal tyre forces for the
-        anti-windup; None → anti-windup off. W_df as in `step`."""
+        anti-windup; None → anti-windup off. W_df and ``choose`` as in `step`."""
         w = self._weights(w_df, checked)
         ta = self.last_command if t_act is None else np.ascontiguousarray(t_act, dtype=np.float64)
         self._act[:] = np.asarray(actual, dtype=np.float64).reshape(3)
+        if choose is not None:
+            out = self._two_halves(delta, tff, vx, vy, r,
+                                   ta if fx is None else np.ascontiguousarray(fx, np.float64),
+                                   ta, w, fx is not None, choose)
+            self.last_command[:] = self._torque
+            return out
         p = step_from_actual_nb(
             float(delta),
             np.ascontiguousarray(tff, dtype=np.float64),
@@ -241,6 +277,18 @@ class TorqueVectoringController:
             self._err,
         )
         self.last_command[:] = self._torque
+        return self._output(p, w)
+
+    def _two_halves(self, delta: float, tff: np.ndarray, vx: float, vy: float, r: float,
+                    fx: np.ndarray, t_act: np.ndarray, w: np.ndarray, wheel_forces: bool,
+                    choose: Choose) -> ControlOutput:
+        """`step_from_actual_nb` as its two halves, W_df picked by ``choose`` in between."""
+        tffa = np.ascontiguousarray(tff, dtype=np.float64)
+        cim_error_nb(float(delta), tffa, float(vx), float(vy), float(r), self._act, t_act,
+                     self.est, self.c, self._des, self._err)
+        w = choose(self._err.copy(), w)
+        p = command_nb(float(delta), tffa, self._err, fx, t_act, w, self.u, self.c,
+                       self.tv_enabled, wheel_forces, self._torque)
         return self._output(p, w)
 
     def _weights(self, w_df: np.ndarray | None, checked: bool) -> np.ndarray:

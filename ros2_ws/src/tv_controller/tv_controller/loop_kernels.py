@@ -14,7 +14,7 @@ from numba import njit, prange
 
 from tv_controller.allocation import cg_forces_nb
 from tv_controller.cim import cim_step_nb
-from tv_controller.controller import controller_step_nb
+from tv_controller.controller import cim_error_nb, command_nb, controller_step_nb
 from tv_controller.params import E_MU
 from tv_controller.trace import (
     T_ACT,
@@ -75,29 +75,85 @@ def run_steps_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, d
         pidx = controller_step_nb(delta, tff, x[S_VX], x[S_VY], x[S_R], fx, fy,
                                   x[S_TACT:S_TACT + 4], w_df, u, est, c, tv_on, torque, des, act,
                                   err)
-        row = buf[k]
-        row[T_T] = k * dt_ctrl
-        for j in range(N_STATE):
-            row[T_STATE + j] = x[j]
-        row[T_DELTA] = delta
-        for i in range(4):
-            row[T_TFF + i] = tff[i]
-            row[T_FX + i] = fx[i]
-            row[T_FY + i] = fy[i]
-            row[T_TORQUE + i] = torque[i]
-            row[T_CORR + i] = u[i]
-            row[T_WDF + i] = w_df[i]
-        for a in range(3):
-            row[T_DES + a] = des[a]
-            row[T_ACT + a] = act[a]
-            row[T_ERR + a] = err[a]
-        row[T_P] = pidx
-        row[T_BETA] = math.atan2(x[S_VY], x[S_VX])
-        row[T_MUHAT] = est[E_MU]
+        _write_row_nb(buf[k], k * dt_ctrl, x, delta, tff, fx, fy, torque, u, w_df, des, act,
+                      err, pidx, est)
         advance_nb(x, delta, torque, mu, p, dt_phys, n_sub)
         if is_terminated_nb(x):
             return k + 1, True
     return k1, False
+
+
+@njit(cache=True)
+def _write_row_nb(row, t, x, delta, tff, fx, fy, torque, u, w_df, des, act, err, pidx, est):
+    """One trace row (`tv_controller.trace` layout) of a control step at time t (s)."""
+    row[T_T] = t
+    for j in range(N_STATE):
+        row[T_STATE + j] = x[j]
+    row[T_DELTA] = delta
+    for i in range(4):
+        row[T_TFF + i] = tff[i]
+        row[T_FX + i] = fx[i]
+        row[T_FY + i] = fy[i]
+        row[T_TORQUE + i] = torque[i]
+        row[T_CORR + i] = u[i]
+        row[T_WDF + i] = w_df[i]
+    for a in range(3):
+        row[T_DES + a] = des[a]
+        row[T_ACT + a] = act[a]
+        row[T_ERR + a] = err[a]
+    row[T_P] = pidx
+    row[T_BETA] = math.atan2(x[S_VY], x[S_VX])
+    row[T_MUHAT] = est[E_MU]
+
+
+
+@njit(cache=True)
+def inside_nb(err, vx, vy, r, low, high):
+    """Whether a step's force error (3,) and vx, vy (m/s), r (rad/s) lie inside [low, high]
+    (6,) — `observation_box.ObservationBox.contains_step`; NaN: outside."""
+    for a in range(3):
+        if not (low[a] <= err[a] <= high[a]):
+            return False
+    return (low[3] <= vx <= high[3]) and (low[4] <= vy <= high[4]) and (low[5] <= r <= high[5])
+
+
+@njit(cache=True)
+def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallback, low, high,
+                         steps_per_period, k0, k1, n_sub, dt_phys, dt_ctrl, tv_on, buf):
+    """`run_steps_nb` with the controller's in-period domain guard
+    (`observation_box.InPeriodGuard`): from the first step of an agent period whose force error
+    and (vx, vy, r) leave [low, high], that period runs on ``w_fallback``. The step is
+    `controller_step_nb` in its two halves (`cim_error_nb`, `command_nb`) with W_df picked in
+    between, so an untripped run equals `run_steps_nb` bit for bit.
+    Returns (k_next, terminated, steps run on the fallback)."""
+    fx = np.empty(4)
+    fy = np.empty(4)
+    torque = np.empty(4)
+    des = np.empty(3)
+    act = np.empty(3)
+    err = np.empty(3)
+    tripped = False
+    replaced = 0
+    for k in range(k0, k1):
+        if k % steps_per_period == 0:
+            tripped = False
+        delta = delta_seq[k]
+        tff = tff_seq[k]
+        tyre_forces_nb(x, delta, mu, p, fx, fy)
+        t_act = x[S_TACT:S_TACT + 4]
+        cg_forces_nb(fx, fy, delta, c, act)
+        cim_error_nb(delta, tff, x[S_VX], x[S_VY], x[S_R], act, t_act, est, c, des, err)
+        if not tripped and not inside_nb(err, x[S_VX], x[S_VY], x[S_R], low, high):
+            tripped = True
+        w = w_fallback if tripped else w_df
+        replaced += tripped
+        pidx = command_nb(delta, tff, err, fx, t_act, w, u, c, tv_on, True, torque)
+        _write_row_nb(buf[k], k * dt_ctrl, x, delta, tff, fx, fy, torque, u, w, des, act, err,
+                      pidx, est)
+        advance_nb(x, delta, torque, mu, p, dt_phys, n_sub)
+        if is_terminated_nb(x):
+            return k + 1, True, replaced
+    return k1, False, replaced
 
 
 @njit(cache=True)

@@ -23,6 +23,7 @@ import json
 import math
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -33,7 +34,8 @@ from tv_common import topics
 from tv_common.diagnostics import Diagnostics
 from tv_common.jit import without_scipy_linalg
 from tv_common.ros_params import Param, declare, run_node
-from tv_controller.controller import TorqueVectoringController
+from tv_controller.controller import Choose, TorqueVectoringController
+from tv_controller.observation_box import InPeriodGuard, load_step_box
 from tv_controller.params import load_controller_params, validate_w_df
 from tv_controller.standard_inputs import STANDARD_PARAMS, WHEEL_MODEL_PARAM
 from tv_controller.standard_node import StandardControllerMixin
@@ -57,6 +59,9 @@ PARAMS = [
           "subscriber (the sim): the answer to the first state cannot be lost (tv launch)"),
     Param("driver_input_wait", 0.005, "wait this long for the DriverInput of a state [s] wall",
           0.0, 1.0),
+    Param("domain_guard_box", "", "beyond the paper: the domain guard's file (tv guard); after "
+          "a step whose error and state leave its controller box, the rest of that agent "
+          "period runs on the manual W_df (source domain_guard); empty: off"),
     *STANDARD_PARAMS,  # inputs:=standard: odometry + IMU + driver input (standard_node.py)
     WHEEL_MODEL_PARAM,
 ]
@@ -92,6 +97,16 @@ class ControllerNode(StandardControllerMixin, Node):
         self.core.reset()
         self.manual = cparams.w_df_manual_array
         self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
+        self.in_guard: InPeriodGuard | None = None
+        if cfg["domain_guard_box"]:
+            self.in_guard = InPeriodGuard(load_step_box(Path(cfg["domain_guard_box"])),
+                                          self.manual, self.n_agent)
+            # and the guard's two-half step (a compile in the middle of a run stalls it)
+            self.core.step(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(4), np.zeros(4),
+                           np.zeros(4), choose=lambda _e, w: w)
+            self.core.step_measured(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(3),
+                                    choose=lambda _e, w: w)
+            self.core.reset()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.weights: Weights | None = None
         self.applied_source = ""
@@ -229,8 +244,21 @@ class ControllerNode(StandardControllerMixin, Node):
         w, source = weights
         # w: the manual weights (validated at start-up) or weights validated on receipt
         out = self.core.step(delta, tff, msg.vx, msg.vy, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
-                             msg.wheel_torque, w, checked=True)
-        self._publish_step(msg.step, msg.header, out, w, source)
+                             msg.wheel_torque, w, checked=True,
+                             choose=self._guard(msg.step, msg.vx, msg.vy, msg.yaw_rate))
+        self._publish_step(msg.step, msg.header, out, out.w_df, self._guarded_source(source))
+
+    def _guard(self, step: int, vx: float, vy: float, r: float) -> Choose | None:
+        """The in-period domain guard (``domain_guard_box``) for this step: the manual W_df from
+        the first step of an agent period outside its box to the period's end."""
+        if self.in_guard is None:
+            return None
+        guard = self.in_guard
+        return lambda error, w: guard.choose(step, w, error, vx, vy, r)
+
+    def _guarded_source(self, source: str) -> str:
+        guard = self.in_guard
+        return "domain_guard" if guard is not None and guard.last_replaced else source
 
     def _publish_step(self, step: int, header: object, out: object, w: np.ndarray,
                       source: str) -> None:
@@ -264,6 +292,8 @@ class ControllerNode(StandardControllerMixin, Node):
                 "rejected_driver_input": self.in_input.rejected,
                 "rejected_w_df": self.in_w.rejected,
                 "weight_waits_timed_out": self.weight_waits_timed_out,
+                "domain_guard_steps": self.in_guard.steps_replaced
+                if self.in_guard is not None else 0,
                 "driver_input_substitutions": self.input_substitutions,
                 "inputs": self.cfg["inputs"],
                 **(self._standard_diagnostics() if self.standard else {})}

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tv_controller.controller import ControlOutput, TorqueVectoringController
+from tv_controller.controller import Choose, ControlOutput, TorqueVectoringController
 from tv_controller.measured import ImuForces, StandardSample
 from tv_controller.params import ControllerParams
 from tv_controller.wheel_model import WheelModel
@@ -56,15 +56,15 @@ class StandardInputController:
             self.wheels.reset()
 
     def step(self, s: StandardSample, w_df: np.ndarray | None = None,
-             checked: bool = False) -> ControlOutput:
-        """One control step (the samples in time order; W_df as in
+             checked: bool = False, choose: Choose | None = None) -> ControlOutput:
+        """One control step (the samples in time order; W_df and ``choose`` as in
         `TorqueVectoringController.step`)."""
         actual = self.imu.update(s.t, s.a_x, s.a_y, s.gyro_z)
         if self.wheels is None:
             return self.core.step_measured(s.delta, s.tff, s.vx, s.vy, s.r, actual, None, None,
-                                           w_df, checked)
+                                           w_df, checked, choose)
         fx = self.wheels.wheel_forces(s.vx, s.vy, s.r, s.delta, actual[1])
         out = self.core.step_measured(s.delta, s.tff, s.vx, s.vy, s.r, actual,
-                                      self.wheels.t_act, fx, w_df, checked)
+                                      self.wheels.t_act, fx, w_df, checked, choose)
         self.wheels.command(out.torque)
         return out

@@ -30,6 +30,7 @@ from tv_common.frames import yaw_to_quaternion
 from tv_controller.closed_loop import WdfSpec, _Base
 from tv_controller.measured import StandardObserver, StandardSample, Unwrapper
 from tv_controller.metrics import Metrics, compute_metrics
+from tv_controller.observation_box import InPeriodGuard
 from tv_controller.params import E_MU, ControllerParams
 from tv_controller.scenario import sample_driver_inputs
 from tv_controller.standard_controller import StandardInputController
@@ -109,6 +110,8 @@ class StandardInputLoop(_Base):
         buf = np.empty((self.n_steps, N_TRACE))
         w = self._w(self.controller_params.w_df_manual)[0]
         k, terminated, n_clipped = 0, False, 0
+        guard = None if self.in_period_guard is None else InPeriodGuard(
+            self.guard_box, self.in_period_guard[2], self.steps_per_agent)
         while k < self.n_steps and not terminated:
             t = round(k * self.dt_control * 1e9) * 1e-9  # as the graph's stamp (integer ns)
             delta, tff = float(delta_seq[k]), tff_seq[k]
@@ -122,7 +125,11 @@ class StandardInputLoop(_Base):
             if k % self.steps_per_agent == 0:
                 w, n = self._w(schedule(k // self.steps_per_agent, obs))
                 n_clipped += n
-            out = ctrl.step(sample, w, checked=True)
+            choose = None
+            if guard is not None:
+                def choose(error, w_k, k=k, s=sample):
+                    return guard.choose(k, w_k, error, s.vx, s.vy, s.r)
+            out = ctrl.step(sample, w, checked=True, choose=choose)
             row = buf[k]
             row[T_T] = t
             row[T_STATE:T_STATE + N_STATE] = x
@@ -136,13 +143,14 @@ class StandardInputLoop(_Base):
             row[T_P] = out.P
             row[T_TORQUE:T_TORQUE + 4] = out.torque
             row[T_CORR:T_CORR + 4] = out.correction
-            row[T_WDF:T_WDF + 4] = w
+            row[T_WDF:T_WDF + 4] = out.w_df
             row[T_BETA] = math.atan2(x[S_VY], x[S_VX])
             row[T_MUHAT] = ctrl.core.est[E_MU]
             advance_nb(x, delta, np.ascontiguousarray(out.torque), mu, self.p, self.dt_physics,
                        self.n_sub)
             k += 1
             terminated = bool(is_terminated_nb(x))
+        self.guard_steps = 0 if guard is None else guard.steps_replaced
         trace = Trace(buf[:k].copy(), x.copy(), terminated, k * self.dt_control, mu, float(v0),
                       self.tv_enabled, n_clipped)
         return trace, compute_metrics(trace, self.c)

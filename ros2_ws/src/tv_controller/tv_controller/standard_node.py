@@ -82,9 +82,10 @@ class StandardControllerMixin:
         imu, di = pair
         sample = self.std_in.sample(msg, ns, imu, di)
         w, source = weights
-        out = self.std_core.step(sample, w, checked=True)
+        out = self.std_core.step(sample, w, checked=True,
+                                 choose=self._guard(step, sample.vx, sample.vy, sample.r))
         self._publish_step(step, Header(stamp=msg.header.stamp, frame_id=topics.BASE_FRAME), out,
-                           w, source)
+                           out.w_df, self._guarded_source(source))
 
     def _standard_diagnostics(self) -> dict[str, object]:
         return {**self.std_in.diagnostics(), "steps_without_imu": self.steps_without_imu,

@@ -3,102 +3,125 @@ manual tuning.
 
 A DDPG policy is trained on one manoeuvre over a range of μ and speeds; on other manoeuvres its
 weights are extrapolation (docs/results.md: on the handling suite the shipped policy's max |e_x|
-is above manual's in 91 of 92 cases). The guard keeps the box of the observations the policy
-meets on its own training distribution — per entry e_x, e_y, e_Mz (N, N, N m), vx, vy (m/s) and
-r (rad/s), min … max over greedy runs on `CALIBRATION_RUNS` seeded draws — widened by ``margin``
-× its span on each side. An agent period whose observation leaves the box gets the manual W_df.
+is above manual's in 91 of 92 cases). The guard keeps two boxes of what the policy meets on its
+own training distribution — per entry e_x, e_y, e_Mz (N, N, N m), vx, vy (m/s) and r (rad/s),
+min … max over greedy runs on `CALIBRATION_RUNS` seeded draws, widened by ``margin`` × the span
+on each side (`tv_controller.observation_box.ObservationBox`):
 
-It can act only at the agent periods (2 Hz): a manoeuvre that starts inside a period whose
-observation was inside the box (a steering step from straight driving) runs that period on the
-policy's weights. Measured in ``scripts/domain_guard_check.py`` (docs/results.md).
+- ``period``: the observations at the agent periods. An agent period whose observation leaves it
+  gets the manual W_df (`GuardedTuner`, in the tuner).
+- ``step``: the controller's error and state at every control step. After a step outside it, the
+  rest of that agent period runs on the manual W_df (`InPeriodGuard` in the controller node,
+  `ClosedLoop.set_in_period_guard` in-process): a steering step from straight driving starts
+  inside a period whose first observation was inside, which the 2 Hz tuner cannot see.
+
+`GuardBoxes` is stored next to a policy (`guard_path`: ``policy.guard.json``; `tv guard`), so a
+node loads it instead of calibrating. Measured in ``scripts/domain_guard_check.py``
+(docs/results.md).
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tv_controller.observation import OBS_NAMES
+from tv_controller.observation_box import (
+    GUARD_FILE_FORMAT,
+    GUARDED,
+    GUARDED_INDEX,
+    ObservationBox,
+    read_guard_file,
+)
 from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
 
-#: observation entries the box bounds (the pose is no input of a deployable policy)
-GUARDED = ("e_x", "e_y", "e_Mz", "vx", "vy", "r")
-GUARDED_INDEX = tuple(OBS_NAMES.index(name) for name in GUARDED)
-#: widening of the box on each side, as a share of its span; chosen on the held-out manoeuvres
+__all__ = ["GUARDED", "GUARDED_INDEX", "ObservationBox", "GuardBoxes", "GuardedTuner",
+           "calibrate_boxes", "guard_path"]
+
+#: widening of the boxes on each side, as a share of the span; chosen on the held-out manoeuvres
 #: and validation conditions (scripts/domain_guard_check.py): 0.1 replaces no validation
-#: period (0 replaced 0.3 %) and as many held-out periods as 0 does
+#: period or step (0 replaced 0.3 % of the periods) and as many held-out periods as 0 does
 DEFAULT_MARGIN = 0.1
 CALIBRATION_RUNS = 200
 CALIBRATION_SEED = 777
 
 
 @dataclass(frozen=True)
-class ObservationBox:
-    """Per-entry bounds ``low``/``high`` (SI units) of the `GUARDED` observation entries."""
+class GuardBoxes:
+    """The tuner's box (``period``) and the controller's (``step``) of one policy, with how they
+    were made (``margin``, ``runs``, ``seed``, ``controller_params``: preset name or "")."""
 
-    low: tuple[float, ...]
-    high: tuple[float, ...]
+    period: ObservationBox
+    step: ObservationBox
+    margin: float = DEFAULT_MARGIN
+    runs: int = CALIBRATION_RUNS
+    seed: int = CALIBRATION_SEED
+    controller_params: str = ""
 
-    def __post_init__(self) -> None:
-        lo, hi = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
-        if lo.shape != (len(GUARDED),) or hi.shape != (len(GUARDED),):
-            raise ValueError(f"an observation box needs {len(GUARDED)} low and high bounds "
-                             f"({', '.join(GUARDED)})")
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
-            raise ValueError("observation box bounds must be finite with low <= high")
-
-    @classmethod
-    def of(cls, observations: ArrayLike, margin: float = DEFAULT_MARGIN) -> ObservationBox:
-        """The box of full observations (N, 9), widened by ``margin`` × span on each side."""
-        obs = np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX]
-        if len(obs) == 0 or not np.all(np.isfinite(obs)):
-            raise ValueError("an observation box needs at least one finite observation")
-        return cls(tuple(obs.min(axis=0).tolist()), tuple(obs.max(axis=0).tolist())).widened(margin)
-
-    def widened(self, margin: float) -> ObservationBox:
-        """This box widened by ``margin`` × its span on each side."""
-        if not (np.isfinite(margin) and margin >= 0.0):
-            raise ValueError(f"margin must be a finite number >= 0, got {margin}")
-        lo, hi = np.asarray(self.low), np.asarray(self.high)
-        span = hi - lo
-        return ObservationBox(tuple((lo - margin * span).tolist()),
-                              tuple((hi + margin * span).tolist()))
-
-    def contains(self, observations: ArrayLike) -> NDArray[np.bool_]:
-        """Whether each observation (9,) or (N, 9) lies inside the box (non-finite: outside)."""
-        obs = np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX]
-        inside = (obs >= np.asarray(self.low)) & (obs <= np.asarray(self.high))
-        return np.all(inside, axis=1)
+    def widened(self, margin: float) -> GuardBoxes:
+        """Both boxes widened by ``margin`` × span (on top of this one's margin)."""
+        return GuardBoxes(self.period.widened(margin), self.step.widened(margin),
+                          self.margin + margin, self.runs, self.seed, self.controller_params)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"entries": list(GUARDED), "low": list(self.low), "high": list(self.high)}
+        return {"format": GUARD_FILE_FORMAT, "margin": self.margin, "runs": self.runs,
+                "seed": self.seed, "controller_params": self.controller_params,
+                "period": self.period.to_dict(), "step": self.step.to_dict()}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> ObservationBox:
-        if list(data.get("entries", [])) != list(GUARDED):
-            raise ValueError(f"observation box entries must be {list(GUARDED)}")
-        return cls(tuple(data["low"]), tuple(data["high"]))
+    def from_dict(cls, data: dict[str, Any]) -> GuardBoxes:
+        if not isinstance(data, dict) or data.get("format") != GUARD_FILE_FORMAT:
+            raise ValueError(f"not a domain-guard file (expected format {GUARD_FILE_FORMAT!r})")
+        return cls(ObservationBox.from_dict(data["period"]), ObservationBox.from_dict(data["step"]),
+                   float(data["margin"]), int(data["runs"]), int(data["seed"]),
+                   str(data.get("controller_params", "")))
+
+    def save(self, path: Path) -> None:
+        """Write as JSON (atomically: a temporary file renamed)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path) -> GuardBoxes:
+        """Read `save`'s JSON; a missing or malformed file raises ValueError naming it."""
+        data = read_guard_file(path)
+        try:
+            return cls.from_dict(data)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: not a valid domain-guard file ({exc})") from exc
 
 
-def calibrate_box(tuner: Tuner, controller_params: Any = None, margin: float = DEFAULT_MARGIN,
-                  runs: int = CALIBRATION_RUNS, seed: int = CALIBRATION_SEED,
-                  mu_range: Sequence[float] | None = None,
-                  v0_kmh_range: Sequence[float] | None = None,
-                  vehicle_params: Any = None) -> ObservationBox:
-    """The box of what ``tuner`` observes, greedy, on ``runs`` draws (``seed``) of its training
+def guard_path(policy_path: Path) -> Path:
+    """Where a policy's `GuardBoxes` live: ``<policy>.guard.json`` beside it."""
+    policy_path = Path(policy_path)
+    return policy_path.with_name(policy_path.stem + ".guard.json")
+
+
+def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float = DEFAULT_MARGIN,
+                    runs: int = CALIBRATION_RUNS, seed: int = CALIBRATION_SEED,
+                    mu_range: Sequence[float] | None = None,
+                    v0_kmh_range: Sequence[float] | None = None,
+                    vehicle_params: Any = None, preset_name: str = "") -> GuardBoxes:
+    """The boxes of what ``tuner`` meets, greedy, on ``runs`` draws (``seed``) of its training
     distribution (default the paper's; the paper manoeuvre) with ``controller_params`` and
-    ``vehicle_params`` (None: the defaults). Deterministic; ~2 s for 200 runs."""
+    ``vehicle_params`` (None: the defaults): the observations at its agent periods and the
+    error and state of every control step. Deterministic; ~2 s for 200 runs."""
     from tv_common.units import kmh_to_mps
     from tv_controller.closed_loop import ClosedLoop
+    from tv_controller.trace import T_ERR, T_STATE
     from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
     from tv_rl_tuner.training.returns import evaluation_conditions
 
     loop = ClosedLoop(vehicle_params, controller_params)
     seen: list[NDArray[np.float64]] = []
+    steps: list[NDArray[np.float64]] = []
 
     def act(_j: int, obs: NDArray[np.float64]) -> NDArray[np.float64]:
         seen.append(np.array(obs, dtype=float))
@@ -106,8 +129,13 @@ def calibrate_box(tuner: Tuner, controller_params: Any = None, margin: float = D
 
     ranges = (tuple(mu_range or MU_RANGE), tuple(v0_kmh_range or V0_KMH_RANGE))
     for mu, v0 in evaluation_conditions(runs, seed, *ranges):
-        loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)
-    return ObservationBox.of(seen, margin)
+        trace, _ = loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)
+        # full observations of every step: error and the first six states (SPEC §5)
+        steps.append(np.concatenate([trace.data[:, T_ERR:T_ERR + 3],
+                                     trace.data[:, T_STATE:T_STATE + 6]], axis=1))
+    return GuardBoxes(ObservationBox.of(seen, margin), ObservationBox.of(np.concatenate(steps),
+                                                                         margin),
+                      margin, runs, seed, preset_name)
 
 
 class GuardedTuner(Tuner):

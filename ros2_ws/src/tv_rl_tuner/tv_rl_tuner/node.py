@@ -37,6 +37,7 @@ from tv_controller.cim import CommandInterpreter
 from tv_controller.params import controller_array, load_controller_params, validate_w_df
 from tv_controller.standard_inputs import STANDARD_PARAMS
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
+from tv_rl_tuner.domain_guard import GuardedTuner
 from tv_rl_tuner.managed import ManagedTunerMixin
 from tv_rl_tuner.shipped import SHIPPED_POLICY, shipped_ga, shipped_policy  # noqa: F401
 from tv_rl_tuner.standard_tuner import StandardTunerMixin
@@ -59,8 +60,10 @@ PARAMS = [
     Param("policy_path", "", "tv train checkpoint (mode policy); empty: the shipped policy of "
           "the preset"),
     Param("domain_guard", False, "mode policy: manual W_df in agent periods whose observation "
-          "leaves the box the policy meets on its training distribution (computed at configure, "
-          "~2 s; beyond the paper, tv_rl_tuner/domain_guard.py)"),
+          "leaves the box the policy meets on its training distribution (beyond the paper, "
+          "tv_rl_tuner/domain_guard.py; the controller's half: its domain_guard_box)"),
+    Param("domain_guard_box", "", "domain guard boxes (tv guard); empty: POLICY.guard.json "
+          "beside the policy, else calibrated at configure (~2 s)"),
     Param("seed", 0, "seed of mode random", 0, 2**31 - 1),
     Param("trigger", "timer", "when to publish", choices=("timer", "state")),
     Param("agent_period", 0.5, "agent period [s]", 0.01, 60.0),
@@ -141,10 +144,11 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         self.source = {"manual": "manual", "ga": "ga", "policy": "ddpg",
                        "random": "random"}[cfg["mode"]]
         self.guard = None
-        if cfg["domain_guard"] and cfg["mode"] == "policy":
-            from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_box
-
-            box = calibrate_box(self.tuner, cparams, vehicle_params=load_params(cfg["vehicle"]))
+        if cfg["domain_guard"] and cfg["mode"] != "policy":
+            self.get_logger().warning(f"domain_guard applies to mode policy: ignored in mode "
+                                      f"{cfg['mode']}")
+        elif cfg["domain_guard"]:
+            box = self._guard_box(cfg, cparams)
             self.tuner = self.guard = GuardedTuner(self.tuner, box, self.manual)
         if cfg["inputs"] == "standard" and getattr(self.tuner, "reads_pose", False):
             self.get_logger().warning(
@@ -246,6 +250,19 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         self._publish_for(st, di, self.agent_step)
 
     # ------------------------------------------------------------------ output
+    def _guard_box(self, cfg: dict, cparams: object) -> object:
+        """The tuner's domain-guard box: from ``domain_guard_box``, else the policy's
+        ``POLICY.guard.json``, else calibrated now (~2 s, loads numba)."""
+        from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_boxes, guard_path
+
+        policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])
+        path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] else guard_path(policy)
+        if cfg["domain_guard_box"] or path.is_file():
+            return GuardBoxes.load(path).period
+        self.get_logger().info(f"no {path}: calibrating the domain guard (tv guard stores it)")
+        return calibrate_boxes(self.tuner, cparams,
+                               vehicle_params=load_params(cfg["vehicle"])).period
+
     def observation(self, st: VehicleState, di: DriverInput | None,
                     update: bool = False) -> np.ndarray:
         """s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] (SI) from a state and its driver input

@@ -17,7 +17,14 @@ import json
 import sys
 import time
 
-from tv_bringup.arguments import input_file, load_policy, nonempty, output_dir, output_file
+from tv_bringup.arguments import (
+    guard_boxes,
+    input_file,
+    load_policy,
+    nonempty,
+    output_dir,
+    output_file,
+)
 from tv_bringup.errors import CliError
 from tv_controller.params import load_controller_params
 
@@ -29,8 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also run this DDPG checkpoint with the preset under test")
     parser.add_argument("--guard", action="store_true",
                         help="run the policy behind the domain guard: manual W_df in agent "
-                        "periods whose observation leaves the box the policy meets on its "
-                        "training distribution (beyond the paper; tv_rl_tuner.domain_guard)")
+                        "periods whose observation, and for the rest of a period after a "
+                        "control step whose error and state, leave the boxes the policy meets "
+                        "on its training distribution (beyond the paper; the policy's "
+                        "POLICY.guard.json if there is one, else calibrated now; "
+                        "tv_rl_tuner.domain_guard)")
     parser.add_argument("--vehicle", type=nonempty, default="paper",
                         help="vehicle parameter set or YAML")
     parser.add_argument("--json", type=output_file, default=None, metavar="PATH",
@@ -59,15 +69,12 @@ def main(args: argparse.Namespace) -> int:
         vp = load_params(args.vehicle)
     except (FileNotFoundError, ValueError) as exc:
         raise CliError(str(exc)) from exc
-    tuner = None
+    tuner, guard = None, None
     if args.policy is not None:
         tuner = load_policy(args.policy, cp)
-        tuner.name = "ddpg"
+        tuner.name = "ddpg_guarded" if args.guard else "ddpg"
         if args.guard:
-            from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_box
-
-            tuner = GuardedTuner(tuner, calibrate_box(tuner, cp))
-            tuner.name = "ddpg_guarded"
+            guard = guard_boxes(args.policy, tuner, cp, args.controller_params)
     elif args.guard:
         raise CliError("--guard needs --policy")
     t0 = time.perf_counter()
@@ -77,7 +84,7 @@ def main(args: argparse.Namespace) -> int:
     with tqdm(total=n_cases * n_variants, desc="handling suite", unit="run",
               file=sys.stderr) as bar:
         suite = run_suite(args.controller_params, args.vehicle, tuner, args.fast, bar.update,
-                          calibration)
+                          calibration, guard)
     wall = time.perf_counter() - t0
     print(format_tables(suite))
     print(f"\n{len(suite.results)} runs in {wall:.1f} s", file=sys.stderr)

@@ -83,9 +83,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", type=input_file, default=None,
                         help="DDPG checkpoint for --weights policy (default: the shipped policy)")
     parser.add_argument("--domain-guard", action="store_true",
-                        help="with --weights policy: the tuner sends the manual W_df in agent "
-                        "periods whose observation leaves the box the policy meets on its "
-                        "training distribution (beyond the paper; docs/results.md)")
+                        help="with --weights policy: the manual W_df in agent periods whose "
+                        "observation leaves the box the policy meets on its training "
+                        "distribution (tuner), and for the rest of a period from a control step "
+                        "outside the box of its steps (controller); the boxes from the "
+                        "policy's POLICY.guard.json ('tv guard'); beyond the paper, "
+                        "docs/results.md")
     parser.add_argument("--ga", type=input_file, default=None,
                         help="tv ga result JSON for --weights ga")
     parser.add_argument("--seed", type=parameter_type("tv_tuner", "seed"), default=0,
@@ -148,6 +151,28 @@ def check_inputs(args: argparse.Namespace) -> str | None:
         path = args.policy or shipped_policy(args.controller_params)
         if not Path(path).is_file():
             return f"policy checkpoint not found: {path} (train one with 'tv train')"
+        if getattr(args, "domain_guard", False):
+            return _check_guard_file(args, Path(path))
+    return None
+
+
+def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
+    """Why ``--domain-guard`` cannot run ``policy`` (no or a bad guard file), or None."""
+    from tv_bringup.supervisor import domain_guard_file
+    from tv_rl_tuner.domain_guard import GuardBoxes
+
+    path = domain_guard_file(args)
+    make = f"tv guard {policy} --controller-params {args.controller_params}"
+    if not path.is_file():
+        return f"--domain-guard: no {path} beside the policy: make it with '{make}'"
+    try:
+        boxes = GuardBoxes.load(path)
+    except ValueError as exc:
+        return f"--domain-guard: {exc}"
+    if boxes.controller_params not in ("", args.controller_params):
+        return (f"--domain-guard: {path} was made for controller preset "
+                f"{boxes.controller_params!r}, not {args.controller_params!r}: remake it with "
+                f"'{make}'")
     return None
 
 

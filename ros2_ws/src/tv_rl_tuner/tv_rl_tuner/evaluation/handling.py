@@ -211,11 +211,14 @@ class HandlingSuite:
 
 def run_suite(preset: str = "envelope", vehicle: str = "paper", tuner: Tuner | None = None,
               fast: bool = False, progress: Any = None,
-              calibration: dict[str, float] | None = None) -> HandlingSuite:
+              calibration: dict[str, float] | None = None,
+              guard: Any = None) -> HandlingSuite:
     """Run every case for no TV (with ``preset``'s reference for the yaw-rate error), the
     ``paper`` and ``envelope`` presets and ``preset`` with manual weights, and ``tuner`` (named
     by its ``name``) with ``preset``. ``progress(n)`` is called after each run; ``calibration``
-    is `steering_calibration` of the vehicle if the caller has it already."""
+    is `steering_calibration` of the vehicle if the caller has it already; ``guard``
+    (`domain_guard.GuardBoxes`) runs ``tuner`` behind the domain guard, in the tuner and in the
+    controller."""
     vp = load_params(vehicle)
     cal = calibration if calibration is not None else steering_calibration(vp)
     cases = make_cases(cal, fast)
@@ -227,7 +230,13 @@ def run_suite(preset: str = "envelope", vehicle: str = "paper", tuner: Tuner | N
         **{n: (ClosedLoop(vp, cp), None) for n, cp in presets.items()},
     }
     if tuner is not None:
-        loops[tuner.name] = (ClosedLoop(vp, presets[preset]), tuner)
+        tuner_loop = ClosedLoop(vp, presets[preset])
+        if guard is not None:
+            from tv_rl_tuner.domain_guard import GuardedTuner
+
+            tuner = GuardedTuner(tuner, guard.period, presets[preset].w_df_manual)
+            tuner_loop.set_in_period_guard(guard.step)
+        loops[tuner.name] = (tuner_loop, tuner)
     suite = HandlingSuite(cal, preset, list(loops), cases)
     for case in cases:
         for variant, (loop, tn) in loops.items():

@@ -1,0 +1,68 @@
+"""``tv guard``: calibrate a policy's domain guard (beyond the paper) and store it beside it.
+
+The guard's two boxes (`tv_rl_tuner.domain_guard`) are what the policy meets, greedy, on 200
+seeded runs of its training distribution: its observations at the agent periods (the tuner's
+box) and the controller's error and state at every control step (the controller's). Stored as
+``POLICY.guard.json``, where ``tv launch --domain-guard``, the tuner node (``domain_guard``) and
+the controller node (``domain_guard_box``) and ``tv handling --guard`` find it.
+
+Example::
+
+    tv guard runs/ddpg-0/policy.pt --controller-params envelope
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from tv_bringup.arguments import input_file, load_policy, nonempty, output_file, positive_int
+from tv_bringup.errors import CliError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("policy", type=input_file, metavar="CKPT", help="DDPG checkpoint")
+    parser.add_argument("--controller-params", type=nonempty, default="envelope", metavar="NAME",
+                        help="controller preset the policy runs with (default: envelope)")
+    parser.add_argument("--runs", type=positive_int, default=None,
+                        help="calibration runs (default 200)")
+    parser.add_argument("--margin", type=float, default=None,
+                        help="widening of each box, share of its span per side (default 0.1)")
+    parser.add_argument("--out", type=output_file, default=None, metavar="PATH",
+                        help="where to write (default: POLICY.guard.json beside the policy)")
+    parser.epilog = "example:\n  tv guard runs/ddpg-0/policy.pt --controller-params envelope"
+
+
+def main(args: argparse.Namespace) -> int:
+    from tv_controller.params import load_controller_params
+    from tv_rl_tuner.domain_guard import (
+        CALIBRATION_RUNS,
+        DEFAULT_MARGIN,
+        calibrate_boxes,
+        guard_path,
+    )
+
+    margin = DEFAULT_MARGIN if args.margin is None else args.margin
+    if not (margin >= 0.0 and margin < 10.0):
+        raise CliError(f"--margin must be in [0, 10), got {args.margin}")
+    try:
+        cp = load_controller_params(args.controller_params)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CliError(str(exc)) from exc
+    tuner = load_policy(args.policy, cp)
+    out: Path = args.out or guard_path(args.policy)
+    t0 = time.perf_counter()
+    boxes = calibrate_boxes(tuner, cp, margin, args.runs or CALIBRATION_RUNS,
+                            preset_name=args.controller_params)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    boxes.save(out)
+    print(f"wrote {out} ({boxes.runs} runs, margin {boxes.margin:g}, "
+          f"{time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    for name, box in (("tuner (agent periods)", boxes.period), ("controller (steps)", boxes.step)):
+        cells = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]"
+                          for n, lo, hi in zip(box.to_dict()["entries"], box.low, box.high,
+                                               strict=True))
+        print(f"{name}: {cells}")
+    return 0

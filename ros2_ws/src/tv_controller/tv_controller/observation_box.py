@@ -1,0 +1,144 @@
+"""The box of observations a learned tuner was trained on, and the controller's half of the
+domain guard (beyond the paper; `tv_rl_tuner.domain_guard` calibrates the boxes).
+
+A tuner acts at the agent periods (2 Hz); a manoeuvre that starts inside a period whose first
+observation lay inside the box (a steering step from straight driving) would run that period on
+the policy's weights. `InPeriodGuard` closes that gap at the control rate: once the controller's
+own error and state of a control step leave the box of what the policy's control steps met on
+its training distribution, the rest of that agent period runs on the fallback (manual) W_df. The
+in-process loop runs the same rule in its numba kernel (`loop_kernels.run_steps_guarded_nb`).
+No numba here: the tuner node imports this module.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tv_controller.observation import OBS_NAMES
+
+#: the "format" of a domain-guard file (`tv_rl_tuner.domain_guard.GuardBoxes`, `tv guard`)
+GUARD_FILE_FORMAT = "tv domain guard boxes 1"
+#: observation entries a box bounds (the pose is no input of a deployable policy)
+GUARDED = ("e_x", "e_y", "e_Mz", "vx", "vy", "r")
+GUARDED_INDEX = tuple(OBS_NAMES.index(name) for name in GUARDED)
+
+
+@dataclass(frozen=True)
+class ObservationBox:
+    """Per-entry bounds ``low``/``high`` (N, N, N m, m/s, m/s, rad/s) of the `GUARDED`
+    observation entries."""
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        lo, hi = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
+        if lo.shape != (len(GUARDED),) or hi.shape != (len(GUARDED),):
+            raise ValueError(f"an observation box needs {len(GUARDED)} low and high bounds "
+                             f"({', '.join(GUARDED)})")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
+            raise ValueError("observation box bounds must be finite with low <= high")
+
+    @classmethod
+    def of(cls, observations: ArrayLike, margin: float = 0.0) -> ObservationBox:
+        """The box of full observations (N, 9), widened by ``margin`` × span on each side."""
+        obs = np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX]
+        if len(obs) == 0 or not np.all(np.isfinite(obs)):
+            raise ValueError("an observation box needs at least one finite observation")
+        return cls(tuple(obs.min(axis=0).tolist()), tuple(obs.max(axis=0).tolist())).widened(margin)
+
+    def widened(self, margin: float) -> ObservationBox:
+        """This box widened by ``margin`` × its span on each side."""
+        if not (np.isfinite(margin) and margin >= 0.0):
+            raise ValueError(f"margin must be a finite number >= 0, got {margin}")
+        lo, hi = np.asarray(self.low), np.asarray(self.high)
+        span = hi - lo
+        return ObservationBox(tuple((lo - margin * span).tolist()),
+                              tuple((hi + margin * span).tolist()))
+
+    def contains(self, observations: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each observation (9,) or (N, 9) lies inside the box (non-finite: outside)."""
+        obs = np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX]
+        inside = (obs >= np.asarray(self.low)) & (obs <= np.asarray(self.high))
+        return np.all(inside, axis=1)
+
+    def contains_step(self, error: ArrayLike, vx: float, vy: float, r: float) -> bool:
+        """Whether a control step's force error (3,) and vx, vy (m/s), r (rad/s) lie inside
+        (non-finite: outside) — the rule of `loop_kernels.run_steps_guarded_nb`."""
+        values = (*np.asarray(error, dtype=float).reshape(3).tolist(), vx, vy, r)
+        return all(lo <= v <= hi for v, lo, hi in zip(values, self.low, self.high, strict=True))
+
+    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(low, high) as float64 arrays (6,), for the numba kernel."""
+        return np.array(self.low, dtype=np.float64), np.array(self.high, dtype=np.float64)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"entries": list(GUARDED), "low": list(self.low), "high": list(self.high)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ObservationBox:
+        if list(data.get("entries", [])) != list(GUARDED):
+            raise ValueError(f"observation box entries must be {list(GUARDED)}")
+        return cls(tuple(data["low"]), tuple(data["high"]))
+
+
+@dataclass
+class InPeriodGuard:
+    """Latch of the controller: from the first control step of an agent period
+    (``steps_per_period`` control steps) whose force error and state leave ``box``, the rest of
+    that period gets ``fallback`` — the rule of `loop_kernels.run_steps_guarded_nb`.
+
+    Per step, once its error is known (``TorqueVectoringController.step(choose=...)``):
+    ``w = guard.choose(k, w, error, vx, vy, r)``; ``last_replaced`` says whether it replaced."""
+
+    box: ObservationBox
+    fallback: NDArray[np.float64]
+    steps_per_period: int
+    period: int = -1
+    tripped: bool = False
+    last_replaced: bool = False
+    steps_replaced: int = field(default=0)
+
+    def choose(self, step: int, w: NDArray[np.float64], error: ArrayLike, vx: float, vy: float,
+               r: float) -> NDArray[np.float64]:
+        """The W_df of control step ``step``: ``w``, or the fallback once tripped."""
+        period = step // self.steps_per_period
+        if period != self.period:
+            self.period, self.tripped = period, False
+        if not self.tripped and not self.box.contains_step(error, vx, vy, r):
+            self.tripped = True
+        self.last_replaced = self.tripped
+        if self.tripped:
+            self.steps_replaced += 1
+            return self.fallback
+        return w
+
+
+def read_guard_file(path: Path) -> dict[str, Any]:
+    """The JSON of a domain-guard file; ValueError naming the file if missing or not one."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"domain-guard file not found: {path} (make it with: tv guard POLICY)")
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a valid domain-guard file ({exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != GUARD_FILE_FORMAT:
+        raise ValueError(f"{path}: not a domain-guard file (expected format "
+                         f"{GUARD_FILE_FORMAT!r})")
+    return data
+
+
+def load_step_box(path: Path) -> ObservationBox:
+    """The controller's box (``step``) of a domain-guard file."""
+    data = read_guard_file(path)
+    try:
+        return ObservationBox.from_dict(data["step"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a valid domain-guard file ({exc})") from exc
