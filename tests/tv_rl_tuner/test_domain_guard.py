@@ -13,10 +13,10 @@ import pytest
 from tv_bringup.cli import main as tv_main
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.controller import TorqueVectoringController
-from tv_controller.observation_box import InPeriodGuard, load_step_box
+from tv_controller.observation_box import STEP_ENTRIES, InPeriodGuard, load_step_box
 from tv_controller.params import load_controller_params
 from tv_controller.scenario import sample_driver_inputs
-from tv_controller.trace import T_ERR, T_STATE, T_TORQUE, T_WDF
+from tv_controller.trace import T_TORQUE, T_WDF
 from tv_rl_tuner.domain_guard import (
     GUARDED_INDEX,
     GuardBoxes,
@@ -85,10 +85,10 @@ def envelope_policy():
     return cp, policy, calibrate_boxes(policy, cp, runs=40)
 
 
-def _step_rows(trace) -> np.ndarray:
-    """Full observations (N, 9) of every control step of a trace: error and six states."""
-    return np.concatenate([trace.data[:, T_ERR:T_ERR + 3], trace.data[:, T_STATE:T_STATE + 6]],
-                          axis=1)
+def _step_values(trace) -> np.ndarray:
+    """The controller's box entries (`STEP_ENTRIES`) of every control step of a trace."""
+    return np.column_stack([trace.error, trace.state[:, S_VX], trace.state[:, S_VY],
+                            trace.state[:, S_R], trace.mu_hat])
 
 
 def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
@@ -102,7 +102,7 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     loop = ClosedLoop(vp, cp)
     gentle, _ = loop.run(0.8, 25.0, make_manoeuvre("sine_with_dwell", amplitude_deg=20.0),
                          w_df=[300.0] * 4, duration=3.0)
-    box = ObservationBox.of(_step_rows(gentle))
+    box = ObservationBox.of_values(_step_values(gentle), STEP_ENTRIES)
     harsh = make_manoeuvre("sine_with_dwell", amplitude_deg=60.0)
     w_policy = np.array([300.0, 600.0, 900.0, 1000.0])
     fallback = cp.w_df_manual_array
@@ -120,9 +120,9 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
         tyre_forces_nb(x, delta_seq[k], 0.8, p, fx, fy)
         vx, vy, r = x[S_VX], x[S_VY], x[S_R]
         out = ctrl.step(delta_seq[k], tff_seq[k], vx, vy, r, fx, fy, x[S_TACT:S_TACT + 4],
-                        w_policy, choose=lambda e, w, k=k, vx=vx, vy=vy, r=r:
-                        guard.choose(k, w, e, vx, vy, r))
-        outside[k] = not box.contains_step(out.error, x[S_VX], x[S_VY], x[S_R])
+                        w_policy, choose=lambda e, m, w, k=k, vx=vx, vy=vy, r=r:
+                        guard.choose(k, w, e, vx, vy, r, m))
+        outside[k] = not box.contains_step(out.error, vx, vy, r, out.mu_hat)
         torques[k], weights[k] = out.torque, out.w_df
         advance_nb(x, delta_seq[k], out.torque, 0.8, p, loop.dt_physics, loop.n_sub)
     np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
@@ -140,7 +140,7 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
         assert on_fallback[sl].tolist() == expect.tolist(), f"period {j}"
     assert not on_fallback[:n_per].all() and on_fallback.any()
     # a box holding everything: bit for bit the unguarded run
-    loop.set_in_period_guard(ObservationBox((-1e9,) * 6, (1e9,) * 6))
+    loop.set_in_period_guard(ObservationBox((-1e9,) * 7, (1e9,) * 7, STEP_ENTRIES))
     wide, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
     loop.set_in_period_guard(None)
     plain, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
@@ -150,7 +150,8 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
 
 def test_guard_file_round_trip_and_bad_files(tmp_path):
     lo, hi = (-1.0, -2.0, -3.0, 10.0, -1.0, -0.2), (1.0, 2.0, 3.0, 40.0, 1.0, 0.2)
-    boxes = GuardBoxes(ObservationBox(lo, hi), ObservationBox(lo, tuple(2 * v for v in hi)),
+    boxes = GuardBoxes(ObservationBox(lo, hi),
+                       ObservationBox((*lo, 0.3), (*(2 * v for v in hi), 1.1), STEP_ENTRIES),
                        controller_params="envelope")
     path = guard_path(tmp_path / "policy.pt")
     assert path.name == "policy.guard.json"
@@ -214,6 +215,28 @@ def test_guard_brings_unseen_manoeuvres_back_to_manual(envelope_policy):
         assert (period <= 1.01 * manual) == period_alone_ok, (case.key, period / manual)
         assert both.guard_steps > 0
         assert full.metrics["max_abs_ex"] <= manual * (1 + 1e-9), case.key
+
+
+def test_friction_estimate_in_the_box_catches_a_road_never_trained_on(envelope_policy):
+    """The out-of-distribution case (μ 0.3, 80 km/h, 50° step; trained on μ 0.4–0.6): the car
+    drives inside the error/state boxes for seconds on the policy's weights, which build up a
+    correction the later step then starts from; without μ̂ in the controller's box max |e_x|
+    stays well above manual's, with it (μ̂ 0.30 against a box from 0.34) the run is manual's."""
+    cp, policy, boxes = envelope_policy
+    vp = load_params("paper")
+    case = Case("ood", 0.3, 80.0)
+    loop = ClosedLoop(vp, cp)
+    manual = run_case(case, "manual", loop, vp).metrics["max_abs_ex"]
+    step = boxes.step
+    no_mu = ObservationBox(step.low[:6], step.high[:6])
+    results = {}
+    for name, box in (("without", no_mu), ("with", step)):
+        loop.set_in_period_guard(box)
+        results[name] = run_case(case, "ddpg", loop, vp,
+                                 GuardedTuner(policy, boxes.period)).metrics["max_abs_ex"]
+    assert step.entries[-1] == "mu_hat" and step.low[-1] > 0.3
+    assert results["without"] > 1.2 * manual
+    assert results["with"] <= manual * (1 + 1e-9)
 
 
 def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):

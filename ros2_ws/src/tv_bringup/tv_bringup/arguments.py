@@ -214,7 +214,7 @@ def load_policy(path: Path, controller_params: object = None, flag: str = "--pol
 def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
                 preset_name: str) -> object:
     """The `tv_rl_tuner.domain_guard.GuardBoxes` of a policy: its ``POLICY.guard.json`` when
-    that was made with controller preset ``preset_name``, else calibrated now (~2 s, said on
+    that was made with controller preset ``preset_name``, else calibrated now (4–7 s, said on
     stderr); a malformed file is a `CliError`."""
     import sys
 

@@ -47,8 +47,9 @@ from tv_controller.params import (
     validate_w_df,
 )
 
-#: ``choose(error (3,), w_df (4,)) -> w_df``: W_df picked once a step's error is known
-Choose = Callable[[np.ndarray, np.ndarray], np.ndarray]
+#: ``choose(error (3,), mu_hat, w_df (4,)) -> w_df``: W_df picked once a step's error and the
+#: friction estimate its CIM used are known
+Choose = Callable[[np.ndarray, float, np.ndarray], np.ndarray]
 
 
 @njit(cache=True)
@@ -197,9 +198,9 @@ class TorqueVectoringController:
 
         ``checked=True`` skips that check: the caller guarantees a float64 (4,) array inside the
         bounds (the ROS node validates weights once, on receipt, not 100 times a second).
-        ``choose(error (3,), w) -> w``: the W_df actually used, picked once this step's error
-        is known (the in-period domain guard, `observation_box.InPeriodGuard`); it must return
-        ``w`` or validated weights."""
+        ``choose(error (3,), mu_hat, w) -> w``: the W_df actually used, picked once this step's
+        error and friction estimate are known (the in-period domain guard,
+        `observation_box.InPeriodGuard`); it must return ``w`` or validated weights."""
         w = self._weights(w_df, checked)
         if choose is not None:
             fxa = np.ascontiguousarray(fx, dtype=np.float64)
@@ -286,7 +287,7 @@ class TorqueVectoringController:
         tffa = np.ascontiguousarray(tff, dtype=np.float64)
         cim_error_nb(float(delta), tffa, float(vx), float(vy), float(r), self._act, t_act,
                      self.est, self.c, self._des, self._err)
-        w = choose(self._err.copy(), w)
+        w = choose(self._err.copy(), float(self.est[E_MU]), w)
         p = command_nb(float(delta), tffa, self._err, fx, t_act, w, self.u, self.c,
                        self.tv_enabled, wheel_forces, self._torque)
         return self._output(p, w)

@@ -108,23 +108,28 @@ def _write_row_nb(row, t, x, delta, tff, fx, fy, torque, u, w_df, des, act, err,
 
 
 @njit(cache=True)
-def inside_nb(err, vx, vy, r, low, high):
-    """Whether a step's force error (3,) and vx, vy (m/s), r (rad/s) lie inside [low, high]
-    (6,) — `observation_box.ObservationBox.contains_step`; NaN: outside."""
+def inside_nb(err, vx, vy, r, mu_hat, low, high):
+    """Whether a step's force error (3,), vx, vy (m/s), r (rad/s) and (when low/high have a
+    seventh entry) the friction estimate μ̂ lie inside [low, high] —
+    `observation_box.ObservationBox.contains_step`; NaN: outside."""
     for a in range(3):
         if not (low[a] <= err[a] <= high[a]):
             return False
-    return (low[3] <= vx <= high[3]) and (low[4] <= vy <= high[4]) and (low[5] <= r <= high[5])
+    if not ((low[3] <= vx <= high[3]) and (low[4] <= vy <= high[4])
+            and (low[5] <= r <= high[5])):
+        return False
+    return len(low) < 7 or (low[6] <= mu_hat <= high[6])
 
 
 @njit(cache=True)
 def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallback, low, high,
                          steps_per_period, k0, k1, n_sub, dt_phys, dt_ctrl, tv_on, buf):
     """`run_steps_nb` with the controller's in-period domain guard
-    (`observation_box.InPeriodGuard`): from the first step of an agent period whose force error
-    and (vx, vy, r) leave [low, high], that period runs on ``w_fallback``. The step is
-    `controller_step_nb` in its two halves (`cim_error_nb`, `command_nb`) with W_df picked in
-    between, so an untripped run equals `run_steps_nb` bit for bit.
+    (`observation_box.InPeriodGuard`): from the first step of an agent period whose force
+    error, (vx, vy, r) and friction estimate μ̂ leave [low, high], that period runs on
+    ``w_fallback``. The step is `controller_step_nb` in its two halves (`cim_error_nb`,
+    `command_nb`) with W_df picked in between, so an untripped run equals `run_steps_nb` bit for
+    bit.
     Returns (k_next, terminated, steps run on the fallback)."""
     fx = np.empty(4)
     fy = np.empty(4)
@@ -143,7 +148,7 @@ def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallba
         t_act = x[S_TACT:S_TACT + 4]
         cg_forces_nb(fx, fy, delta, c, act)
         cim_error_nb(delta, tff, x[S_VX], x[S_VY], x[S_R], act, t_act, est, c, des, err)
-        if not tripped and not inside_nb(err, x[S_VX], x[S_VY], x[S_R], low, high):
+        if not tripped and not inside_nb(err, x[S_VX], x[S_VY], x[S_R], est[E_MU], low, high):
             tripped = True
         w = w_fallback if tripped else w_df
         replaced += tripped

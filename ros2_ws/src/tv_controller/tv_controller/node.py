@@ -103,9 +103,9 @@ class ControllerNode(StandardControllerMixin, Node):
                                           self.manual, self.n_agent)
             # and the guard's two-half step (a compile in the middle of a run stalls it)
             self.core.step(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(4), np.zeros(4),
-                           np.zeros(4), choose=lambda _e, w: w)
+                           np.zeros(4), choose=lambda _e, _m, w: w)
             self.core.step_measured(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(3),
-                                    choose=lambda _e, w: w)
+                                    choose=lambda _e, _m, w: w)
             self.core.reset()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.weights: Weights | None = None
@@ -254,7 +254,7 @@ class ControllerNode(StandardControllerMixin, Node):
         if self.in_guard is None:
             return None
         guard = self.in_guard
-        return lambda error, w: guard.choose(step, w, error, vx, vy, r)
+        return lambda error, mu_hat, w: guard.choose(step, w, error, vx, vy, r, mu_hat)
 
     def _guarded_source(self, source: str) -> str:
         guard = self.in_guard

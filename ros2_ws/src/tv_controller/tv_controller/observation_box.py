@@ -27,31 +27,47 @@ GUARD_FILE_FORMAT = "tv domain guard boxes 1"
 #: observation entries a box bounds (the pose is no input of a deployable policy)
 GUARDED = ("e_x", "e_y", "e_Mz", "vx", "vy", "r")
 GUARDED_INDEX = tuple(OBS_NAMES.index(name) for name in GUARDED)
+#: entries of the controller's box: those and the friction estimate μ̂ its CIM used (-)
+STEP_ENTRIES = (*GUARDED, "mu_hat")
 
 
 @dataclass(frozen=True)
 class ObservationBox:
-    """Per-entry bounds ``low``/``high`` (N, N, N m, m/s, m/s, rad/s) of the `GUARDED`
-    observation entries."""
+    """Per-entry bounds ``low``/``high`` (N, N, N m, m/s, m/s, rad/s; μ̂ -) of ``entries``: the
+    `GUARDED` observation entries (the tuner's box) or `STEP_ENTRIES` (the controller's)."""
 
     low: tuple[float, ...]
     high: tuple[float, ...]
+    entries: tuple[str, ...] = GUARDED
 
     def __post_init__(self) -> None:
+        if tuple(self.entries) not in (GUARDED, STEP_ENTRIES):
+            raise ValueError(f"observation box entries must be {list(GUARDED)} or "
+                             f"{list(STEP_ENTRIES)}, got {list(self.entries)}")
+        object.__setattr__(self, "entries", tuple(self.entries))
+        n = len(self.entries)
         lo, hi = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
-        if lo.shape != (len(GUARDED),) or hi.shape != (len(GUARDED),):
-            raise ValueError(f"an observation box needs {len(GUARDED)} low and high bounds "
-                             f"({', '.join(GUARDED)})")
+        if lo.shape != (n,) or hi.shape != (n,):
+            raise ValueError(f"an observation box needs {n} low and high bounds "
+                             f"({', '.join(self.entries)})")
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
             raise ValueError("observation box bounds must be finite with low <= high")
 
     @classmethod
     def of(cls, observations: ArrayLike, margin: float = 0.0) -> ObservationBox:
         """The box of full observations (N, 9), widened by ``margin`` × span on each side."""
-        obs = np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX]
-        if len(obs) == 0 or not np.all(np.isfinite(obs)):
+        return cls.of_values(np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX],
+                             GUARDED, margin)
+
+    @classmethod
+    def of_values(cls, values: ArrayLike, entries: tuple[str, ...],
+                  margin: float = 0.0) -> ObservationBox:
+        """The box of rows (N, len(entries)) of ``entries`` values, widened by ``margin``."""
+        v = np.atleast_2d(np.asarray(values, dtype=float))
+        if len(v) == 0 or not np.all(np.isfinite(v)):
             raise ValueError("an observation box needs at least one finite observation")
-        return cls(tuple(obs.min(axis=0).tolist()), tuple(obs.max(axis=0).tolist())).widened(margin)
+        return cls(tuple(v.min(axis=0).tolist()), tuple(v.max(axis=0).tolist()),
+                   entries).widened(margin)
 
     def widened(self, margin: float) -> ObservationBox:
         """This box widened by ``margin`` × its span on each side."""
@@ -60,32 +76,35 @@ class ObservationBox:
         lo, hi = np.asarray(self.low), np.asarray(self.high)
         span = hi - lo
         return ObservationBox(tuple((lo - margin * span).tolist()),
-                              tuple((hi + margin * span).tolist()))
+                              tuple((hi + margin * span).tolist()), self.entries)
 
     def contains(self, observations: ArrayLike) -> NDArray[np.bool_]:
-        """Whether each observation (9,) or (N, 9) lies inside the box (non-finite: outside)."""
+        """Whether each observation (9,) or (N, 9) lies inside the `GUARDED` bounds
+        (non-finite: outside)."""
         obs = np.atleast_2d(np.asarray(observations, dtype=float))[:, GUARDED_INDEX]
-        inside = (obs >= np.asarray(self.low)) & (obs <= np.asarray(self.high))
+        n = len(GUARDED)
+        inside = (obs >= np.asarray(self.low[:n])) & (obs <= np.asarray(self.high[:n]))
         return np.all(inside, axis=1)
 
-    def contains_step(self, error: ArrayLike, vx: float, vy: float, r: float) -> bool:
-        """Whether a control step's force error (3,) and vx, vy (m/s), r (rad/s) lie inside
-        (non-finite: outside) — the rule of `loop_kernels.run_steps_guarded_nb`."""
-        values = (*np.asarray(error, dtype=float).reshape(3).tolist(), vx, vy, r)
+    def contains_step(self, error: ArrayLike, vx: float, vy: float, r: float,
+                      mu_hat: float) -> bool:
+        """Whether a control step's force error (3,), vx, vy (m/s), r (rad/s) and, for a
+        controller's box, the friction estimate μ̂ lie inside (non-finite: outside) — the rule
+        of `loop_kernels.run_steps_guarded_nb`."""
+        values = (*np.asarray(error, dtype=float).reshape(3).tolist(), vx, vy, r,
+                  mu_hat)[:len(self.entries)]
         return all(lo <= v <= hi for v, lo, hi in zip(values, self.low, self.high, strict=True))
 
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(low, high) as float64 arrays (6,), for the numba kernel."""
+        """(low, high) as float64 arrays (len(entries),), for the numba kernel."""
         return np.array(self.low, dtype=np.float64), np.array(self.high, dtype=np.float64)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"entries": list(GUARDED), "low": list(self.low), "high": list(self.high)}
+        return {"entries": list(self.entries), "low": list(self.low), "high": list(self.high)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ObservationBox:
-        if list(data.get("entries", [])) != list(GUARDED):
-            raise ValueError(f"observation box entries must be {list(GUARDED)}")
-        return cls(tuple(data["low"]), tuple(data["high"]))
+        return cls(tuple(data["low"]), tuple(data["high"]), tuple(data.get("entries", ())))
 
 
 @dataclass
@@ -94,8 +113,9 @@ class InPeriodGuard:
     (``steps_per_period`` control steps) whose force error and state leave ``box``, the rest of
     that period gets ``fallback`` — the rule of `loop_kernels.run_steps_guarded_nb`.
 
-    Per step, once its error is known (``TorqueVectoringController.step(choose=...)``):
-    ``w = guard.choose(k, w, error, vx, vy, r)``; ``last_replaced`` says whether it replaced."""
+    Per step, once its error and friction estimate are known
+    (``TorqueVectoringController.step(choose=...)``): ``w = guard.choose(k, w, error, vx, vy, r,
+    mu_hat)``; ``last_replaced`` says whether it replaced."""
 
     box: ObservationBox
     fallback: NDArray[np.float64]
@@ -106,12 +126,12 @@ class InPeriodGuard:
     steps_replaced: int = field(default=0)
 
     def choose(self, step: int, w: NDArray[np.float64], error: ArrayLike, vx: float, vy: float,
-               r: float) -> NDArray[np.float64]:
+               r: float, mu_hat: float) -> NDArray[np.float64]:
         """The W_df of control step ``step``: ``w``, or the fallback once tripped."""
         period = step // self.steps_per_period
         if period != self.period:
             self.period, self.tripped = period, False
-        if not self.tripped and not self.box.contains_step(error, vx, vy, r):
+        if not self.tripped and not self.box.contains_step(error, vx, vy, r, mu_hat):
             self.tripped = True
         self.last_replaced = self.tripped
         if self.tripped:

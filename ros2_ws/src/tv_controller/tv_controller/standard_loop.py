@@ -127,8 +127,8 @@ class StandardInputLoop(_Base):
                 n_clipped += n
             choose = None
             if guard is not None:
-                def choose(error, w_k, k=k, s=sample):
-                    return guard.choose(k, w_k, error, s.vx, s.vy, s.r)
+                def choose(error, mu_hat, w_k, k=k, s=sample):
+                    return guard.choose(k, w_k, error, s.vx, s.vy, s.r, mu_hat)
             out = ctrl.step(sample, w, checked=True, choose=choose)
             row = buf[k]
             row[T_T] = t

@@ -10,10 +10,12 @@ on each side (`tv_controller.observation_box.ObservationBox`):
 
 - ``period``: the observations at the agent periods. An agent period whose observation leaves it
   gets the manual W_df (`GuardedTuner`, in the tuner).
-- ``step``: the controller's error and state at every control step. After a step outside it, the
-  rest of that agent period runs on the manual W_df (`InPeriodGuard` in the controller node,
-  `ClosedLoop.set_in_period_guard` in-process): a steering step from straight driving starts
-  inside a period whose first observation was inside, which the 2 Hz tuner cannot see.
+- ``step``: the controller's error, state and friction estimate μ̂ at every control step. From
+  a step outside it, the rest of that agent period runs on the manual W_df (`InPeriodGuard` in
+  the controller node, `ClosedLoop.set_in_period_guard` in-process): a steering step from
+  straight driving starts inside a period whose first observation was inside, which the 2 Hz
+  tuner cannot see; and μ̂ tells a road the policy was never trained on (μ 0.3) before the
+  manoeuvre that exposes it.
 
 `GuardBoxes` is stored next to a policy (`guard_path`: ``policy.guard.json``; `tv guard`), so a
 node loads it instead of calibrating. Measured in ``scripts/domain_guard_check.py``
@@ -35,6 +37,7 @@ from tv_controller.observation_box import (
     GUARD_FILE_FORMAT,
     GUARDED,
     GUARDED_INDEX,
+    STEP_ENTRIES,
     ObservationBox,
     read_guard_file,
 )
@@ -112,12 +115,14 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
     """The boxes of what ``tuner`` meets, greedy, on ``runs`` draws (``seed``) of its training
     distribution (default the paper's; the paper manoeuvre) with ``controller_params`` and
     ``vehicle_params`` (None: the defaults): the observations at its agent periods and the
-    error and state of every control step. Deterministic; ~2 s for 200 runs."""
+    error, state and friction estimate of every control step. Deterministic; 4–7 s for 200 runs
+    on this machine."""
     from tv_common.units import kmh_to_mps
     from tv_controller.closed_loop import ClosedLoop
-    from tv_controller.trace import T_ERR, T_STATE
+    from tv_controller.trace import T_ERR, T_MUHAT, T_STATE
     from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
     from tv_rl_tuner.training.returns import evaluation_conditions
+    from tv_sim.vehicle import S_R, S_VX, S_VY
 
     loop = ClosedLoop(vehicle_params, controller_params)
     seen: list[NDArray[np.float64]] = []
@@ -130,11 +135,11 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
     ranges = (tuple(mu_range or MU_RANGE), tuple(v0_kmh_range or V0_KMH_RANGE))
     for mu, v0 in evaluation_conditions(runs, seed, *ranges):
         trace, _ = loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)
-        # full observations of every step: error and the first six states (SPEC §5)
-        steps.append(np.concatenate([trace.data[:, T_ERR:T_ERR + 3],
-                                     trace.data[:, T_STATE:T_STATE + 6]], axis=1))
-    return GuardBoxes(ObservationBox.of(seen, margin), ObservationBox.of(np.concatenate(steps),
-                                                                         margin),
+        d = trace.data  # every step: error, vx, vy, r and the friction estimate (STEP_ENTRIES)
+        steps.append(np.column_stack([d[:, T_ERR:T_ERR + 3], d[:, T_STATE + S_VX],
+                                      d[:, T_STATE + S_VY], d[:, T_STATE + S_R], d[:, T_MUHAT]]))
+    return GuardBoxes(ObservationBox.of(seen, margin),
+                      ObservationBox.of_values(np.concatenate(steps), STEP_ENTRIES, margin),
                       margin, runs, seed, preset_name)
 
 

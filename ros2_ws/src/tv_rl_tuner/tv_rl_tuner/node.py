@@ -63,7 +63,7 @@ PARAMS = [
           "leaves the box the policy meets on its training distribution (beyond the paper, "
           "tv_rl_tuner/domain_guard.py; the controller's half: its domain_guard_box)"),
     Param("domain_guard_box", "", "domain guard boxes (tv guard); empty: POLICY.guard.json "
-          "beside the policy, else calibrated at configure (~2 s)"),
+          "beside the policy, else calibrated at configure (4–7 s)"),
     Param("seed", 0, "seed of mode random", 0, 2**31 - 1),
     Param("trigger", "timer", "when to publish", choices=("timer", "state")),
     Param("agent_period", 0.5, "agent period [s]", 0.01, 60.0),
@@ -252,7 +252,7 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
     # ------------------------------------------------------------------ output
     def _guard_box(self, cfg: dict, cparams: object) -> object:
         """The tuner's domain-guard box: from ``domain_guard_box``, else the policy's
-        ``POLICY.guard.json``, else calibrated now (~2 s, loads numba)."""
+        ``POLICY.guard.json``, else calibrated now (4–7 s, loads numba)."""
         from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_boxes, guard_path
 
         policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])
