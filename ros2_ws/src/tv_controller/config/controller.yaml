@@ -15,7 +15,7 @@ tv_controller:
                                        # subscriber, the sim (tv launch sets it)
     stats_path: ""                     # per-step timing JSON written at shutdown (benchmarks)
     domain_guard_box: ""               # beyond the paper: tv guard's file; manual W_df for the
-                                       # rest of an agent period after a step outside its box
+                                       # rest of an agent period from a step outside its box
     inputs: vehicle_state              # vehicle_state (/tv/vehicle_state) | standard (/tv/odom +
                                        # /tv/imu + /tv/driver_input: a vehicle stack's messages)
     input_qos: reliable                # standard inputs: reliable | sensor_data (best effort)

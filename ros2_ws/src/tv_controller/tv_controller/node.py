@@ -59,9 +59,10 @@ PARAMS = [
           "subscriber (the sim): the answer to the first state cannot be lost (tv launch)"),
     Param("driver_input_wait", 0.005, "wait this long for the DriverInput of a state [s] wall",
           0.0, 1.0),
-    Param("domain_guard_box", "", "beyond the paper: the domain guard's file (tv guard); after "
-          "a step whose error and state leave its controller box, the rest of that agent "
-          "period runs on the manual W_df (source domain_guard); empty: off"),
+    Param("domain_guard_box", "", "beyond the paper: the domain guard's file (tv guard); from "
+          "the first step of an agent period whose error, state or friction estimate leave its "
+          "controller box, that period runs on the manual W_df (source domain_guard); empty: "
+          "off"),
     *STANDARD_PARAMS,  # inputs:=standard: odometry + IMU + driver input (standard_node.py)
     WHEEL_MODEL_PARAM,
 ]

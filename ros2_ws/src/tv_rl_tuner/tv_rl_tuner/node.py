@@ -258,7 +258,12 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])
         path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] else guard_path(policy)
         if cfg["domain_guard_box"] or path.is_file():
-            return GuardBoxes.load(path).period
+            boxes = GuardBoxes.load(path)
+            if boxes.controller_params not in ("", cfg["preset"]):
+                self.get_logger().warning(
+                    f"{path} was made for controller preset {boxes.controller_params!r}, this "
+                    f"tuner runs {cfg['preset']!r}: its box may not be what the policy meets")
+            return boxes.period
         self.get_logger().info(f"no {path}: calibrating the domain guard (tv guard stores it)")
         return calibrate_boxes(self.tuner, cparams,
                                vehicle_params=load_params(cfg["vehicle"])).period
