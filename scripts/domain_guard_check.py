@@ -14,7 +14,8 @@ manoeuvres of `ood_validation.py` (never the handling suite) and the 20 validati
 it replaced. This measurement chose the default margin (`domain_guard.DEFAULT_MARGIN`) and the
 in-period half.
 
-Usage: ``python scripts/domain_guard_check.py POLICY.pt [--margins 0,0.1,0.25] [--json P]``
+Usage: ``python scripts/domain_guard_check.py POLICY.pt [--controller-params envelope]
+[--margins 0,0.1,0.25] [--json P]``
 """
 
 from __future__ import annotations
@@ -42,10 +43,11 @@ def main() -> int:
     ap.add_argument("policy", type=Path)
     ap.add_argument("--margins", default="0,0.1,0.25")
     ap.add_argument("--calibration", type=int, default=200, help="training-distribution runs")
+    ap.add_argument("--controller-params", default="envelope", help="the policy's preset")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     policy = DeployedPolicyTuner.from_checkpoint(args.policy)
-    cp = load_controller_params("envelope")
+    cp = load_controller_params(args.controller_params)
     loop = ClosedLoop(controller_params=cp)
     tight = calibrate_boxes(policy, cp, margin=0.0, runs=args.calibration)
     vp = load_params("paper")
@@ -54,7 +56,8 @@ def main() -> int:
     raw_cases = [run_case(c, "DDPG", loop, vp, policy).metrics["max_abs_ex"] for c in cases]
     conds = validation_conditions()
     manual_val = [loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper")[1] for c in conds]
-    out = {"policy": str(args.policy), "entries": list(GUARDED),
+    out = {"policy": str(args.policy), "controller_params": args.controller_params,
+           "entries": list(GUARDED),
            "box_low": list(tight.period.low), "box_high": list(tight.period.high),
            "step_box_low": list(tight.step.low), "step_box_high": list(tight.step.high),
            "held_out_raw_ex_ratio": [r / m for r, m in zip(raw_cases, manual_cases, strict=True)],

@@ -2,7 +2,9 @@
 """Ship a trained tuner for a controller preset: copy ``RUN/policy.pt`` to
 ``tv_rl_tuner/policies/ddpg_<preset>.pt`` (and a GA result to ``ga_<preset>.json``) and write
 ``ddpg_<preset>.json``: where it came from (run folder, seed, training settings, git revision)
-and why it was chosen (its validation line of ``scripts/tuner_study.py``).
+and why it was chosen (its validation line of ``scripts/tuner_study.py``); and the policy's
+domain-guard boxes, ``ddpg_<preset>.guard.json`` (as ``tv guard`` makes them, on the run's
+training distribution).
 
 Usage: ``python scripts/ship_tuner.py --preset envelope --run RUN --ga GA.json --study S.json``
 """
@@ -14,7 +16,10 @@ import json
 import shutil
 from pathlib import Path
 
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.domain_guard import calibrate_boxes, guard_path
 from tv_rl_tuner.shipped import POLICY_DIR
+from tv_rl_tuner.tuners import DeployedPolicyTuner
 
 
 def main() -> int:
@@ -46,6 +51,12 @@ def main() -> int:
     (POLICY_DIR / f"ddpg_{args.preset}.json").write_text(json.dumps(meta, indent=1) + "\n")
     if args.ga is not None:
         shutil.copyfile(args.ga, POLICY_DIR / f"ga_{args.preset}.json")
+    shipped = POLICY_DIR / f"ddpg_{args.preset}.pt"
+    env = cfg.get("env") or {}
+    calibrate_boxes(DeployedPolicyTuner.from_checkpoint(shipped),
+                    load_controller_params(args.preset), mu_range=env.get("mu_range"),
+                    v0_kmh_range=env.get("v0_kmh_range"),
+                    preset_name=args.preset).save(guard_path(shipped))
     print(f"shipped {args.run} as {POLICY_DIR / f'ddpg_{args.preset}.pt'}")
     return 0
 

@@ -252,6 +252,17 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
     assert "calibrating" not in err  # it used the file
     rows = json.loads((tmp_path / "h.json").read_text())["rows"]
     assert {r["variant"] for r in rows} >= {"ddpg_guarded", "envelope"}
+    # a tv train run folder: its config.json gives the preset and the training distribution
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "policy.pt").write_bytes(policy.read_bytes())
+    (run / "config.json").write_text(json.dumps({"controller_params": "envelope", "env": {
+        "mu_range": [0.55, 0.6], "v0_kmh_range": [120.0, 130.0]}}))
+    assert tv_main(["guard", str(run / "policy.pt"), "--runs", "5", "--margin", "0"]) == 0
+    narrow = GuardBoxes.load(run / "policy.guard.json")
+    vx, mu_hat = GUARDED_INDEX.index(3), -1
+    assert narrow.period.low[vx] > 25.0 > boxes.period.low[vx]  # m/s: starts at 120-130 km/h
+    assert narrow.step.low[mu_hat] > 0.5 > boxes.step.low[mu_hat]
 
 
 def test_tv_handling_guard_needs_a_policy(capsys):

@@ -4,7 +4,9 @@ The guard's two boxes (`tv_rl_tuner.domain_guard`) are what the policy meets, gr
 seeded runs of its training distribution: its observations at the agent periods (the tuner's
 box) and the controller's error and state at every control step (the controller's). Stored as
 ``POLICY.guard.json``, where ``tv launch --domain-guard``, the tuner node (``domain_guard``) and
-the controller node (``domain_guard_box``) and ``tv handling --guard`` find it.
+the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. A ``tv train``
+run folder's ``config.json`` beside the policy gives the training distribution (``--mu-range``,
+``--v0-range``) and the default controller preset.
 
 Example::
 
@@ -14,6 +16,7 @@ Example::
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -24,8 +27,9 @@ from tv_bringup.errors import CliError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("policy", type=input_file, metavar="CKPT", help="DDPG checkpoint")
-    parser.add_argument("--controller-params", type=nonempty, default="envelope", metavar="NAME",
-                        help="controller preset the policy runs with (default: envelope)")
+    parser.add_argument("--controller-params", type=nonempty, default=None, metavar="NAME",
+                        help="controller preset the policy runs with (default: the run's, from "
+                        "config.json beside the policy, else envelope)")
     parser.add_argument("--runs", type=positive_int, default=None,
                         help="calibration runs (default 200)")
     parser.add_argument("--margin", type=float, default=None,
@@ -47,22 +51,40 @@ def main(args: argparse.Namespace) -> int:
     margin = DEFAULT_MARGIN if args.margin is None else args.margin
     if not (margin >= 0.0 and margin < 10.0):
         raise CliError(f"--margin must be in [0, 10), got {args.margin}")
+    env = _training_env(args.policy)
+    preset = args.controller_params or env.get("controller_params") or "envelope"
     try:
-        cp = load_controller_params(args.controller_params)
+        cp = load_controller_params(preset)
     except (FileNotFoundError, ValueError) as exc:
         raise CliError(str(exc)) from exc
     tuner = load_policy(args.policy, cp)
     out: Path = args.out or guard_path(args.policy)
     t0 = time.perf_counter()
     boxes = calibrate_boxes(tuner, cp, margin, args.runs or CALIBRATION_RUNS,
-                            preset_name=args.controller_params)
+                            mu_range=env.get("mu_range"), v0_kmh_range=env.get("v0_kmh_range"),
+                            preset_name=preset)
     out.parent.mkdir(parents=True, exist_ok=True)
     boxes.save(out)
-    print(f"wrote {out} ({boxes.runs} runs, margin {boxes.margin:g}, "
-          f"{time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    print(f"wrote {out} ({boxes.runs} runs, controller preset {preset}, margin "
+          f"{boxes.margin:g}, {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
     for name, box in (("tuner (agent periods)", boxes.period), ("controller (steps)", boxes.step)):
         cells = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]"
                           for n, lo, hi in zip(box.to_dict()["entries"], box.low, box.high,
                                                strict=True))
         print(f"{name}: {cells}")
     return 0
+
+
+def _training_env(policy: Path) -> dict:
+    """What a ``tv train`` run's ``config.json`` beside ``policy`` says of its training
+    distribution and controller preset ({} without one)."""
+    path = policy.parent / "config.json"
+    if not path.is_file():
+        return {}
+    try:
+        cfg = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CliError(f"{path}: not a tv train config.json ({exc})") from exc
+    env = cfg.get("env") or {}
+    return {"controller_params": cfg.get("controller_params") or "paper",  # tv train's default
+            "mu_range": env.get("mu_range"), "v0_kmh_range": env.get("v0_kmh_range")}
