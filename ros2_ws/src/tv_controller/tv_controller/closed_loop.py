@@ -114,9 +114,10 @@ class _Base:
 
     def set_in_period_guard(self, box: ObservationBox | None,
                             fallback: Any = None) -> None:
-        """From now on, from the first control step of an agent period whose force error and
-        (vx, vy, r) leave ``box``, the rest of that period runs on ``fallback`` (default the
-        manual W_df), as the controller node with ``domain_guard_box`` does
+        """From now on, from the first control step of an agent period whose force error,
+        (vx, vy, r) and friction estimate μ̂ leave ``box`` (its `STEP_ENTRIES`; a box of the
+        `GUARDED` entries only leaves μ̂ out), the rest of that period runs on ``fallback``
+        (default the manual W_df), as the controller node with ``domain_guard_box`` does
         (`observation_box.InPeriodGuard`; the controller's half of the domain guard, beyond the
         paper); None removes the guard. Single-vehicle loops only."""
         if box is None:

@@ -3,10 +3,11 @@ domain guard (beyond the paper; `tv_rl_tuner.domain_guard` calibrates the boxes)
 
 A tuner acts at the agent periods (2 Hz); a manoeuvre that starts inside a period whose first
 observation lay inside the box (a steering step from straight driving) would run that period on
-the policy's weights. `InPeriodGuard` closes that gap at the control rate: once the controller's
-own error and state of a control step leave the box of what the policy's control steps met on
-its training distribution, the rest of that agent period runs on the fallback (manual) W_df. The
-in-process loop runs the same rule in its numba kernel (`loop_kernels.run_steps_guarded_nb`).
+the policy's weights. `InPeriodGuard` closes that gap at the control rate: from the first control
+step whose error, state or friction estimate μ̂ (`STEP_ENTRIES`) leave the box of what the
+policy's control steps met on its training distribution, the rest of that agent period runs on
+the fallback (manual) W_df. The in-process loop runs the same rule in its numba kernel
+(`loop_kernels.run_steps_guarded_nb`).
 No numba here: the tuner node imports this module.
 """
 
