@@ -49,16 +49,17 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     assert data["terminated"] is False
 
 
-def _launch_guarded(tmp_path: Path, *args: str) -> dict:
+def _launch_guarded(tmp_path: Path, *args: str) -> tuple[dict, dict]:
     """``tv launch --domain-guard`` (lockstep, envelope, the shipped policy) with ``args``: the
-    recorded arrays."""
-    trace = tmp_path / "trace.npz"
+    recorded arrays and the summary."""
+    trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", *args,
            "--controller-params", "envelope", "--weights", "policy", "--domain-guard",
-           "--trace", str(trace), "--log-dir", str(tmp_path / "logs")]
+           "--trace", str(trace), "--summary-json", str(summary),
+           "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
-    return dict(np.load(trace))
+    return dict(np.load(trace)), json.loads(summary.read_text())
 
 
 def _guarded(loop_type: type) -> tuple:
@@ -81,8 +82,9 @@ def test_domain_guard_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> N
     in-process loop and both halves acted."""
     from tv_rl_tuner.tuners import MANUAL_W_DF
 
-    graph = _launch_guarded(tmp_path, "--scenario", "sine_with_dwell", "--manoeuvre-arg",
-                            "amplitude_deg=93", "--mu", "1.0", "--v0", "80", "--duration", "4")
+    graph, summary = _launch_guarded(tmp_path, "--scenario", "sine_with_dwell",
+                                     "--manoeuvre-arg", "amplitude_deg=93", "--mu", "1.0",
+                                     "--v0", "80", "--duration", "4")
     loop, guard, _ = _guarded(ClosedLoop)
     ref, _ = loop.run(1.0, kmh_to_mps(80), make_manoeuvre("sine_with_dwell", amplitude_deg=93.0),
                       w_df=lambda _j, obs: guard(obs), duration=4.0)
@@ -94,6 +96,7 @@ def test_domain_guard_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> N
     # weights and ends on the manual ones
     per = manual.reshape(-1, loop.steps_per_agent)
     assert np.any(~per[:, 0] & per[:, -1])
+    assert summary["manual_w_df_steps"] == int(manual.sum())  # as tv launch reports it
 
 
 def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: Path) -> None:
@@ -103,9 +106,9 @@ def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: 
     back to the manual weights' max |e_x| (the policy alone: ~3× manual's)."""
     from tv_controller.standard_loop import StandardInputLoop
 
-    graph = _launch_guarded(tmp_path, "--inputs", "standard", "--scenario", "step_steer",
-                            "--manoeuvre-arg", "amplitude_deg=32", "--mu", "0.5", "--v0", "100",
-                            "--duration", "3")
+    graph, _ = _launch_guarded(tmp_path, "--inputs", "standard", "--scenario", "step_steer",
+                               "--manoeuvre-arg", "amplitude_deg=32", "--mu", "0.5", "--v0",
+                               "100", "--duration", "3")
     loop, guard, policy = _guarded(StandardInputLoop)
     man = make_manoeuvre("step_steer", amplitude_deg=32.0)
     ref, guarded = loop.run(0.5, kmh_to_mps(100), man, w_df=lambda _j, obs: guard(obs),

@@ -236,10 +236,14 @@ def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float
     controller = next(child for child in children if child.name == "controller")
     m = summary_from_arrays({**data, "desired_gz": data["desired"][:, 2]},
                             controller_array_of(controller.parameters))
-    return {"mode": args.mode, "scenario": args.scenario, "weights": args.weights,
-            "inputs": getattr(args, "inputs", "vehicle_state"),
-            "control_steps": m.pop("control_steps"), "lost_states": m.pop("lost_states"),
-            "wall_s": round(wall, 3), **m}
+    out = {"mode": args.mode, "scenario": args.scenario, "weights": args.weights,
+           "inputs": getattr(args, "inputs", "vehicle_state"),
+           "control_steps": m.pop("control_steps"), "lost_states": m.pop("lost_states"),
+           "wall_s": round(wall, 3), **m}
+    if getattr(args, "domain_guard", False):  # how much of the run the guard gave to manual
+        manual = np.asarray(controller.parameters.get("manual_w_df", [100.0] * 4), dtype=float)
+        out["manual_w_df_steps"] = int(np.all(data["w_df"] == manual, axis=1).sum())
+    return out
 
 
 UNITS = {"wall_s": "s", "startup_s": "s", "peak_rss_mb": "MB",
