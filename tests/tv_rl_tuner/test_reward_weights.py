@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from tv_bag.evaluate import RunCollector
+from tv_bag.collector import RunCollector
 from tv_bringup.cli import main as tv_main
 from tv_bringup.commands import ga as ga_cli
 from tv_rl_tuner.baselines.ga import Condition, EpisodeCost, GAConfig

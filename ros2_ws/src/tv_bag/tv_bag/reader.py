@@ -16,7 +16,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from tv_bag.evaluate import TOPICS, RunCollector
+from tv_bag.collector import TOPICS, RunCollector
 
 PARAMETERS = "parameters"  # metadata record: {node name: JSON object of its parameters}
 SUMMARY = "summary"        # metadata record: {metric: JSON value}
@@ -98,7 +98,7 @@ def iter_decoded(path: str | Path, topics: Iterable[str] | None = None,
 
 
 def read_run(path: str | Path, full: bool = True) -> RunCollector:
-    """The per-step data of a recorded run (see :class:`~.evaluate.RunCollector`)."""
+    """The per-step data of a recorded run (see :class:`~.collector.RunCollector`)."""
     run = RunCollector(full=full)
     wanted = TOPICS if full else TOPICS[:2]
     for topic, msg, _t in iter_decoded(path, wanted):

@@ -44,7 +44,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 
 from tv_bag import schema as sch
-from tv_bag.evaluate import RunCollector, controller_array_of, run_facts, run_summary
+from tv_bag.collector import RunCollector
+from tv_bag.evaluate import controller_array_of, run_facts, run_summary
 from tv_bag.reader import PARAMETERS, SUMMARY
 from tv_bag.writer import BagWriter, cdr_stamp_ns, qos_profile_yaml
 from tv_common import topics

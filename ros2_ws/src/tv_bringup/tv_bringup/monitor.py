@@ -1,7 +1,7 @@
 """The launcher's in-process monitor node: what the graph publishes, per control step.
 
 `Monitor.arrays` gives the run's per-step arrays with the keys of
-`tv_bag.evaluate.RunCollector.arrays` (``full``) except ``desired_gz`` (the third column of
+`tv_bag.collector.RunCollector.arrays` (``full``) except ``desired_gz`` (the third column of
 ``desired``); ``tv launch --trace`` saves them.
 """
 

@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tv_bag.evaluate import RunCollector, controller_array_for
+from tv_bag.collector import RunCollector
+from tv_bag.evaluate import controller_array_for
 
 KEYS = ("obs", "action", "reward", "next_obs", "terminated", "truncated", "episode",
         "agent_step", "t", "action_constant")
