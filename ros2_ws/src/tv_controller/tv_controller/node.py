@@ -258,8 +258,12 @@ class ControllerNode(StandardControllerMixin, Node):
         return lambda error, mu_hat, w: guard.choose(step, w, error, vx, vy, r, mu_hat)
 
     def _guarded_source(self, source: str) -> str:
+        """``domain_guard`` for a step the guard put on the manual W_df, unless the weights
+        were the stale-tuner fallback anyway (which stays counted as such)."""
         guard = self.in_guard
-        return "domain_guard" if guard is not None and guard.last_replaced else source
+        if guard is not None and guard.last_replaced and source != "fallback":
+            return "domain_guard"
+        return source
 
     def _publish_step(self, step: int, header: object, out: object, w: np.ndarray,
                       source: str) -> None:
