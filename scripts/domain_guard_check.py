@@ -31,7 +31,7 @@ from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_boxes
-from tv_rl_tuner.evaluation.evaluate import validation_conditions
+from tv_rl_tuner.evaluation.evaluate import beats_manual, validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 from tv_sim.params import load_params
@@ -83,8 +83,7 @@ def main() -> int:
                                   w_df=lambda _j, o, g=guard: g(o))
                 steps, n_steps = steps + gloop.guard_steps, n_steps + len(tr.data)
                 val_ratio.append(r.max_abs_ex / m.max_abs_ex)
-                wins += (r.max_abs_ex <= m.max_abs_ex and r.max_abs_beta_deg <= m.max_abs_beta_deg
-                         and r.rms_ey <= m.rms_ey)
+                wins += beats_manual(r, m)
             row = {"margin": margin, "guard": halves, "held_out_ex_ratio": ratios,
                    "held_out_periods_replaced": replaced_held_out,
                    "held_out_steps_replaced": held_out_steps, "validation_wins": wins,

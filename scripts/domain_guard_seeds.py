@@ -24,20 +24,17 @@ from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_boxes
-from tv_rl_tuner.evaluation.evaluate import validation_conditions
+from tv_rl_tuner.evaluation.evaluate import beats_manual, validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, run_suite, steering_calibration
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 from tv_sim.params import load_params
 
 
 def wins(loop: ClosedLoop, policy, conds, manual) -> int:
-    """Validation conditions where the policy is ≤ manual on max |e_x|, max |β| and RMS e_y."""
-    n = 0
-    for c, m in zip(conds, manual, strict=True):
-        r = loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper", w_df=lambda _j, o: policy(o))[1]
-        n += (r.max_abs_ex <= m.max_abs_ex and r.max_abs_beta_deg <= m.max_abs_beta_deg
-              and r.rms_ey <= m.rms_ey)
-    return n
+    """Validation wins of ``policy`` on ``loop`` (`beats_manual`)."""
+    return sum(beats_manual(loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper",
+                                     w_df=lambda _j, o: policy(o))[1], m)
+               for c, m in zip(conds, manual, strict=True))
 
 
 def handling_counts(suite, variant: str, preset: str) -> tuple[int, int]:

@@ -44,7 +44,12 @@ from tv_controller.params import load_controller_params
 from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
 from tv_rl_tuner.env.objective import RELATIVE_TERMS
 from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_name
-from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, validation_conditions
+from tv_rl_tuner.evaluation.evaluate import (
+    EvalCondition,
+    beats_manual,
+    run_tuner,
+    validation_conditions,
+)
 from tv_rl_tuner.tuners import PolicyTuner
 
 
@@ -73,8 +78,7 @@ def validate(policy_path: Path, preset: str, conditions: list[EvalCondition]) ->
         dey = m.rms_ey - ref.rms_ey
         rows.append({"mu": cond.mu, "v0_kmh": cond.v0_kmh, "ex_ratio": ex, "dbeta_deg": dbeta,
                      "drms_ey": dey, "terminated": m.terminated and not ref.terminated,
-                     "win": bool(ex <= 1.0 and dbeta <= 0.0 and dey <= 0.0
-                                 and not m.terminated)})
+                     "win": beats_manual(m, ref)})
     return {"wins": sum(r["win"] for r in rows), "n": len(rows),
             "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),
             "worst_dbeta_deg": float(max(r["dbeta_deg"] for r in rows)),

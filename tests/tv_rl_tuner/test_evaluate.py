@@ -1,6 +1,7 @@
 """Evaluation (SPEC §7): tuners, `tv eval --grid tiny`, tables, JSON and figures."""
 
 import argparse
+import dataclasses
 import json
 
 import numpy as np
@@ -9,7 +10,14 @@ import pytest
 from tv_bringup.commands import evaluate as eval_cli
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
-from tv_rl_tuner.evaluation.evaluate import ROW_KEYS, evaluate, format_tables, make_grid, run_tuner
+from tv_rl_tuner.evaluation.evaluate import (
+    ROW_KEYS,
+    beats_manual,
+    evaluate,
+    format_tables,
+    make_grid,
+    run_tuner,
+)
 from tv_rl_tuner.evaluation.plots import moving_average, plot_reward_curve
 from tv_rl_tuner.rl.checkpoint import save_checkpoint
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig
@@ -197,3 +205,14 @@ def test_validation_conditions_are_training_draws_disjoint_from_the_test_grid():
                <= V0_KMH_RANGE[1] and c.scenario == "paper" for c in conds)
     test = {(c.mu, c.v0_kmh) for c in make_grid("paper").conditions()}
     assert not test & {(c.mu, c.v0_kmh) for c in conds}
+
+
+def test_beats_manual_needs_all_three_and_no_spin():
+    """The validation win rule: ≤ manual on max |e_x|, max |β| and RMS e_y, not terminated."""
+    _, manual = ClosedLoop().run(0.5, 27.8, "paper")
+    assert beats_manual(manual, manual)  # a tie is a win
+    for field, worse in (("max_abs_ex", 1.0), ("max_abs_beta_deg", 1e-6), ("rms_ey", 1e-9)):
+        m = dataclasses.replace(manual, **{field: getattr(manual, field) + worse})
+        assert not beats_manual(m, manual), field
+        assert beats_manual(manual, m), field
+    assert not beats_manual(dataclasses.replace(manual, terminated=True), manual)

@@ -107,6 +107,14 @@ def validation_conditions(mu_range: tuple[float, float] | None = None,
     return [EvalCondition(mu, v0) for mu, v0 in pairs]
 
 
+def beats_manual(metrics: Metrics, manual: Metrics) -> bool:
+    """A validation win (the rule that chooses settings and policies, ``scripts/tuner_study.py``):
+    max |e_x|, max |β| and RMS e_y each ≤ manual's, and the run did not terminate."""
+    return bool(metrics.max_abs_ex <= manual.max_abs_ex
+                and metrics.max_abs_beta_deg <= manual.max_abs_beta_deg
+                and metrics.rms_ey <= manual.rms_ey and not metrics.terminated)
+
+
 # ----------------------------------------------------------------------------- running
 @dataclass
 class Run:
