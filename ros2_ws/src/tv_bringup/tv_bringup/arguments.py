@@ -227,7 +227,7 @@ def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
             boxes = GuardBoxes.load(path)
         except ValueError as exc:
             raise CliError(str(exc)) from exc
-        if boxes.controller_params in ("", preset_name):
+        if boxes.made_for(preset_name):
             return boxes
         print(f"{path} was made for controller preset {boxes.controller_params!r}, not "
               f"{preset_name!r}: calibrating the domain guard now", file=sys.stderr)

@@ -71,6 +71,11 @@ class GuardBoxes:
         return GuardBoxes(self.period.widened(margin), self.step.widened(margin),
                           self.margin + margin, self.runs, self.seed, self.controller_params)
 
+    def made_for(self, preset: str) -> bool:
+        """Whether these boxes were calibrated with controller preset ``preset`` (or with no
+        preset recorded)."""
+        return self.controller_params in ("", preset)
+
     def to_dict(self) -> dict[str, Any]:
         return {"format": GUARD_FILE_FORMAT, "margin": self.margin, "runs": self.runs,
                 "seed": self.seed, "controller_params": self.controller_params,
@@ -78,8 +83,7 @@ class GuardBoxes:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GuardBoxes:
-        if not isinstance(data, dict) or data.get("format") != GUARD_FILE_FORMAT:
-            raise ValueError(f"not a domain-guard file (expected format {GUARD_FILE_FORMAT!r})")
+        """The inverse of `to_dict` (the file's format is `read_guard_file`'s to check)."""
         return cls(ObservationBox.from_dict(data["period"]), ObservationBox.from_dict(data["step"]),
                    float(data["margin"]), int(data["runs"]), int(data["seed"]),
                    str(data.get("controller_params", "")))

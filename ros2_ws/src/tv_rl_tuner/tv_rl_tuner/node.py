@@ -259,7 +259,7 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] else guard_path(policy)
         if cfg["domain_guard_box"] or path.is_file():
             boxes = GuardBoxes.load(path)
-            if boxes.controller_params not in ("", cfg["preset"]):
+            if not boxes.made_for(cfg["preset"]):
                 self.get_logger().warning(
                     f"{path} was made for controller preset {boxes.controller_params!r}, this "
                     f"tuner runs {cfg['preset']!r}: its box may not be what the policy meets")

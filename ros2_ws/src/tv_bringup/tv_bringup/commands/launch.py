@@ -158,10 +158,9 @@ def check_inputs(args: argparse.Namespace) -> str | None:
 
 def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
     """Why ``--domain-guard`` cannot run ``policy`` (no or a bad guard file), or None."""
-    from tv_bringup.supervisor import domain_guard_file
-    from tv_rl_tuner.domain_guard import GuardBoxes
+    from tv_rl_tuner.domain_guard import GuardBoxes, guard_path
 
-    path = domain_guard_file(args)
+    path = guard_path(policy)
     make = f"tv guard {policy} --controller-params {args.controller_params}"
     if not path.is_file():
         return f"--domain-guard: no {path} beside the policy: make it with '{make}'"
@@ -169,7 +168,7 @@ def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
         boxes = GuardBoxes.load(path)
     except ValueError as exc:
         return f"--domain-guard: {exc}"
-    if boxes.controller_params not in ("", args.controller_params):
+    if not boxes.made_for(args.controller_params):
         return (f"--domain-guard: {path} was made for controller preset "
                 f"{boxes.controller_params!r}, not {args.controller_params!r}: remake it with "
                 f"'{make}'")
