@@ -24,6 +24,7 @@ from tv_rl_tuner.domain_guard import (
     ObservationBox,
     calibrate_boxes,
     guard_path,
+    step_values,
 )
 from tv_rl_tuner.evaluation.handling import Case, run_case, steering_calibration
 from tv_rl_tuner.shipped import shipped_policy
@@ -85,12 +86,6 @@ def envelope_policy():
     return cp, policy, calibrate_boxes(policy, cp, runs=40)
 
 
-def _step_values(trace) -> np.ndarray:
-    """The controller's box entries (`STEP_ENTRIES`) of every control step of a trace."""
-    return np.column_stack([trace.error, trace.state[:, S_VX], trace.state[:, S_VY],
-                            trace.state[:, S_R], trace.mu_hat])
-
-
 def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     """`ClosedLoop.set_in_period_guard` (numba kernel) against the controller node's way: a
     Python loop calling `TorqueVectoringController.step(choose=InPeriodGuard.choose)` and the
@@ -102,7 +97,7 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     loop = ClosedLoop(vp, cp)
     gentle, _ = loop.run(0.8, 25.0, make_manoeuvre("sine_with_dwell", amplitude_deg=20.0),
                          w_df=[300.0] * 4, duration=3.0)
-    box = ObservationBox.of_values(_step_values(gentle), STEP_ENTRIES)
+    box = ObservationBox.of_values(step_values(gentle), STEP_ENTRIES)
     harsh = make_manoeuvre("sine_with_dwell", amplitude_deg=60.0)
     w_policy = np.array([300.0, 600.0, 900.0, 1000.0])
     fallback = cp.w_df_manual_array

@@ -44,7 +44,7 @@ from tv_controller.observation_box import (
 from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
 
 __all__ = ["GUARDED", "GUARDED_INDEX", "ObservationBox", "GuardBoxes", "GuardedTuner",
-           "calibrate_boxes", "guard_path"]
+           "calibrate_boxes", "guard_path", "step_values"]
 
 #: widening of the boxes on each side, as a share of the span; chosen on the held-out manoeuvres
 #: and validation conditions (scripts/domain_guard_check.py): 0.1 replaces no validation
@@ -111,6 +111,15 @@ def guard_path(policy_path: Path) -> Path:
     return policy_path.with_name(policy_path.stem + ".guard.json")
 
 
+def step_values(trace: Any) -> NDArray[np.float64]:
+    """The controller's box entries (`STEP_ENTRIES`: force error, vx, vy, r, μ̂) of every
+    control step of a `tv_controller.trace.Trace`, (N, 7)."""
+    from tv_sim.vehicle import S_R, S_VX, S_VY  # here: the tuner node stays numba-free
+
+    st = trace.state
+    return np.column_stack([trace.error, st[:, S_VX], st[:, S_VY], st[:, S_R], trace.mu_hat])
+
+
 def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float = DEFAULT_MARGIN,
                     runs: int = CALIBRATION_RUNS, seed: int = CALIBRATION_SEED,
                     mu_range: Sequence[float] | None = None,
@@ -123,10 +132,8 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
     on this machine."""
     from tv_common.units import kmh_to_mps
     from tv_controller.closed_loop import ClosedLoop
-    from tv_controller.trace import T_ERR, T_MUHAT, T_STATE
     from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
     from tv_rl_tuner.training.returns import evaluation_conditions
-    from tv_sim.vehicle import S_R, S_VX, S_VY
 
     loop = ClosedLoop(vehicle_params, controller_params)
     seen: list[NDArray[np.float64]] = []
@@ -138,10 +145,7 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
 
     ranges = (tuple(mu_range or MU_RANGE), tuple(v0_kmh_range or V0_KMH_RANGE))
     for mu, v0 in evaluation_conditions(runs, seed, *ranges):
-        trace, _ = loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)
-        d = trace.data  # every step: error, vx, vy, r and the friction estimate (STEP_ENTRIES)
-        steps.append(np.column_stack([d[:, T_ERR:T_ERR + 3], d[:, T_STATE + S_VX],
-                                      d[:, T_STATE + S_VY], d[:, T_STATE + S_R], d[:, T_MUHAT]]))
+        steps.append(step_values(loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)[0]))
     return GuardBoxes(ObservationBox.of(seen, margin),
                       ObservationBox.of_values(np.concatenate(steps), STEP_ENTRIES, margin),
                       margin, runs, seed, preset_name)
