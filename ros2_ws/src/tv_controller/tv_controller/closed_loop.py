@@ -108,8 +108,7 @@ class _Base:
         self.dt_physics = self.sim_config.dt_physics
         self.scenario: ResolvedScenario | None = None
 
-    in_period_guard: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # low, high, w
-    guard_box: ObservationBox | None = None
+    in_period_guard: tuple[ObservationBox, np.ndarray] | None = None  # box, fallback W_df
     guard_steps = 0  # control steps of this episode the in-period guard ran on the fallback
 
     def set_in_period_guard(self, box: ObservationBox | None,
@@ -121,11 +120,10 @@ class _Base:
         (`observation_box.InPeriodGuard`; the controller's half of the domain guard, beyond the
         paper); None removes the guard. Single-vehicle loops only."""
         if box is None:
-            self.in_period_guard = self.guard_box = None
+            self.in_period_guard = None
             return
         w, _ = self._w(self.controller_params.w_df_manual if fallback is None else fallback)
-        self.in_period_guard = (*box.arrays(), w)
-        self.guard_box = box
+        self.in_period_guard = (box, w)
 
     def _w(self, w: Any) -> tuple[np.ndarray, int]:
         cp = self.controller_params
@@ -197,7 +195,8 @@ class ClosedLoop(_Base):
 
     def _run_to(self, k1: int, w: np.ndarray) -> None:
         if self.in_period_guard is not None:
-            low, high, fallback = self.in_period_guard
+            box, fallback = self.in_period_guard
+            low, high = box.arrays()
             kn, term, replaced = run_steps_guarded_nb(
                 self.x, self.u, self.est, self.mu, self.p, self.c, self.delta_seq, self.tff_seq,
                 w, fallback, low, high, self.steps_per_agent, self.k, k1, self.n_sub,

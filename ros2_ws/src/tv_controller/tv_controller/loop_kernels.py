@@ -106,7 +106,6 @@ def _write_row_nb(row, t, x, delta, tff, fx, fy, torque, u, w_df, des, act, err,
     row[T_MUHAT] = est[E_MU]
 
 
-
 @njit(cache=True)
 def inside_nb(err, vx, vy, r, mu_hat, low, high):
     """Whether a step's force error (3,), vx, vy (m/s), r (rad/s) and (when low/high have a

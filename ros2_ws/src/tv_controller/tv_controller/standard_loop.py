@@ -111,7 +111,7 @@ class StandardInputLoop(_Base):
         w = self._w(self.controller_params.w_df_manual)[0]
         k, terminated, n_clipped = 0, False, 0
         guard = None if self.in_period_guard is None else InPeriodGuard(
-            self.guard_box, self.in_period_guard[2], self.steps_per_agent)
+            *self.in_period_guard, self.steps_per_agent)
         while k < self.n_steps and not terminated:
             t = round(k * self.dt_control * 1e9) * 1e-9  # as the graph's stamp (integer ns)
             delta, tff = float(delta_seq[k]), tff_seq[k]
