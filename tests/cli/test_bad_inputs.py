@@ -21,6 +21,8 @@ from tv_bringup.cli import main as tv
 TIMEOUT = 60  # s per subprocess (each fails at start-up, in about a second)
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "ros2_ws/src/tv_rl_tuner/tv_rl_tuner/policies/ddpg_envelope.pt"
+#: every command names the flag of an unknown controller preset the same way
+CP_NOSUCH = "--controller-params: controller parameter file "
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -103,7 +105,8 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["run", "--weights", "1,2"], "--weights"),
         (["run", "--vehicle-params", str(f.missing_yaml)], "not found"),
         (["run", "--vehicle-params", str(f.bad_yaml)], "not valid YAML"),
-        (["run", "--controller-params", str(f.bad_yaml)], "bad.yaml: not valid YAML"),
+        (["run", "--controller-params", str(f.bad_yaml)],
+         "--controller-params: " + str(f.bad_yaml)),
         (["run", "--controller-params", str(f.list_yaml)], "list.yaml: expected a mapping"),
         (["run", "--json", d], "--json: " + d + ": is a directory"),
         (["run", "--plot", fl + "/run.png"], "is a file, not a directory"),
@@ -122,6 +125,7 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["launch", "--foxglove-host", ""], "--foxglove-host: must not be empty"),
         (["launch", "--timeout", "0"], "--timeout"),
         (["launch", "--domain-guard"], "--domain-guard applies to --weights policy"),
+        (["launch", "--controller-params", "nosuch"], CP_NOSUCH),
         (["launch", "--weights", "policy", "--domain-guard", "--controller-params", "paper"],
          "ddpg_paper.guard.json beside the policy: make it with 'tv guard"),
         (["launch", "--mode", "fast"], "invalid choice: 'fast'"),
@@ -166,7 +170,7 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
          "not a tv checkpoint: " + str(f.corrupt)),
         (["train", "--out", out, "--init", str(f.wrong_shape), "--episodes", "1"],
          "observation dim 5, expected 9"),
-        (["train", "--out", out, "--controller-params", "nosuch"], "nosuch.yaml not found"),
+        (["train", "--out", out, "--controller-params", "nosuch"], CP_NOSUCH),
         # tv ga
         (["ga"], "required: --out"),
         (["ga", "--out", d], "--out: " + d + ": is a directory"),
@@ -177,7 +181,7 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["ga", "--out", out + ".json", "--termination-penalty", "-5"], "--termination-penalty"),
         (["ga", "--out", out + ".json", "--seed", "x"], "--seed"),
         (["ga", "--out", out + ".json", "--cost-weights", "a,b,c"], "--cost-weights"),
-        (["ga", "--out", out + ".json", "--controller-params", "nosuch"], "nosuch.yaml"),
+        (["ga", "--out", out + ".json", "--controller-params", "nosuch"], CP_NOSUCH),
         # tv eval
         (["eval", "--policy", str(f.corrupt)], "not a tv checkpoint: " + str(f.corrupt)),
         (["eval", "--policy", str(f.notmcap)], "not a tv checkpoint"),
@@ -191,21 +195,22 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["eval", "--no-policy", "--plots", fl], "--plots: " + fl + ": is a file"),
         (["eval", "--no-policy", "--reward-csv", str(f.missing)], "--reward-csv"),
         (["eval", "--no-policy", "--grid", "huge"], "invalid choice: 'huge'"),
-        (["eval", "--no-policy", "--controller-params", str(f.bad_yaml)], "not valid YAML"),
+        (["eval", "--no-policy", "--controller-params", str(f.bad_yaml)],
+         "--controller-params: " + str(f.bad_yaml) + ": not valid YAML"),
         # tv guard
         (["guard", str(f.corrupt)], "not a tv checkpoint"),
         (["guard", str(f.wrong_bounds)], "trained for W_df"),
         (["guard", str(f.corrupt) + ".nope"], "no such file"),
         (["guard", str(SHIPPED), "--margin", "-1"], "--margin must be in [0, 10)"),
         (["guard", str(SHIPPED), "--runs", "0"], "--runs"),
-        (["guard", str(SHIPPED), "--controller-params", "nosuch"], "nosuch.yaml not found"),
+        (["guard", str(SHIPPED), "--controller-params", "nosuch"], CP_NOSUCH),
         (["guard", str(SHIPPED), "--out", d], "--out"),
         # tv handling
         (["handling", "--policy", str(f.corrupt)], "not a tv checkpoint"),
         (["handling", "--policy", str(f.wrong_bounds)], "trained for W_df"),
         (["handling", "--vehicle", str(f.missing_yaml)], "not found"),
         (["handling", "--vehicle", ""], "--vehicle: must not be empty"),
-        (["handling", "--controller-params", "nosuch"], "nosuch.yaml not found"),
+        (["handling", "--controller-params", "nosuch"], CP_NOSUCH),
         (["handling", "--json", d], "--json"),
         (["handling", "--plots", fl], "--plots"),
         # tv sweep (checked before Ray starts)

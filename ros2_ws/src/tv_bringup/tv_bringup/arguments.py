@@ -192,6 +192,20 @@ def _mcap(text: str, finished: bool) -> Path:
     return path
 
 
+# ------------------------------------------------------------------ controller presets
+def controller_params(name_or_path: object, flag: str = "--controller-params") -> object:
+    """The `tv_controller.params.ControllerParams` of a preset name or YAML file; a `CliError`
+    naming ``flag`` for an unknown preset, a missing file or a bad value (one message for every
+    command)."""
+    from tv_bringup.errors import CliError
+    from tv_controller.params import load_controller_params
+
+    try:
+        return load_controller_params(name_or_path)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CliError(f"{flag}: {exc}") from exc
+
+
 # ------------------------------------------------------------------ checkpoints
 def load_policy(path: Path, controller_params: object = None, flag: str = "--policy") -> object:
     """The `tv_rl_tuner.tuners.PolicyTuner` of checkpoint ``path``; a `CliError` naming ``flag``

@@ -18,8 +18,15 @@ import sys
 import time
 from pathlib import Path
 
-from tv_bringup.arguments import input_file, load_policy, nonempty, output_dir, output_file
-from tv_bringup.errors import CliError, reading
+from tv_bringup.arguments import (
+    controller_params,
+    input_file,
+    load_policy,
+    nonempty,
+    output_dir,
+    output_file,
+)
+from tv_bringup.errors import reading
 from tv_rl_tuner.evaluation.evaluate import GRIDS, evaluate, format_tables
 from tv_rl_tuner.shipped import SHIPPED_POLICY, shipped_ga, shipped_policy
 from tv_rl_tuner.tuners import ManualTuner, Tuner, load_ga_result
@@ -77,12 +84,7 @@ def build_tuners(args: argparse.Namespace, controller_params: object = None) -> 
 
 def main(args: argparse.Namespace) -> int:
     from tv_controller.closed_loop import ClosedLoop
-    from tv_controller.params import load_controller_params
-
-    try:
-        cp = load_controller_params(args.controller_params)
-    except (FileNotFoundError, ValueError) as exc:
-        raise CliError(f"--controller-params: {exc}") from exc
+    cp = controller_params(args.controller_params)
     tuners = build_tuners(args, cp)
     t0 = time.perf_counter()
     ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp),

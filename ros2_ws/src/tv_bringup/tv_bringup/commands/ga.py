@@ -14,6 +14,7 @@ import json
 import sys
 
 from tv_bringup.arguments import (
+    controller_params,
     error_weights_arg,
     nonempty,
     nonnegative_float,
@@ -62,6 +63,7 @@ def main(args: argparse.Namespace) -> int:
     if args.objective != "paper" and tuple(args.cost_weights) != tuple(ERROR_WEIGHTS):
         print("tv ga: --cost-weights applies to --objective paper only", file=sys.stderr)
         return 2
+    controller_params(args.controller_params)
     try:
         cfg = GAConfig(
             seed=args.seed,
@@ -77,9 +79,6 @@ def main(args: argparse.Namespace) -> int:
             controller_params=args.controller_params,
             objective=args.objective,
         )
-        from tv_controller.params import load_controller_params
-
-        load_controller_params(args.controller_params)
     except (ValueError, FileNotFoundError) as exc:
         print(f"tv ga: {exc}", file=sys.stderr)
         return 2

@@ -21,7 +21,14 @@ import sys
 import time
 from pathlib import Path
 
-from tv_bringup.arguments import input_file, load_policy, nonempty, output_file, positive_int
+from tv_bringup.arguments import (
+    controller_params,
+    input_file,
+    load_policy,
+    nonempty,
+    output_file,
+    positive_int,
+)
 from tv_bringup.errors import CliError
 
 
@@ -40,7 +47,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tv_controller.params import load_controller_params
     from tv_rl_tuner.domain_guard import (
         CALIBRATION_RUNS,
         DEFAULT_MARGIN,
@@ -53,10 +59,7 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"--margin must be in [0, 10), got {args.margin}")
     env = _training_env(args.policy)
     preset = args.controller_params or env.get("controller_params") or "envelope"
-    try:
-        cp = load_controller_params(preset)
-    except (FileNotFoundError, ValueError) as exc:
-        raise CliError(str(exc)) from exc
+    cp = controller_params(preset)
     tuner = load_policy(args.policy, cp)
     out: Path = args.out or guard_path(args.policy)
     t0 = time.perf_counter()

@@ -18,6 +18,7 @@ import sys
 import time
 
 from tv_bringup.arguments import (
+    controller_params,
     guard_boxes,
     input_file,
     load_policy,
@@ -26,7 +27,6 @@ from tv_bringup.arguments import (
     output_file,
 )
 from tv_bringup.errors import CliError
-from tv_controller.params import load_controller_params
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,8 +64,8 @@ def main(args: argparse.Namespace) -> int:
     )
     from tv_sim.params import load_params
 
+    cp = controller_params(args.controller_params)
     try:
-        cp = load_controller_params(args.controller_params)
         vp = load_params(args.vehicle)
     except (FileNotFoundError, ValueError) as exc:
         raise CliError(str(exc)) from exc

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from tv_bringup.arguments import (
+    controller_params,
     input_file,
     nonempty,
     output_dir,
@@ -128,12 +129,10 @@ def check_inputs(args: argparse.Namespace) -> str | None:
     """What is wrong with the controller preset and the files the chosen weights need (before
     any process starts; the scenario is checked by `check_graph`, as the sim node will build
     it)."""
-    from tv_controller.params import load_controller_params
-
     try:
-        load_controller_params(getattr(args, "controller_params", "paper"))
-    except (FileNotFoundError, ValueError) as exc:
-        return f"--controller-params: {exc}"
+        controller_params(getattr(args, "controller_params", "paper"))
+    except CliError as exc:
+        return str(exc)
     if args.weights == "ga":
         if args.ga is None:
             return "--weights ga needs --ga RESULT.json (from 'tv ga')"

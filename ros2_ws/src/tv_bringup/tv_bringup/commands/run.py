@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from tv_bringup.arguments import nonempty, output_file
+from tv_bringup.arguments import controller_params, nonempty, output_file
 from tv_bringup.errors import CliError
 from tv_bringup.node_params import parameter_type
 from tv_common.units import mps_to_kmh
@@ -166,7 +166,7 @@ def run_scenario(args: argparse.Namespace) -> Any:
 def main(args: argparse.Namespace) -> int:
     """Run one scenario; returns a process exit code (0 ok, 2 bad input / output error)."""
     from tv_controller.closed_loop import ClosedLoop
-    from tv_controller.params import load_controller_params, validate_w_df
+    from tv_controller.params import validate_w_df
 
     if args.traces is not None:
         suffix = args.traces.suffix.lower()
@@ -181,7 +181,7 @@ def main(args: argparse.Namespace) -> int:
         from tv_sim.params import load_params
 
         vp = load_params(args.vehicle_params)
-        cp = load_controller_params(args.controller_params)
+        cp = controller_params(args.controller_params)
         w = cp.w_df_manual if args.weights is None else args.weights
         w_arr, n_clip = validate_w_df(w, cp.w_df_min, cp.w_df_max)
         if n_clip:

@@ -37,8 +37,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from typing import TYPE_CHECKING
 
 from tv_bringup.arguments import (
+    controller_params,
     error_weights_arg,
     finite_float,
     input_file,
@@ -55,6 +57,9 @@ from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
 from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_scale
 from tv_rl_tuner.rl.ddpg import DDPGConfig
+
+if TYPE_CHECKING:
+    from tv_controller.params import ControllerParams
 
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
@@ -167,27 +172,20 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --reward-weights does not apply to --offline (the rewards come from the "
               "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
-    from tv_controller.params import load_controller_params
-
-    try:
-        load_controller_params(args.controller_params)
-    except (FileNotFoundError, ValueError) as exc:
-        print(f"tv train: --controller-params: {exc}", file=sys.stderr)
-        return 2
+    cp = controller_params(args.controller_params)
     configure_torch(args.threads)
     try:
         if args.offline is not None:
             return _offline(args)
-        return _online(args)
+        return _online(args, cp)
     except CheckpointError as exc:
         print(f"tv train: {exc}", file=sys.stderr)
         return 2
 
 
-def _online(args: argparse.Namespace) -> int:
+def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     from tqdm import tqdm
 
-    from tv_controller.params import load_controller_params
     from tv_rl_tuner.training.artefacts import write_outputs
     from tv_rl_tuner.training.offline import load_agent
     from tv_rl_tuner.training.online import default_action_cost, train
@@ -197,7 +195,7 @@ def _online(args: argparse.Namespace) -> int:
         agent = load_agent(args.init)
         agent = _reseeded(agent, args.seed)
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
-    env_kwargs["controller_params"] = load_controller_params(args.controller_params)
+    env_kwargs["controller_params"] = cp
     env_kwargs["objective"] = args.objective
     env_kwargs["action_cost"] = default_action_cost(args.objective) \
         if args.action_cost is None else args.action_cost
