@@ -232,7 +232,8 @@ def test_motor_model_tracks_the_plant(vp, carr):
 
 def test_wheel_model_finds_friction_and_wheel_forces(vp, carr):
     """Cornering (excited): μ̂_w = μ and f̂_x = the plant's f_x, saturated wheels included;
-    straight ahead (not excited): μ̂_w drifts back towards μ_nom."""
+    excited but measured with the opposite sign (no μ explains it): μ̂_w holds; straight ahead
+    (not excited): μ̂_w drifts back towards μ_nom."""
     p = vp.as_array()
     for mu in (0.3, 0.5, 0.8):
         x = initial_state(25.0)
@@ -247,6 +248,8 @@ def test_wheel_model_finds_friction_and_wheel_forces(vp, carr):
         np.testing.assert_allclose(est, fx, rtol=1e-9)
         assert np.abs(fx).max() < 900.0 / vp.r_eff  # a wheel is saturated
     before = wheels.mu
+    wheels.wheel_forces(25.0, -0.3, 0.3, 0.05, -fy_meas)
+    assert wheels.mu == before
     wheels.wheel_forces(25.0, 0.0, 0.0, 0.0, 0.0)
     assert before < wheels.mu < 1.0
 

@@ -15,8 +15,9 @@ documentation is out of date.
 
 The recommended configuration — what ``tv launch --inputs standard`` runs by default: preset
 ``envelope`` with its shipped policy — meets 5 % in 27 of 28 runs; the miss is the OOD case with
-manual weights (max |e_x| +12.5 %: the yaw acceleration from yaw-rate samples again), a strict
-xfail too. The ``paper`` preset with its shipped (``relative``-objective) policy: 28 of 28.
+manual weights (max |e_x| +11.3 %: decided in the step steer, where the wheel torques ring at
+~25 Hz, beyond what 100 Hz yaw-rate samples resolve), a strict xfail too. The ``paper``
+preset with its shipped (``relative``-objective) policy: 28 of 28.
 """
 
 from __future__ import annotations

@@ -14,8 +14,10 @@ docs/design.md, "Standard inputs"). `WheelModel` estimates both from the nominal
   `tv_sim.vehicle.tyre_forces_nb`: Magic Formula, friction ellipse, drive force clipped at
   λ_i μ F_z,i) at the measured vx, vy, r, δ and T̂_act give the measured lateral force F_y = m a_y
   (bisection on [μ_min, μ_nom]); observable while the tyres are excited
-  (|F_y(μ_nom)| ≥ ``EXCITATION`` m g, same sign as the measurement), otherwise μ̂_w returns to
-  μ_nom with the envelope's recovery time constant (τ_rec, 10 s);
+  (|F_y(μ_nom)| ≥ ``EXCITATION`` m g) and the measurement has the model's sign; while they are
+  not excited μ̂_w returns to μ_nom with the envelope's recovery time constant (τ_rec, 10 s);
+  excited with the opposite sign (no μ explains the measurement: a fast transient at the limit)
+  μ̂_w holds — evidence that fits no friction is no evidence of more grip;
 - **f̂_x** — the model's wheel-frame longitudinal forces at μ̂_w: f̂_x,i = clip(T̂_act,i / R_eff,
   ±λ_i μ̂_w F_z,i).
 
@@ -64,8 +66,10 @@ def wheel_forces_estimate_nb(vx, vy, r, delta, fy_meas, t_act, mu_prev, dt, p, c
     act = np.empty(3)
     mu_hi = c[C_MUNOM]
     f_hi = model_lateral_force_nb(xs, delta, mu_hi, p, c, fx, fy, act)
-    if abs(f_hi) < EXCITATION * c[C_M] * c[C_G] or f_hi * fy_meas <= 0.0:
+    if abs(f_hi) < EXCITATION * c[C_M] * c[C_G]:
         mu = mu_prev + min(dt / c[C_MUREC], 1.0) * (mu_hi - mu_prev)
+    elif f_hi * fy_meas <= 0.0:
+        mu = mu_prev
     elif abs(fy_meas) >= abs(f_hi):
         mu = mu_hi
     else:
