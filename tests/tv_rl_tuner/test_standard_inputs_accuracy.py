@@ -73,7 +73,7 @@ def shipped_policies() -> dict[str, DeployedPolicyTuner]:
 def _preset_cases() -> list[object]:
     out = []
     for preset, known in (("envelope", KNOWN_MISSES_RECOMMENDED), ("paper", set())):
-        for case in _cases(known, "measured forces at the friction limit: docs/design.md"):
+        for case in _cases(known, "the step steer's torque ringing: docs/design.md"):
             out.append(pytest.param(preset, *case.values, marks=case.marks,
                                     id=f"{preset}-{case.id}"))
     return out
