@@ -40,6 +40,11 @@ from tv_bringup.commands.bench import report
 TICKS = os.sysconf("SC_CLK_TCK")
 
 
+#: controller preset of every graph run here: the paper's, on which docs/bench/graph.json and the
+#: figures of issue 16 were measured (the commands default to the recommended ``envelope``)
+PRESET = "paper"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--realtime-s", type=float, default=60.0,
                         help="simulated (= wall) seconds of the realtime run (default: 60)")
@@ -208,9 +213,10 @@ def run_graph(mode: str, duration: float, workdir: Path, foxglove: bool = False,
     spin = threading.Thread(target=spin_until_stopped, daemon=True)
     spin.start()
     common = {"use_sim_time": lockstep}
-    ctrl_params = {**common, "wait_for_weights": lockstep, "wait_for_sim": True,
+    ctrl_params = {**common, "preset": PRESET, "wait_for_weights": lockstep, "wait_for_sim": True,
                    "stats_path": "" if lockstep else str(ctrl_stats)}
-    tuner_params = {**common, "trigger": "state" if lockstep else "timer", "mode": "policy"}
+    tuner_params = {**common, "preset": PRESET, "trigger": "state" if lockstep else "timer",
+                    "mode": "policy"}
     sim_params = {"mode": mode, "duration": duration, "min_subscribers": 2 + foxglove,
                   "stats_path": str(stats_path)}
     procs: dict[str, subprocess.Popen] = {}
@@ -309,7 +315,8 @@ def launch_runs(n: int, flags: list[str], label: str, workdir: Path) -> dict:
     runs = []
     for i in range(n):
         out = workdir / f"launch-{label}-{i}.json"
-        cmd = ["tv", "launch", "--weights", "policy", "--summary-json", str(out), "--log-dir",
+        cmd = ["tv", "launch", "--controller-params", PRESET, "--weights", "policy",
+               "--summary-json", str(out), "--log-dir",
                str(workdir / f"launch-logs-{label}-{i}"), *flags]
         t0 = time.monotonic()
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate the shipped DDPG policy, the GA baseline and the evaluation in docs/ (issue 6):
+#   (every command with --controller-params paper: the paper's controller, not the default)
 #   1. tv train  --objective paper --episodes 650 --seed $SEED --out runs/ddpg-$SEED      (~50 s on 2 cores)
 #      → copies policy.pt to tv_rl_tuner/policies/ddpg_default.pt (+ ddpg_default.json)
 #   2. tv ga     --objective paper --seed $SEED --out runs/ga-$SEED.json                  (~50 s)
@@ -20,13 +21,13 @@ POLICIES=ros2_ws/src/tv_rl_tuner/tv_rl_tuner/policies
 RUN=runs/ddpg-$SEED
 start=$(date +%s)
 
-tv train --objective paper --episodes 650 --seed "$SEED" --out "$RUN" --quiet
+tv train --controller-params paper --objective paper --episodes 650 --seed "$SEED" --out "$RUN" --quiet
 mkdir -p "$POLICIES"
 cp "$RUN/policy.pt" "$POLICIES/ddpg_default.pt"
 python scripts/policy_meta.py "$RUN" "$POLICIES/ddpg_default.json"
 
-tv ga --objective paper --seed "$SEED" --out "runs/ga-$SEED.json" --quiet
-tv eval --objective paper --policy "$POLICIES/ddpg_default.pt" --ga "runs/ga-$SEED.json" --json docs/eval.json \
+tv ga --controller-params paper --objective paper --seed "$SEED" --out "runs/ga-$SEED.json" --quiet
+tv eval --controller-params paper --objective paper --policy "$POLICIES/ddpg_default.pt" --ga "runs/ga-$SEED.json" --json docs/eval.json \
   --plots docs/figures --reward-csv "$RUN/returns.csv" | tee runs/eval_tables.md
 
 if [[ "$BENCH" == 1 ]]; then

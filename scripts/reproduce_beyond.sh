@@ -16,17 +16,21 @@ set -u
 SEED=${SEED:-0}
 start=$(date +%s)
 mkdir -p docs/beyond
+# the paper's controller and objective: the reward weights replace the paper objective's (the
+# defaults are the envelope preset and the relative objective, which have no reward weights)
+PAPER=(--controller-params paper --objective paper)
 
 run() {  # name weights eval-json [plots]
   local name=$1 weights=$2 json=$3
-  tv train --episodes 650 --seed "$SEED" --reward-weights "$weights" --out "runs/ddpg-$name-$SEED" --quiet
-  tv ga --seed "$SEED" --cost-weights "$weights" --out "runs/ga-$name-$SEED.json" --quiet
+  tv train "${PAPER[@]}" --episodes 650 --seed "$SEED" --reward-weights "$weights" \
+    --out "runs/ddpg-$name-$SEED" --quiet
+  tv ga "${PAPER[@]}" --seed "$SEED" --cost-weights "$weights" --out "runs/ga-$name-$SEED.json" --quiet
   if [[ $# -ge 4 ]]; then
-    tv eval --policy "runs/ddpg-$name-$SEED/policy.pt" --ga "runs/ga-$name-$SEED.json" \
+    tv eval "${PAPER[@]}" --policy "runs/ddpg-$name-$SEED/policy.pt" --ga "runs/ga-$name-$SEED.json" \
       --json "$json" --plots "$4" --reward-csv "runs/ddpg-$name-$SEED/returns.csv" \
       | tee "runs/eval_tables_$name.md"
   else
-    tv eval --policy "runs/ddpg-$name-$SEED/policy.pt" --ga "runs/ga-$name-$SEED.json" \
+    tv eval "${PAPER[@]}" --policy "runs/ddpg-$name-$SEED/policy.pt" --ga "runs/ga-$name-$SEED.json" \
       --json "$json" | tee "runs/eval_tables_$name.md"
   fi
 }

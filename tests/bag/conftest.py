@@ -28,7 +28,8 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Recorded:
     d = tmp_path_factory.mktemp("recorded")
     bag, summary, trace = d / "run.mcap", d / "summary.json", d / "trace.npz"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
-           "--scenario", "paper", "--mu", "0.4", "--v0", "100", "--duration", str(DURATION),
+           "--controller-params", "paper", "--scenario", "paper", "--mu", "0.4", "--v0", "100",
+           "--duration", str(DURATION),
            "--weights", "random", "--seed", str(SEED), "--record", str(bag),
            "--summary-json", str(summary), "--trace", str(trace), "--log-dir", str(d / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=180)

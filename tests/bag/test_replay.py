@@ -60,7 +60,8 @@ def test_replay_into_fresh_controller_reproduces_torques(recorded, tmp_path) -> 
     recorded_torques = {k: np.array(v[0]) for k, v in reader.read_run(recorded.bag).torques.items()}
     collector = Collector()
     log = open(tmp_path / "controller.log", "w")  # noqa: SIM115
-    ctrl = subprocess.Popen(["tv_controller", "--ros-args", "-p", "wait_for_weights:=true"],
+    ctrl = subprocess.Popen(["tv_controller", "--ros-args", "-p", "wait_for_weights:=true",
+                             "-p", "preset:=paper"],  # the recording's preset
                             stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
     try:
         deadline = time.monotonic() + 30

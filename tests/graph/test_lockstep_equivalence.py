@@ -31,6 +31,7 @@ pytestmark = pytest.mark.graph  # starts ROS 2 processes: `pytest -m 'not graph'
 def _launch(tmp_path: Path, *extra: str) -> tuple[dict, dict]:
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
+           "--controller-params", "paper",  # the paper preset (the in-process default)
            "--scenario", "paper", "--mu", "0.4", "--v0", "100", "--trace", str(trace),
            "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs"), *extra]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)

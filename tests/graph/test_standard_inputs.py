@@ -38,8 +38,9 @@ def _launch(tmp_path: Path, scenario: str, mu: float, v0: float, weights: str) -
                                                                                          dict]:
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", "--inputs",
-           "standard", "--scenario", scenario, "--mu", str(mu), "--v0", str(v0), "--weights",
-           weights, "--policy", str(PAPER_REPRODUCTION_POLICY), "--trace", str(trace),
+           "standard", "--controller-params", "paper", "--scenario", scenario, "--mu", str(mu),
+           "--v0", str(v0), "--weights", weights, "--policy", str(PAPER_REPRODUCTION_POLICY),
+           "--trace", str(trace),
            "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr

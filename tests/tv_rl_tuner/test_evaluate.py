@@ -10,6 +10,7 @@ import pytest
 from tv_bringup.commands import evaluate as eval_cli
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import RECOMMENDED_PRESET, load_controller_params
 from tv_rl_tuner.evaluation.evaluate import (
     ROW_KEYS,
     beats_manual,
@@ -105,7 +106,9 @@ def test_tv_eval_tiny_grid_writes_json_tables_and_pngs(tmp_path, checkpoint, ga_
         assert label in text
     # the GA row is the GA result's constant W_df
     ga_row = next(r for r in rows if r["tuner"] == "GA" and r["v0_kmh"] == 80.0)
-    _, ref = ClosedLoop().run(0.4, kmh_to_mps(80.0), "paper", w_df=GA_W)
+    # with tv eval's default controller preset, the recommended one
+    cp = load_controller_params(RECOMMENDED_PRESET)
+    _, ref = ClosedLoop(controller_params=cp).run(0.4, kmh_to_mps(80.0), "paper", w_df=GA_W)
     assert ga_row["max_abs_ex"] == ref.max_abs_ex and ga_row["mean_P"] == ref.mean_P
 
 

@@ -15,6 +15,7 @@ import pytest
 from tv_bag.collector import RunCollector
 from tv_bringup.cli import main as tv_main
 from tv_bringup.commands import ga as ga_cli
+from tv_controller.params import RECOMMENDED_PRESET, load_controller_params
 from tv_rl_tuner.baselines.ga import Condition, EpisodeCost, GAConfig
 from tv_rl_tuner.env.environment import BatchTorqueVectoringEnv, TorqueVectoringEnv
 from tv_rl_tuner.env.reward import (
@@ -198,7 +199,9 @@ def test_tv_ga_records_and_uses_cost_weights(tmp_path):
     assert data["settings"]["cost_weights"] == [10.0, 0.0, 5.0]
     assert "0.01 (10 mean(e_x^2) + 0 mean(e_y^2) + 5 mean(e_Mz^2))" in data["cost"]
     conds = [Condition(**c) for c in data["conditions"]]
-    ec = EpisodeCost(conds, weights=CTRL, objective="paper")
+    assert data["settings"]["controller_params"] == RECOMMENDED_PRESET  # tv ga's default
+    ec = EpisodeCost(conds, weights=CTRL, objective="paper",
+                     controller_params=load_controller_params(RECOMMENDED_PRESET))
     assert data["best_cost"] == pytest.approx(ec.mean_cost([data["best_w_df"]])[0], rel=1e-12)
     assert data["manual_cost"] == pytest.approx(ec.mean_cost([[100.0] * 4])[0], rel=1e-12)
     # the default records the paper's weights and its cost text

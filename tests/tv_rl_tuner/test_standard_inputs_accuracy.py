@@ -13,11 +13,11 @@ yaw rates cannot see the steering step the plant applies at the sample (even the
 left-hand ṙ misses by 8–13 % there). They are strict xfails: if they start to pass, the
 documentation is out of date.
 
-The recommended configuration — what ``tv launch --inputs standard`` runs by default: preset
-``envelope`` with its shipped policy — meets 5 % in 27 of 28 runs; the miss is the OOD case with
-manual weights (max |e_x| +11.3 %: decided in the step steer, where the wheel torques ring at
-~25 Hz, beyond what 100 Hz yaw-rate samples resolve), a strict xfail too. The ``paper``
-preset with its shipped (``relative``-objective) policy: 28 of 28.
+The recommended configuration — what ``tv launch --inputs standard --weights policy`` runs by
+default: preset ``envelope`` with its shipped policy — meets 5 % in 27 of 28 runs; the miss is
+the OOD case with manual weights (max |e_x| +11.3 %: decided in the step steer, where the wheel
+torques ring at ~25 Hz, beyond what 100 Hz yaw-rate samples resolve), a strict xfail too. The
+``paper`` preset with its shipped (``relative``-objective) policy: 28 of 28.
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 
 import argparse
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -12,7 +13,7 @@ from tv_bringup.cli import main as tv_main
 from tv_bringup.commands import train as train_cli
 from tv_bringup.commands.bench import load_benchmark
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
-from tv_rl_tuner.env.spaces import W_MAX, W_MIN
+from tv_rl_tuner.env.spaces import W_MAX, W_MIN, observation_scale
 from tv_rl_tuner.evaluation.evaluate import validation_conditions
 from tv_rl_tuner.rl.checkpoint import CheckpointError, load_actor, load_checkpoint
 from tv_rl_tuner.training import online as train_mod
@@ -272,9 +273,25 @@ def test_learner_defaults_follow_the_objective():
     cfg = config("--initial-action", "random", "--noise-decay", "0.002")
     assert cfg.initial_action is None and cfg.noise_sigma_decay == 0.002
     assert config("--initial-action", "250").initial_action == 250
-    assert config() == relative and config("--objective", "paper") == paper
+    # the observation follows the preset: no_pose with the default (envelope), the paper's nine
+    # entries with the paper preset and with the paper's objective
+    assert config() == dataclasses.replace(relative, obs_scale=observation_scale("no_pose"))
+    assert config("--controller-params", "paper") == relative
+    assert config("--objective", "paper") == paper
+    assert config("--observation", "paper") == relative
     with pytest.raises(SystemExit):
         config("--initial-action", "lots")
+
+
+def test_default_observation_follows_the_seed_study_per_preset():
+    """no_pose for the envelope preset with an objective beyond the paper's; the paper's nine
+    entries for the paper preset, a YAML preset and the paper's objective."""
+    from tv_rl_tuner.training.online import default_observation
+
+    assert default_observation("relative", "envelope") == "no_pose"
+    assert default_observation("relative", "paper") == "paper"
+    assert default_observation("relative", "my_params.yaml") == "paper"
+    assert default_observation("paper", "envelope") == "paper"
 
 
 def test_policy_meta_script_describes_a_run(tmp_path):

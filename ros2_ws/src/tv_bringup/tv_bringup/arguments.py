@@ -193,6 +193,18 @@ def _mcap(text: str, finished: bool) -> Path:
 
 
 # ------------------------------------------------------------------ controller presets
+def add_controller_params(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--controller-params NAME`` of a command (``what``: the runs it sets, for the help),
+    default the recommended preset (`tv_controller.params.RECOMMENDED_PRESET`)."""
+    from tv_controller.params import RECOMMENDED_PRESET
+
+    parser.add_argument("--controller-params", type=nonempty, default=RECOMMENDED_PRESET,
+                        metavar="NAME",
+                        help=f"controller preset (envelope, paper, paper_16k) or YAML path {what} "
+                        f"(default: {RECOMMENDED_PRESET}, the recommended; paper: the paper's "
+                        "controller, bit for bit)")
+
+
 def controller_params(name_or_path: object, flag: str = "--controller-params") -> object:
     """The `tv_controller.params.ControllerParams` of a preset name or YAML file; a `CliError`
     naming ``flag`` for an unknown preset, a missing file or a bad value (one message for every

@@ -26,11 +26,12 @@ POLL_PERIOD = 0.05  # s between two looks at the children
 
 def domain_guard_file(args: argparse.Namespace) -> Path:
     """The guard file (`tv guard`) of the policy ``tv launch --domain-guard`` runs."""
+    from tv_controller.params import RECOMMENDED_PRESET
     from tv_rl_tuner.domain_guard import guard_path
     from tv_rl_tuner.shipped import shipped_policy
 
-    return guard_path(Path(args.policy or shipped_policy(getattr(args, "controller_params",
-                                                                      "paper"))))
+    preset = getattr(args, "controller_params", RECOMMENDED_PRESET)
+    return guard_path(Path(args.policy or shipped_policy(preset)))
 
 
 def stop_process(proc: subprocess.Popen, timeout: float = STOP_TIMEOUT) -> int:

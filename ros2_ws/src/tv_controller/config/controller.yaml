@@ -2,7 +2,8 @@
 tv_controller:
   ros__parameters:
     use_sim_time: false
-    preset: paper                      # controller parameter set (W_E, W_df bounds, manual W_df)
+    preset: envelope                   # controller parameter set (W_E, W_df bounds, manual W_df,
+                                       # CIM; envelope: the recommended, paper: the paper's)
     vehicle: paper                     # vehicle parameter set the controller assumes (geometry)
     manual_w_df: [100.0, 100.0, 100.0, 100.0]  # fallback weights (paper's manual tuning)
     w_df_timeout: 1.5                  # /tv/w_df older than this [s] -> manual weights

@@ -36,14 +36,15 @@ from tv_common.jit import without_scipy_linalg
 from tv_common.ros_params import Param, declare, run_node
 from tv_controller.controller import Choose, TorqueVectoringController
 from tv_controller.observation_box import InPeriodGuard, load_step_box
-from tv_controller.params import load_controller_params, validate_w_df
+from tv_controller.params import RECOMMENDED_PRESET, load_controller_params, validate_w_df
 from tv_controller.standard_inputs import STANDARD_PARAMS, WHEEL_MODEL_PARAM
 from tv_controller.standard_node import StandardControllerMixin
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
 from tv_sim.params import load_params
 
 PARAMS = [
-    Param("preset", "paper", "controller parameter set name or YAML path (W_E, W_df bounds)"),
+    Param("preset", RECOMMENDED_PRESET, "controller parameter set name or YAML path (W_E, W_df "
+          "bounds, CIM; envelope: the recommended, paper: the paper's)"),
     Param("vehicle", "paper", "vehicle parameter set name or YAML path (geometry, R_eff)"),
     Param("manual_w_df", [100.0, 100.0, 100.0, 100.0],
           "fallback W_df diagonal FL, FR, RL, RR, each in [40, 1000]"),

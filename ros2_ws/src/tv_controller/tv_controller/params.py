@@ -19,6 +19,11 @@ import numpy as np
 import yaml
 
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
+#: The recommended controller preset, the default of the ``tv`` commands and of the nodes'
+#: ``preset`` parameter: ``envelope`` (beyond the paper: the paper's controller spins the car
+#: where the car without torque vectoring stays on the road, docs/design.md); ``paper``
+#: reproduces the paper.
+RECOMMENDED_PRESET = "envelope"
 
 #: Reference-model choices for the CIM understeer gradient.
 REFERENCE_PLANT = "plant"  # plant's own μ = 1 linearisation: C_α,i = B_i C F_z,i (understeering)

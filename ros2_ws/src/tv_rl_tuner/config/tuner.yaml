@@ -21,7 +21,7 @@ tv_tuner:
     agent_period: 0.5                  # [s]
     control_period: 0.01               # [s] of the incoming state (trigger: state)
     state_timeout: 0.1                 # policy: no /tv/vehicle_state for this long [s] -> manual
-    preset: paper                      # controller parameter set (CIM for the observation)
+    preset: envelope                   # controller parameter set (CIM for the observation)
     vehicle: paper                     # vehicle parameter set (geometry for the observation)
     lifecycle: false                   # true: managed node (configure/activate by a lifecycle
                                        # manager; inactive -> nothing on /tv/w_df)

@@ -34,7 +34,12 @@ from tv_common.diagnostics import Diagnostics
 from tv_common.ros_params import Param, declare, run_node
 from tv_controller.allocation import cg_forces
 from tv_controller.cim import CommandInterpreter
-from tv_controller.params import controller_array, load_controller_params, validate_w_df
+from tv_controller.params import (
+    RECOMMENDED_PRESET,
+    controller_array,
+    load_controller_params,
+    validate_w_df,
+)
 from tv_controller.standard_inputs import STANDARD_PARAMS
 from tv_msgs.msg import ControlWeights, DriverInput, VehicleState
 from tv_rl_tuner.domain_guard import GuardedTuner
@@ -70,7 +75,8 @@ PARAMS = [
     Param("control_period", 0.01, "control period of the incoming state [s]", 1e-4, 1.0),
     Param("state_timeout", 0.1, "state older than this -> manual weights (fallback) [s]",
           0.0, 3600.0),
-    Param("preset", "paper", "controller parameter set (CIM of the observation)"),
+    Param("preset", RECOMMENDED_PRESET, "controller parameter set (CIM of the observation; "
+          "the default policy is this preset's shipped one)"),
     Param("vehicle", "paper", "vehicle parameter set (geometry of the observation)"),
     Param("lifecycle", False, "managed node: start unconfigured, a lifecycle manager "
           "configures/activates it; inactive: nothing on /tv/w_df (tv_rl_tuner/managed.py)"),

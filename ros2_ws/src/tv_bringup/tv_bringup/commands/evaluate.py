@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 
 from tv_bringup.arguments import (
+    add_controller_params,
     controller_params,
     input_file,
     load_policy,
-    nonempty,
     output_dir,
     output_file,
 )
@@ -49,9 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="training returns CSV: also plot the reward curve")
     parser.add_argument("--objective", choices=("relative", "paper"), default="relative",
                         help="the objective of the rows' 'objective' value (default: %(default)s)")
-    parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
-                        help="controller preset (paper, envelope, …) or YAML path of every run "
-                        "(default: paper)")
+    add_controller_params(parser, "of every run")
     parser.add_argument("--grid", choices=GRIDS, default="paper",
                         help="paper: all SPEC §7 conditions; tiny: one μ and one v0 (tests)")
 

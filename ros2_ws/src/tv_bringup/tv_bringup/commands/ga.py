@@ -14,9 +14,9 @@ import json
 import sys
 
 from tv_bringup.arguments import (
+    add_controller_params,
     controller_params,
     error_weights_arg,
-    nonempty,
     nonnegative_float,
     nonnegative_int,
     output_file,
@@ -53,9 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the cost: relative (improvement over manual, docs/design.md) or "
                         "paper (the paper's cost; --cost-weights apply to it) "
                         "(default: %(default)s)")
-    parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
-                        help="controller preset (paper, envelope, …) or YAML path the weights "
-                        "are tuned for (default: paper)")
+    add_controller_params(parser, "the weights are tuned for")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -18,6 +18,7 @@ import sys
 import time
 
 from tv_bringup.arguments import (
+    add_controller_params,
     controller_params,
     guard_boxes,
     input_file,
@@ -30,8 +31,7 @@ from tv_bringup.errors import CliError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controller-params", type=nonempty, default="envelope", metavar="NAME",
-                        help="controller preset or YAML under test (default: envelope)")
+    add_controller_params(parser, "under test")
     parser.add_argument("--policy", type=input_file, default=None, metavar="CKPT",
                         help="also run this DDPG checkpoint with the preset under test")
     parser.add_argument("--guard", action="store_true",

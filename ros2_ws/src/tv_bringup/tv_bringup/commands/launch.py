@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from tv_bringup.arguments import (
+    add_controller_params,
     controller_params,
     input_file,
     nonempty,
@@ -61,9 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--manoeuvre-arg", action="append", default=[], metavar="KEY=VALUE",
                         help="a parameter of the manoeuvre (repeatable), e.g. --scenario "
                         "sine_with_dwell --manoeuvre-arg amplitude_deg=180")
-    parser.add_argument("--controller-params", default="paper", metavar="NAME",
-                        help="controller preset (paper, envelope, …) or YAML path of the "
-                        "controller and the tuner (default: %(default)s)")
+    add_controller_params(parser, "of the controller and the tuner")
     # ranges: the sim node's parameter declarations (0 there means the scenario's value)
     parser.add_argument("--mu", type=parameter_type("tv_sim", "mu", exclusive_low=True),
                         default=None, help="road friction (default: the scenario's, 0.4 for paper)")
@@ -130,7 +129,7 @@ def check_inputs(args: argparse.Namespace) -> str | None:
     any process starts; the scenario is checked by `check_graph`, as the sim node will build
     it)."""
     try:
-        controller_params(getattr(args, "controller_params", "paper"))
+        controller_params(args.controller_params)
     except CliError as exc:
         return str(exc)
     if args.weights == "ga":

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from tv_bringup.arguments import controller_params, nonempty, output_file
+from tv_bringup.arguments import add_controller_params, controller_params, nonempty, output_file
 from tv_bringup.errors import CliError
 from tv_bringup.node_params import parameter_type
 from tv_common.units import mps_to_kmh
@@ -61,9 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--manoeuvre-arg", action="append", default=[], metavar="KEY=VALUE",
                         help="a parameter of the manoeuvre (repeatable), e.g. --scenario "
                         "sine_with_dwell --manoeuvre-arg amplitude_deg=180")
-    parser.add_argument("--controller-params", type=nonempty, default="paper",
-                        help="controller parameter preset (paper, envelope, paper_16k) or YAML "
-                        "path (default: paper)")
+    add_controller_params(parser, "of the run")
     parser.add_argument("--traces", type=output_file, default=None, metavar="PATH",
                         help="write per-control-step traces (.csv, or .parquet with pyarrow)")
     parser.add_argument("--plot", type=output_file, default=None, metavar="PATH",

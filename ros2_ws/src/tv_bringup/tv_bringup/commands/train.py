@@ -2,10 +2,13 @@
 
 Examples::
 
-    tv train --objective paper --episodes 650 --seed 0 --out runs/ddpg-0/   # the paper's training
-    tv train --controller-params envelope --observation no_pose --out runs/env/  # recommended
+    tv train --out runs/env/          # recommended: envelope preset, relative objective, no_pose
+    tv train --controller-params paper --objective paper --episodes 650 --seed 0 \
+             --out runs/ddpg-0/                                   # the paper's training
+    tv train --controller-params paper --out runs/paper/   # the paper preset, relative objective
     tv train --offline data.npz --updates 20000 --init runs/ddpg-0/checkpoint.pt --out runs/off/
-    tv train --reward-weights 10,0,5 --out runs/ddpg-ctrl-0/       # beyond the paper (see below)
+    tv train --controller-params paper --objective paper --reward-weights 10,0,5 \
+             --out runs/ddpg-ctrl-0/                # the paper's reward, other weights (below)
 
 On-policy output in ``--out``: ``checkpoint.pt`` (actor, critic, targets, optimisers, config,
 git revision, seed, episodes, threads, scalings), ``policy.pt`` (actor only, for ``tv eval``
@@ -40,11 +43,11 @@ import sys
 from typing import TYPE_CHECKING
 
 from tv_bringup.arguments import (
+    add_controller_params,
     controller_params,
     error_weights_arg,
     finite_float,
     input_file,
-    nonempty,
     nonnegative_float,
     nonnegative_int,
     objective_terms_arg,
@@ -71,11 +74,19 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
                                    ("initial_action", args.initial_action)) if v is not None}
     if overrides.get("initial_action") == RANDOM_INIT:
         overrides["initial_action"] = None  # torch's default initialisation
-    overrides["obs_scale"] = observation_scale(args.observation)
+    overrides["obs_scale"] = observation_scale(observation(args))
     return default_config(args.objective, **overrides)
 
 
 RANDOM_INIT = "random"
+
+
+def observation(args: argparse.Namespace) -> str:
+    """``--observation``, or the seed study's choice for the run's objective and preset
+    (`tv_rl_tuner.training.online.default_observation`)."""
+    from tv_rl_tuner.training.online import default_observation
+
+    return args.observation or default_observation(args.objective, args.controller_params)
 
 
 def initial_action(text: str) -> float | str:
@@ -130,10 +141,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
                         "study; with --objective paper: random, the paper's)")
-    parser.add_argument("--observation", choices=tuple(OBSERVATIONS), default="paper",
+    parser.add_argument("--observation", choices=tuple(OBSERVATIONS), default=None,
                         help="what the networks see: paper (all nine entries) or no_pose (ψ, X, "
                         "Y masked: a policy independent of the odometry frame; beyond the "
-                        "paper, docs/design.md) (default: %(default)s)")
+                        "paper, docs/design.md) (default: no_pose with the envelope preset and "
+                        "an objective beyond the paper's, chosen by the seed study; else paper)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
@@ -145,9 +157,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--v0-range", type=range_arg, default=None, metavar="LO,HI",
                         help="training distribution of the initial speed in km/h (default "
                         "80,130, the paper's)")
-    parser.add_argument("--controller-params", type=nonempty, default="paper", metavar="NAME",
-                        help="controller preset (paper, envelope, …) or YAML path the agent is "
-                        "trained with (default: paper)")
+    add_controller_params(parser, "the agent is trained with")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -173,6 +183,7 @@ def main(args: argparse.Namespace) -> int:
               "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
     cp = controller_params(args.controller_params)
+    args.observation = observation(args)  # as config.json records it
     configure_torch(args.threads)
     try:
         if args.offline is not None:
@@ -239,8 +250,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
         print("note: with the paper preset this objective trained unreliable policies in the "
               "seed study (median 1 of 20 validation conditions won with the default action "
-              "cost, 0 without; docs/results.md); the recommended set-up is "
-              "--controller-params envelope --observation no_pose", file=sys.stderr)
+              "cost, 0 without; docs/results.md); the recommended set-up is tv train's default "
+              "(--controller-params envelope, --observation no_pose)", file=sys.stderr)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)

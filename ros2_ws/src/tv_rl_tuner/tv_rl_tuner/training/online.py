@@ -60,6 +60,20 @@ STUDY_SETTINGS: dict[str, Any] = {"initial_action": 100.0, "noise_sigma_decay": 
 STUDY_ACTION_COST = 0.1
 
 
+#: The observation of ``tv train`` per controller preset for the objectives beyond the paper's,
+#: from the same seed study (docs/results.md): with ``envelope`` the pose-free policies won a
+#: median 19 [4 … 20] validation conditions against 14 [0 … 20] with the pose; with ``paper``
+#: 0 [0 … 0] against 0 [0 … 5], so that preset keeps the paper's nine entries.
+STUDY_OBSERVATION: dict[str, str] = {"envelope": "no_pose"}
+
+
+def default_observation(objective: str, preset: str) -> str:
+    """``tv train``'s observation for ``objective`` and controller ``preset`` (a name or a YAML
+    path): ``paper`` (all nine entries) for the paper's objective and any preset the seed study
+    did not choose otherwise for, else `STUDY_OBSERVATION`'s."""
+    return "paper" if objective == "paper" else STUDY_OBSERVATION.get(str(preset), "paper")
+
+
 def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
     """``tv train``'s action cost for ``objective``: 0 for ``paper``, else `STUDY_ACTION_COST`."""
     return 0.0 if objective == "paper" else STUDY_ACTION_COST
