@@ -263,3 +263,16 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
 def test_tv_handling_guard_needs_a_policy(capsys):
     assert tv_main(["handling", "--fast", "--guard"]) == 2
     assert "--guard needs --policy" in capsys.readouterr().err
+
+
+def test_tv_train_guard_writes_what_tv_guard_writes(tmp_path):
+    """``tv train --guard``: the run folder gets ``policy.guard.json``, byte for byte the file
+    ``tv guard`` makes of the same policy (same runs, margin, training distribution, preset)."""
+    out = tmp_path / "run"
+    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--mu-range", "0.5,0.6",
+                    "--out", str(out), "--guard", "--quiet"]) == 0
+    written = out / "policy.guard.json"
+    boxes = GuardBoxes.load(written)
+    assert boxes.made_for("envelope") and boxes.runs == 200
+    assert tv_main(["guard", str(out / "policy.pt"), "--out", str(tmp_path / "g.json")]) == 0
+    assert written.read_bytes() == (tmp_path / "g.json").read_bytes()

@@ -47,35 +47,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tv_rl_tuner.domain_guard import (
-        CALIBRATION_RUNS,
-        DEFAULT_MARGIN,
-        calibrate_boxes,
-        guard_path,
-    )
+    from tv_controller.params import RECOMMENDED_PRESET
+    from tv_rl_tuner.domain_guard import CALIBRATION_RUNS, DEFAULT_MARGIN, guard_path
 
     margin = DEFAULT_MARGIN if args.margin is None else args.margin
     if not (margin >= 0.0 and margin < 10.0):
         raise CliError(f"--margin must be in [0, 10), got {args.margin}")
     env = _training_env(args.policy)
-    preset = args.controller_params or env.get("controller_params") or "envelope"
+    preset = args.controller_params or env.get("controller_params") or RECOMMENDED_PRESET
     cp = controller_params(preset)
     tuner = load_policy(args.policy, cp)
-    out: Path = args.out or guard_path(args.policy)
-    t0 = time.perf_counter()
-    boxes = calibrate_boxes(tuner, cp, margin, args.runs or CALIBRATION_RUNS,
-                            mu_range=env.get("mu_range"), v0_kmh_range=env.get("v0_kmh_range"),
-                            preset_name=preset)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    boxes.save(out)
-    print(f"wrote {out} ({boxes.runs} runs, controller preset {preset}, margin "
-          f"{boxes.margin:g}, {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    boxes = write_guard(args.out or guard_path(args.policy), tuner, cp, preset, margin,
+                        args.runs or CALIBRATION_RUNS, env.get("mu_range"),
+                        env.get("v0_kmh_range"))
     for name, box in (("tuner (agent periods)", boxes.period), ("controller (steps)", boxes.step)):
         cells = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]"
                           for n, lo, hi in zip(box.to_dict()["entries"], box.low, box.high,
                                                strict=True))
         print(f"{name}: {cells}")
     return 0
+
+
+def write_guard(out: Path, tuner: object, cp: object, preset: str, margin: float, runs: int,
+                mu_range: object = None, v0_kmh_range: object = None) -> object:
+    """Calibrate ``tuner``'s boxes on its training distribution and write them to ``out`` (said
+    on stderr); returns the `GuardBoxes`. `tv guard` and `tv train --guard`."""
+    from tv_rl_tuner.domain_guard import calibrate_boxes
+
+    t0 = time.perf_counter()
+    boxes = calibrate_boxes(tuner, cp, margin, runs, mu_range=mu_range,
+                            v0_kmh_range=v0_kmh_range, preset_name=preset)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    boxes.save(out)
+    print(f"wrote {out} ({boxes.runs} runs, controller preset {preset}, margin "
+          f"{boxes.margin:g}, {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    return boxes
 
 
 def _training_env(policy: Path) -> dict:

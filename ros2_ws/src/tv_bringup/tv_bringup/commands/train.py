@@ -62,6 +62,8 @@ from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_scale
 from tv_rl_tuner.rl.ddpg import DDPGConfig
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from tv_controller.params import ControllerParams
 
 
@@ -158,6 +160,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="training distribution of the initial speed in km/h (default "
                         "80,130, the paper's)")
     add_controller_params(parser, "the agent is trained with")
+    parser.add_argument("--guard", action="store_true",
+                        help="also write the policy's domain guard, policy.guard.json beside it "
+                        "(as 'tv guard' does: 200 greedy runs on the training distribution, "
+                        "4-7 s; for tv launch --domain-guard; beyond the paper)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -245,6 +251,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
           f"(simulation {t.sim_s:.1f} s, act {t.act_s:.1f} s, learning {t.learn_s:.1f} s); "
           f"final return {result.returns[-1]:.4g} → {args.out}" if n else
           f"no episode completed → {args.out}", file=sys.stderr)
+    if args.guard and n and not result.interrupted:
+        paths["guard"] = _write_guard(args, cp, paths["policy"])
     for name, path in paths.items():
         print(f"  {name}: {path}", file=sys.stderr)
     if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
@@ -257,6 +265,18 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)
         return 130
     return 0
+
+
+def _write_guard(args: argparse.Namespace, cp: ControllerParams, policy: Path) -> Path:
+    """``--guard``: the domain guard of the policy just written, on its training distribution."""
+    from tv_bringup.arguments import load_policy
+    from tv_bringup.commands.guard import write_guard
+    from tv_rl_tuner.domain_guard import CALIBRATION_RUNS, DEFAULT_MARGIN, guard_path
+
+    out = guard_path(policy)
+    write_guard(out, load_policy(policy, cp), cp, args.controller_params, DEFAULT_MARGIN,
+                CALIBRATION_RUNS, args.mu_range, args.v0_range)
+    return out
 
 
 def _reseeded(agent, seed: int):
