@@ -14,7 +14,7 @@ from numba import njit, prange
 
 from tv_controller.allocation import cg_forces_nb
 from tv_controller.cim import cim_step_nb
-from tv_controller.controller import cim_error_nb, command_nb, controller_step_nb
+from tv_controller.controller import cim_error_nb, command_nb
 from tv_controller.params import E_MU
 from tv_controller.trace import (
     T_ACT,
@@ -53,6 +53,12 @@ def errors_nb(x, delta, tff, mu, p, c, est, err):
         err[a] = des[a] - act[a]
 
 
+#: the box of `run_steps_nb`: every step inside (a NaN error still "leaves" it, but then the
+#: fallback is the same W_df)
+_EVERYWHERE_LOW = np.full(6, -np.inf)
+_EVERYWHERE_HIGH = np.full(6, np.inf)
+
+
 @njit(cache=True)
 def run_steps_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phys, dt_ctrl,
                  tv_on, buf):
@@ -60,27 +66,12 @@ def run_steps_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, d
     est (N_EST,) updated in place).
 
     delta_seq (K+1,), tff_seq (K+1, 4): driver inputs per control step; buf (K, N_TRACE): trace.
-    Returns (k_next, terminated).
+    Returns (k_next, terminated). `run_steps_guarded_nb` without a guard: W_df throughout.
     """
-    fx = np.empty(4)
-    fy = np.empty(4)
-    torque = np.empty(4)
-    des = np.empty(3)
-    act = np.empty(3)
-    err = np.empty(3)
-    for k in range(k0, k1):
-        delta = delta_seq[k]
-        tff = tff_seq[k]
-        tyre_forces_nb(x, delta, mu, p, fx, fy)
-        pidx = controller_step_nb(delta, tff, x[S_VX], x[S_VY], x[S_R], fx, fy,
-                                  x[S_TACT:S_TACT + 4], w_df, u, est, c, tv_on, torque, des, act,
-                                  err)
-        _write_row_nb(buf[k], k * dt_ctrl, x, delta, tff, fx, fy, torque, u, w_df, des, act,
-                      err, pidx, est)
-        advance_nb(x, delta, torque, mu, p, dt_phys, n_sub)
-        if is_terminated_nb(x):
-            return k + 1, True
-    return k1, False
+    kn, term, _ = run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_df,
+                                       _EVERYWHERE_LOW, _EVERYWHERE_HIGH, 1, k0, k1, n_sub,
+                                       dt_phys, dt_ctrl, tv_on, buf)
+    return kn, term
 
 
 @njit(cache=True)
@@ -127,8 +118,8 @@ def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallba
     (`observation_box.InPeriodGuard`): from the first step of an agent period whose force
     error, (vx, vy, r) and friction estimate μ̂ leave [low, high], that period runs on
     ``w_fallback``. The step is `controller_step_nb` in its two halves (`cim_error_nb`,
-    `command_nb`) with W_df picked in between, so an untripped run equals `run_steps_nb` bit for
-    bit.
+    `command_nb`) with W_df picked in between (the same arithmetic: an untripped run equals the
+    controller's step by step, bit for bit). `run_steps_nb` is this kernel without a guard.
     Returns (k_next, terminated, steps run on the fallback)."""
     fx = np.empty(4)
     fy = np.empty(4)
