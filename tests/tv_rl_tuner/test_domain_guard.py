@@ -276,3 +276,20 @@ def test_tv_train_guard_writes_what_tv_guard_writes(tmp_path):
     assert boxes.made_for("envelope") and boxes.runs == 200
     assert tv_main(["guard", str(out / "policy.pt"), "--out", str(tmp_path / "g.json")]) == 0
     assert written.read_bytes() == (tmp_path / "g.json").read_bytes()
+
+
+def test_guard_calibrated_on_the_fly_uses_the_runs_training_distribution(tmp_path):
+    """``tv handling --guard`` without a guard file calibrates as ``tv guard`` would: on the
+    training distribution of the run folder's config.json, not on the paper's."""
+    from tv_bringup.arguments import guard_boxes, load_policy
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "policy.pt").write_bytes(shipped_policy("envelope").read_bytes())
+    (run / "config.json").write_text(json.dumps({"controller_params": "envelope", "env": {
+        "mu_range": [0.55, 0.6], "v0_kmh_range": [120.0, 130.0]}}))
+    cp = load_controller_params("envelope")
+    on_the_fly = guard_boxes(run / "policy.pt", load_policy(run / "policy.pt", cp), cp,
+                             "envelope")
+    assert tv_main(["guard", str(run / "policy.pt")]) == 0
+    assert on_the_fly.to_dict() == GuardBoxes.load(run / "policy.guard.json").to_dict()

@@ -237,11 +237,33 @@ def load_policy(path: Path, controller_params: object = None, flag: str = "--pol
     return tuner
 
 
+def training_env(policy: Path) -> dict:
+    """What a ``tv train`` run's ``config.json`` beside ``policy`` says of its training
+    distribution (``mu_range``, ``v0_kmh_range``: None = the paper's) and controller preset ({}
+    without one); a `CliError` for a config.json that is not JSON."""
+    import json
+
+    from tv_bringup.errors import CliError
+
+    path = policy.parent / "config.json"
+    if not path.is_file():
+        return {}
+    try:
+        cfg = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CliError(f"{path}: not a tv train config.json ({exc})") from exc
+    env = cfg.get("env") or {}
+    # a config.json without the key is older than it, from when tv train's default was paper
+    return {"controller_params": cfg.get("controller_params") or "paper",
+            "mu_range": env.get("mu_range"), "v0_kmh_range": env.get("v0_kmh_range")}
+
+
 def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
                 preset_name: str) -> object:
     """The `tv_rl_tuner.domain_guard.GuardBoxes` of a policy: its ``POLICY.guard.json`` when
-    that was made with controller preset ``preset_name``, else calibrated now (4–7 s, said on
-    stderr); a malformed file is a `CliError`."""
+    that was made with controller preset ``preset_name``, else calibrated now on the policy's
+    training distribution (`training_env`, as ``tv guard`` does; 4–7 s, said on stderr); a
+    malformed file is a `CliError`."""
     import sys
 
     from tv_bringup.errors import CliError
@@ -260,4 +282,6 @@ def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
     else:
         print(f"no {path}: calibrating the domain guard now (tv guard {policy_path} stores it)",
               file=sys.stderr)
-    return calibrate_boxes(tuner, controller_params, preset_name=preset_name)
+    env = training_env(policy_path)
+    return calibrate_boxes(tuner, controller_params, mu_range=env.get("mu_range"),
+                           v0_kmh_range=env.get("v0_kmh_range"), preset_name=preset_name)

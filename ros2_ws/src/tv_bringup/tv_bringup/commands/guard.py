@@ -16,7 +16,6 @@ Example::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ from tv_bringup.arguments import (
     nonempty,
     output_file,
     positive_int,
+    training_env,
 )
 from tv_bringup.errors import CliError
 
@@ -53,7 +53,7 @@ def main(args: argparse.Namespace) -> int:
     margin = DEFAULT_MARGIN if args.margin is None else args.margin
     if not (margin >= 0.0 and margin < 10.0):
         raise CliError(f"--margin must be in [0, 10), got {args.margin}")
-    env = _training_env(args.policy)
+    env = training_env(args.policy)
     preset = args.controller_params or env.get("controller_params") or RECOMMENDED_PRESET
     cp = controller_params(preset)
     tuner = load_policy(args.policy, cp)
@@ -82,18 +82,3 @@ def write_guard(out: Path, tuner: object, cp: object, preset: str, margin: float
     print(f"wrote {out} ({boxes.runs} runs, controller preset {preset}, margin "
           f"{boxes.margin:g}, {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
     return boxes
-
-
-def _training_env(policy: Path) -> dict:
-    """What a ``tv train`` run's ``config.json`` beside ``policy`` says of its training
-    distribution and controller preset ({} without one)."""
-    path = policy.parent / "config.json"
-    if not path.is_file():
-        return {}
-    try:
-        cfg = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CliError(f"{path}: not a tv train config.json ({exc})") from exc
-    env = cfg.get("env") or {}
-    return {"controller_params": cfg.get("controller_params") or "paper",  # tv train's default
-            "mu_range": env.get("mu_range"), "v0_kmh_range": env.get("v0_kmh_range")}
