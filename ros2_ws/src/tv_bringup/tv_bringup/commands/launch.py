@@ -38,6 +38,7 @@ from tv_bringup.supervisor import (
     Child,
     StopSignals,
     build_children,
+    domain_guard_file,
     graph_environment,
     shutdown_failures,
     stop_all,
@@ -155,10 +156,11 @@ def check_inputs(args: argparse.Namespace) -> str | None:
 
 
 def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
-    """Why ``--domain-guard`` cannot run ``policy`` (no or a bad guard file), or None."""
-    from tv_rl_tuner.domain_guard import GuardBoxes, guard_path
+    """Why ``--domain-guard`` cannot run ``policy`` (no or a bad guard file), or None: the file
+    the nodes will be given (`supervisor.domain_guard_file`)."""
+    from tv_rl_tuner.domain_guard import GuardBoxes
 
-    path = guard_path(policy)
+    path = domain_guard_file(args)
     make = f"tv guard {policy} --controller-params {args.controller_params}"
     if not path.is_file():
         return f"--domain-guard: no {path} beside the policy: make it with '{make}'"
