@@ -238,24 +238,15 @@ def load_policy(path: Path, controller_params: object = None, flag: str = "--pol
 
 
 def training_env(policy: Path) -> dict:
-    """What a ``tv train`` run's ``config.json`` beside ``policy`` says of its training
-    distribution (``mu_range``, ``v0_kmh_range``: None = the paper's) and controller preset ({}
-    without one); a `CliError` for a config.json that is not JSON."""
-    import json
-
+    """`tv_rl_tuner.domain_guard.training_distribution` of ``policy``; a `CliError` for a
+    config.json that is not JSON."""
     from tv_bringup.errors import CliError
+    from tv_rl_tuner.domain_guard import training_distribution
 
-    path = policy.parent / "config.json"
-    if not path.is_file():
-        return {}
     try:
-        cfg = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CliError(f"{path}: not a tv train config.json ({exc})") from exc
-    env = cfg.get("env") or {}
-    # a config.json without the key is older than it, from when tv train's default was paper
-    return {"controller_params": cfg.get("controller_params") or "paper",
-            "mu_range": env.get("mu_range"), "v0_kmh_range": env.get("v0_kmh_range")}
+        return training_distribution(policy)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
 
 
 def guard_boxes(policy_path: Path, tuner: object, controller_params: object,

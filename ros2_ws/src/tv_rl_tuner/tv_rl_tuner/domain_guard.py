@@ -111,6 +111,24 @@ def guard_path(policy_path: Path) -> Path:
     return policy_path.with_name(policy_path.stem + ".guard.json")
 
 
+def training_distribution(policy_path: Path) -> dict[str, Any]:
+    """What the ``tv train`` run's ``config.json`` beside a policy says of its training
+    distribution (``mu_range``, ``v0_kmh_range``; None: the paper's) and controller preset
+    (``controller_params``), which calibration needs; {} without one. ValueError for a
+    config.json that is not JSON."""
+    path = Path(policy_path).parent / "config.json"
+    if not path.is_file():
+        return {}
+    try:
+        cfg = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a tv train config.json ({exc})") from exc
+    env = cfg.get("env") or {}
+    # a config.json without the key is older than it, from when tv train's default was paper
+    return {"controller_params": cfg.get("controller_params") or "paper",
+            "mu_range": env.get("mu_range"), "v0_kmh_range": env.get("v0_kmh_range")}
+
+
 def step_values(trace: Any) -> NDArray[np.float64]:
     """The controller's box entries (`STEP_ENTRIES`: force error, vx, vy, r, μ̂) of every
     control step of a `tv_controller.trace.Trace`, (N, 7)."""

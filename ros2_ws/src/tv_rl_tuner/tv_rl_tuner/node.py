@@ -258,8 +258,14 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
     # ------------------------------------------------------------------ output
     def _guard_box(self, cfg: dict, cparams: object) -> object:
         """The tuner's domain-guard box: from ``domain_guard_box``, else the policy's
-        ``POLICY.guard.json``, else calibrated now (4–7 s, loads numba)."""
-        from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_boxes, guard_path
+        ``POLICY.guard.json``, else calibrated now on the policy's training distribution (its
+        run's config.json, as ``tv guard`` does; 4–7 s, loads numba)."""
+        from tv_rl_tuner.domain_guard import (
+            GuardBoxes,
+            calibrate_boxes,
+            guard_path,
+            training_distribution,
+        )
 
         policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])
         path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] else guard_path(policy)
@@ -271,7 +277,9 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
                     f"tuner runs {cfg['preset']!r}: its box may not be what the policy meets")
             return boxes.period
         self.get_logger().info(f"no {path}: calibrating the domain guard (tv guard stores it)")
-        return calibrate_boxes(self.tuner, cparams,
+        env = training_distribution(policy)
+        return calibrate_boxes(self.tuner, cparams, mu_range=env.get("mu_range"),
+                               v0_kmh_range=env.get("v0_kmh_range"),
                                vehicle_params=load_params(cfg["vehicle"])).period
 
     def observation(self, st: VehicleState, di: DriverInput | None,
