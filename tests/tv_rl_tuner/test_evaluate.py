@@ -219,3 +219,26 @@ def test_beats_manual_needs_all_three_and_no_spin():
         assert not beats_manual(m, manual), field
         assert beats_manual(manual, m), field
     assert not beats_manual(dataclasses.replace(manual, terminated=True), manual)
+
+
+def test_shielded_rows_run_behind_the_sideslip_shield():
+    """``evaluate(shielded=...)`` runs exactly those tuners behind the shield: the row equals a
+    shielded ClosedLoop's run, the others are untouched; a name not evaluated is refused."""
+    from tv_rl_tuner.tuners import ConstantTuner
+
+    cp = load_controller_params("envelope")
+    low = ConstantTuner([40.0] * 4, name="low")
+    loop = ClosedLoop(controller_params=cp)
+    ev = evaluate([low, ManualTuner()], make_grid("tiny"), loop=loop, shielded=["low"])
+    plain = evaluate([low, ManualTuner()], make_grid("tiny"), loop=loop)
+    ref = ClosedLoop(controller_params=cp)
+    ref.set_sideslip_shield()
+    for cond in ev.grid.conditions():
+        _, m = ref.run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario, w_df=[40.0] * 4)
+        assert ev.get(cond, "low").metrics.max_abs_beta_deg == m.max_abs_beta_deg
+        assert ev.get(cond, "manual").metrics == plain.get(cond, "manual").metrics
+    # the shield changed something somewhere on this grid (else the test shows nothing)
+    assert any(ev.get(c, "low").metrics != plain.get(c, "low").metrics
+               for c in ev.grid.conditions())
+    with pytest.raises(ValueError, match="shielded tuners"):
+        evaluate([ManualTuner()], make_grid("tiny"), shielded=["DDPG"])

@@ -48,6 +48,7 @@ from tv_controller.params import (
     validate_w_df,
 )
 from tv_controller.scenario import ResolvedScenario, resolve_scenario, sample_driver_inputs
+from tv_controller.sideslip_shield import SideslipShield
 from tv_controller.trace import N_TRACE, T_BETA, T_ERR, Trace
 from tv_sim.params import SimConfig, VehicleParams, load_params, validate_mu
 from tv_sim.vehicle import N_STATE, initial_state
@@ -100,6 +101,7 @@ class _Base:
         self.tv_enabled = bool(tv_enabled)
         self.parallel = bool(parallel)
         self.p = vehicle_params.as_array()
+        self.controller_vehicle_params = controller_vehicle_params
         self.c = controller_array(controller_vehicle_params or vehicle_params,
                                   self.controller_params, self.sim_config.dt_control)
         self.n_sub = self.sim_config.substeps
@@ -152,8 +154,26 @@ class ClosedLoop(_Base):
 
     or a whole run: ``trace, metrics = cl.run(0.4, 27.8, "paper", w_df=[100] * 4)``.
 
-    `set_in_period_guard` adds the controller's half of the domain guard (beyond the paper).
+    `set_in_period_guard` adds the controller's half of the domain guard and
+    `set_sideslip_shield` the sideslip shield (both beyond the paper).
     """
+
+    sideslip_shield: SideslipShield | None = None
+    shield_periods = 0  # agent periods of this episode the shield put on the manual W_df
+
+    def set_sideslip_shield(self, on: bool = True) -> None:
+        """Turn the sideslip shield (`tv_controller.sideslip_shield`, beyond the paper) on or
+        off: at the start of every agent period a W_df whose one-period model prediction
+        reaches a larger peak |β| than the manual W_df's is replaced by the manual W_df, as the
+        controller node with ``sideslip_shield: true`` does. The model is the controller's
+        nominal vehicle on μ̂; a constant W_df then runs period by period as well."""
+        if not on:
+            self.sideslip_shield = None
+            return
+        vp = self.controller_vehicle_params or self.vehicle_params
+        self.sideslip_shield = SideslipShield(vp.as_array(), self.c,
+                                              self.controller_params.w_df_manual_array,
+                                              self.steps_per_agent, self.dt_control)
 
     def reset(self, mu: float | None = None, v0: float | None = None, scenario: Any = "paper",
               duration: float | None = None) -> np.ndarray:
@@ -178,6 +198,7 @@ class ClosedLoop(_Base):
         self.terminated = False
         self.n_clipped = 0
         self.guard_steps = 0
+        self.shield_periods = 0
         return self.observation()
 
     @property
@@ -217,6 +238,10 @@ class ClosedLoop(_Base):
         w, n = self._w(self.controller_params.w_df_manual if w_df is None else w_df)
         self.n_clipped += n
         k0 = self.k
+        shield = self.sideslip_shield
+        if shield is not None and self.tv_enabled:
+            w = shield.choose(self.x, self.u, self.est, self.delta_seq[k0], self.tff_seq[k0], w)
+            self.shield_periods += int(shield.last_vetoed)
         self._run_to(min(k0 + self.steps_per_agent, self.n_steps), w)
         e = self.buf[k0 : self.k, T_ERR : T_ERR + 3]
         j = self.agent_step
@@ -248,12 +273,16 @@ class ClosedLoop(_Base):
         (n_agent_steps, 4) (the last row is held if shorter), or a callable
         ``policy(agent_step, observation (9,)) -> w_df (4,)``."""
         obs = self.reset(mu, v0, scenario, duration)
-        if w_df is None or (not callable(w_df) and np.ndim(w_df) == 1):
+        if self.sideslip_shield is None and (
+                w_df is None or (not callable(w_df) and np.ndim(w_df) == 1)):
             w, n = self._w(self.controller_params.w_df_manual if w_df is None else w_df)
             self.n_clipped += n
             self._run_to(self.n_steps, w)  # fast path: one kernel call
         else:
-            sched = None if callable(w_df) else np.asarray(w_df, dtype=np.float64)
+            sched = None if callable(w_df) else np.asarray(
+                self.controller_params.w_df_manual if w_df is None else w_df, dtype=np.float64)
+            if sched is not None and sched.ndim == 1:
+                sched = sched[None, :]  # a constant W_df, period by period (the shield)
             if sched is not None and (sched.ndim != 2 or len(sched) == 0):
                 raise ValueError(f"w_df schedule must have shape (n_agent_steps, 4), "
                                  f"got {sched.shape}")

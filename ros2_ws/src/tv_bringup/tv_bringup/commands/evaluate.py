@@ -49,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="training returns CSV: also plot the reward curve")
     parser.add_argument("--objective", choices=("relative", "paper"), default="relative",
                         help="the objective of the rows' 'objective' value (default: %(default)s)")
+    parser.add_argument("--sideslip-shield", action="store_true",
+                        help="beyond the paper: run the DDPG row behind the sideslip shield (a "
+                        "period whose one-period model prediction has a larger peak |β| with "
+                        "the policy's W_df than with the manual one runs on the manual W_df)")
     add_controller_params(parser, "of every run")
     parser.add_argument("--grid", choices=GRIDS, default="paper",
                         help="paper: all SPEC §7 conditions; tiny: one μ and one v0 (tests)")
@@ -85,8 +89,9 @@ def main(args: argparse.Namespace) -> int:
     cp = controller_params(args.controller_params)
     tuners = build_tuners(args, cp)
     t0 = time.perf_counter()
+    shielded = [t.name for t in tuners if t.name == "DDPG"] if args.sideslip_shield else []
     ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp),
-                  objective=args.objective)
+                  objective=args.objective, shielded=shielded)
     wall = time.perf_counter() - t0
     print(format_tables(ev))
     print(f"\n{len(ev.runs)} runs ({', '.join(ev.tuners)}) in {wall:.1f} s", file=sys.stderr)
@@ -95,6 +100,7 @@ def main(args: argparse.Namespace) -> int:
             "conditions": ev.rows(),
             "grid": args.grid,
             "controller_params": args.controller_params,
+            "sideslip_shield": shielded,
             "tuners": [t.describe() for t in tuners],
             "git_revision": _git_revision(),
             "wall_time_s": wall,

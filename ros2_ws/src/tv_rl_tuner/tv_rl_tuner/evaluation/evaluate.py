@@ -185,16 +185,25 @@ class Evaluation:
 
 
 def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
-             loop: ClosedLoop | None = None, objective: str = DEFAULT_OBJECTIVE) -> Evaluation:
+             loop: ClosedLoop | None = None, objective: str = DEFAULT_OBJECTIVE,
+             shielded: Sequence[str] = ()) -> Evaluation:
     """Run every tuner and no TV on every condition of the grid; each run's episode value under
-    ``objective`` (the ``relative`` objective's reference: the manual run of the condition)."""
+    ``objective`` (the ``relative`` objective's reference: the manual run of the condition).
+    The tuners named in ``shielded`` run behind the sideslip shield
+    (`ClosedLoop.set_sideslip_shield`, beyond the paper)."""
     grid = make_grid(grid) if isinstance(grid, str) else grid
     names = [t.name for t in tuners]
     if len(set(names + [NO_TV])) != len(names) + 1:
         raise ValueError(f"tuner names must be unique and not {NO_TV!r}, got {names}")
     loop = loop or ClosedLoop()
+    unknown = set(shielded) - set(names)
+    if unknown:
+        raise ValueError(f"shielded tuners {sorted(unknown)} are not among {names}")
     no_tv = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
                        tv_enabled=False)
+    shield_loop = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
+                             controller_vehicle_params=loop.controller_vehicle_params)
+    shield_loop.set_sideslip_shield()
     obj = make_objective(objective)
     ev = Evaluation(grid, [*names, NO_TV])
     per = loop.steps_per_agent
@@ -204,7 +213,8 @@ def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
         if obj.needs_reference:
             ref = Reference.from_periods(*trace_periods(
                 loop.run(cond.mu, v0, cond.scenario, w_df=None)[0], per))
-        runs = [(t.name, *run_tuner(loop, t, cond)) for t in tuners]
+        runs = [(t.name, *run_tuner(shield_loop if t.name in shielded else loop, t, cond))
+                for t in tuners]
         runs.append((NO_TV, *no_tv.run(cond.mu, v0, cond.scenario)))
         for name, trace, metrics in runs:
             value = obj.episode_objective(trace_periods(trace, per)[0], ref)
