@@ -153,6 +153,8 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
         tuner_params["domain_guard"] = True
         tuner_params["domain_guard_box"] = ctrl_params["domain_guard_box"] = \
             str(domain_guard_file(args).resolve())
+    if getattr(args, "sideslip_shield", False):
+        ctrl_params["sideslip_shield"] = True
     preset = getattr(args, "controller_params", None)
     if preset:  # the controller and the tuner's observation use one controller parameter set
         preset = str(Path(preset).resolve()) if Path(preset).suffix in (".yaml", ".yml") \

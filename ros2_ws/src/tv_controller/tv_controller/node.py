@@ -37,6 +37,7 @@ from tv_common.ros_params import Param, declare, run_node
 from tv_controller.controller import Choose, TorqueVectoringController
 from tv_controller.observation_box import InPeriodGuard, load_step_box
 from tv_controller.params import RECOMMENDED_PRESET, load_controller_params, validate_w_df
+from tv_controller.sideslip_shield import SideslipShield
 from tv_controller.standard_inputs import STANDARD_PARAMS, WHEEL_MODEL_PARAM
 from tv_controller.standard_node import StandardControllerMixin
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
@@ -64,6 +65,10 @@ PARAMS = [
           "the first step of an agent period whose error, state or friction estimate leave its "
           "controller box, that period runs on the manual W_df (source domain_guard); empty: "
           "off"),
+    Param("sideslip_shield", False, "beyond the paper: at the start of each agent period the "
+          "controller's model (nominal vehicle on its friction estimate, driver inputs held) "
+          "predicts the period with the tuner's and the manual W_df; a larger peak |beta| puts "
+          "the period on the manual W_df (source sideslip_shield); tyre-force inputs only"),
     *STANDARD_PARAMS,  # inputs:=standard: odometry + IMU + driver input (standard_node.py)
     WHEEL_MODEL_PARAM,
 ]
@@ -109,6 +114,18 @@ class ControllerNode(StandardControllerMixin, Node):
             self.core.step_measured(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(3),
                                     choose=lambda _e, _m, w: w)
             self.core.reset()
+        self.shield: SideslipShield | None = None
+        self.shield_key: tuple[int, bytes] | None = None  # (agent period, W_df) decided
+        self.shield_vetoed = False
+        if cfg["sideslip_shield"]:
+            if cfg["inputs"] == "standard":
+                raise ValueError("sideslip_shield needs the tyre-force inputs "
+                                 "(inputs:=vehicle_state): on standard inputs it is not built yet")
+            self.shield = SideslipShield(vehicle.as_array(), self.core.c, self.manual,
+                                         self.n_agent, cfg["control_period"])
+            warm = np.array([20.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])  # compile / load the kernel now
+            self.shield.predicted_peak_beta(warm, self.core.u, self.core.est, 0.0, np.zeros(4),
+                                            self.manual)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.weights: Weights | None = None
         self.applied_source = ""
@@ -244,11 +261,28 @@ class ControllerNode(StandardControllerMixin, Node):
         delta = msg.steering_angle if di is None else di.steering_angle
         tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
         w, source = weights
+        w, source = self._shielded(msg, delta, tff, w, source)
         # w: the manual weights (validated at start-up) or weights validated on receipt
         out = self.core.step(delta, tff, msg.vx, msg.vy, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
                              msg.wheel_torque, w, checked=True,
                              choose=self._guard(msg.step, msg.vx, msg.vy, msg.yaw_rate))
         self._publish_step(msg.step, msg.header, out, out.w_df, self._guarded_source(source))
+
+    def _shielded(self, msg: VehicleState, delta: float, tff: np.ndarray, w: np.ndarray,
+                  source: str) -> tuple[np.ndarray, str]:
+        """The sideslip shield (``sideslip_shield``): decided once per agent period and W_df —
+        at the period's first step in lockstep, as `ClosedLoop` does — from the state, the
+        controller's correction and CIM state before this step, and the driver's inputs."""
+        if self.shield is None or source == "fallback":
+            return w, source
+        key = (msg.step // self.n_agent, w.tobytes())
+        if key != self.shield_key:
+            x = np.array([msg.vx, msg.vy, msg.yaw, msg.yaw_rate, msg.x, msg.y,
+                          *msg.wheel_torque], dtype=np.float64)
+            self.shield_key = key
+            self.shield.choose(x, self.core.u, self.core.est, delta, tff, w)
+            self.shield_vetoed = self.shield.last_vetoed
+        return (self.manual, "sideslip_shield") if self.shield_vetoed else (w, source)
 
     def _guard(self, step: int, vx: float, vy: float, r: float) -> Choose | None:
         """The in-period domain guard (``domain_guard_box``) for this step: the manual W_df from
@@ -300,6 +334,8 @@ class ControllerNode(StandardControllerMixin, Node):
                 "weight_waits_timed_out": self.weight_waits_timed_out,
                 "domain_guard_steps": self.in_guard.steps_replaced
                 if self.in_guard is not None else 0,
+                "sideslip_shield_periods": self.shield.periods_vetoed
+                if self.shield is not None else 0,
                 "driver_input_substitutions": self.input_substitutions,
                 "inputs": self.cfg["inputs"],
                 **(self._standard_diagnostics() if self.standard else {})}

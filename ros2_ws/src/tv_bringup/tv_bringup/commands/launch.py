@@ -90,6 +90,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "outside the box of its steps (controller); the boxes from the "
                         "policy's POLICY.guard.json ('tv guard'); beyond the paper, "
                         "docs/results.md")
+    parser.add_argument("--sideslip-shield", action="store_true",
+                        help="the controller's sideslip shield: a period whose one-period model "
+                        "prediction has a larger peak |β| with the tuner's W_df than with the "
+                        "manual one runs on the manual W_df (tyre-force inputs; beyond the "
+                        "paper, docs/results.md)")
     parser.add_argument("--ga", type=input_file, default=None,
                         help="tv ga result JSON for --weights ga")
     parser.add_argument("--seed", type=parameter_type("tv_tuner", "seed"), default=0,
@@ -144,6 +149,8 @@ def check_inputs(args: argparse.Namespace) -> str | None:
             return str(exc)
     if getattr(args, "domain_guard", False) and args.weights != "policy":
         return "--domain-guard applies to --weights policy"
+    if getattr(args, "sideslip_shield", False) and getattr(args, "inputs", "") == "standard":
+        return "--sideslip-shield needs the tyre-force inputs (--inputs vehicle_state)"
     if args.weights == "policy":
         from tv_rl_tuner.shipped import shipped_policy
 
@@ -239,7 +246,8 @@ def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float
            "inputs": getattr(args, "inputs", "vehicle_state"),
            "control_steps": m.pop("control_steps"), "lost_states": m.pop("lost_states"),
            "wall_s": round(wall, 3), **m}
-    if getattr(args, "domain_guard", False):  # how much of the run the guard gave to manual
+    if getattr(args, "domain_guard", False) or getattr(args, "sideslip_shield", False):
+        # how much of the run the guard and/or the shield gave to manual
         manual = np.asarray(controller.parameters.get("manual_w_df", [100.0] * 4), dtype=float)
         out["manual_w_df_steps"] = int(np.all(data["w_df"] == manual, axis=1).sum())
     return out
