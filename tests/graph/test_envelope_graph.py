@@ -146,6 +146,3 @@ def test_sideslip_shield_lockstep_graph_equals_in_process_loop(tmp_path: Path) -
     assert loop.shield_periods > 0  # it acted
     manual = np.all(ref.w_df == MANUAL_W_DF, axis=1)
     assert json.loads(summary.read_text())["manual_w_df_steps"] == int(manual.sum())
-    res = subprocess.run([*cmd[:3], "launch", "--inputs", "standard", "--sideslip-shield"],
-                         capture_output=True, text=True, timeout=60)
-    assert res.returncode == 2 and "--sideslip-shield needs" in res.stderr

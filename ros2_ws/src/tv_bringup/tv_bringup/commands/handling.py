@@ -41,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "on its training distribution (beyond the paper; the policy's "
                         "POLICY.guard.json if there is one, else calibrated now; "
                         "tv_rl_tuner.domain_guard)")
+    parser.add_argument("--sideslip-shield", action="store_true",
+                        help="run the policy behind the controller's sideslip shield (beyond "
+                        "the paper; tv_controller.sideslip_shield)")
     parser.add_argument("--vehicle", type=nonempty, default="paper",
                         help="vehicle parameter set or YAML")
     parser.add_argument("--json", type=output_file, default=None, metavar="PATH",
@@ -72,11 +75,12 @@ def main(args: argparse.Namespace) -> int:
     tuner, guard = None, None
     if args.policy is not None:
         tuner = load_policy(args.policy, cp)
-        tuner.name = "ddpg_guarded" if args.guard else "ddpg"
+        tuner.name = "ddpg" + ("_guarded" if args.guard else "") + \
+            ("_shielded" if args.sideslip_shield else "")
         if args.guard:
             guard = guard_boxes(args.policy, tuner, cp, args.controller_params)
-    elif args.guard:
-        raise CliError("--guard needs --policy")
+    elif args.guard or args.sideslip_shield:
+        raise CliError(f"--{'guard' if args.guard else 'sideslip-shield'} needs --policy")
     t0 = time.perf_counter()
     n_variants = 3 + (args.controller_params not in ("paper", "envelope")) + (tuner is not None)
     calibration = steering_calibration(vp)
@@ -84,7 +88,7 @@ def main(args: argparse.Namespace) -> int:
     with tqdm(total=n_cases * n_variants, desc="handling suite", unit="run",
               file=sys.stderr) as bar:
         suite = run_suite(args.controller_params, args.vehicle, tuner, args.fast, bar.update,
-                          calibration, guard)
+                          calibration, guard, args.sideslip_shield)
     wall = time.perf_counter() - t0
     print(format_tables(suite))
     print(f"\n{len(suite.results)} runs in {wall:.1f} s", file=sys.stderr)

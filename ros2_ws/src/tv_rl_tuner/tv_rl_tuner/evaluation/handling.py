@@ -212,13 +212,14 @@ class HandlingSuite:
 def run_suite(preset: str = "envelope", vehicle: str = "paper", tuner: Tuner | None = None,
               fast: bool = False, progress: Any = None,
               calibration: dict[str, float] | None = None,
-              guard: Any = None) -> HandlingSuite:
+              guard: Any = None, sideslip_shield: bool = False) -> HandlingSuite:
     """Run every case for no TV (with ``preset``'s reference for the yaw-rate error), the
     ``paper`` and ``envelope`` presets and ``preset`` with manual weights, and ``tuner`` (named
     by its ``name``) with ``preset``. ``progress(n)`` is called after each run; ``calibration``
     is `steering_calibration` of the vehicle if the caller has it already; ``guard``
     (`domain_guard.GuardBoxes`) runs ``tuner`` behind the domain guard, in the tuner and in the
-    controller."""
+    controller; ``sideslip_shield`` behind the controller's sideslip shield
+    (`ClosedLoop.set_sideslip_shield`) as well."""
     vp = load_params(vehicle)
     cal = calibration if calibration is not None else steering_calibration(vp)
     cases = make_cases(cal, fast)
@@ -236,6 +237,8 @@ def run_suite(preset: str = "envelope", vehicle: str = "paper", tuner: Tuner | N
 
             tuner = GuardedTuner(tuner, guard.period, presets[preset].w_df_manual)
             tuner_loop.set_in_period_guard(guard.step)
+        if sideslip_shield:
+            tuner_loop.set_sideslip_shield()
         loops[tuner.name] = (tuner_loop, tuner)
     suite = HandlingSuite(cal, preset, list(loops), cases)
     for case in cases:
