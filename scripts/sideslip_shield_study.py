@@ -1,0 +1,118 @@
+#!/usr/bin/env python3
+"""The sideslip shield (`tv_controller.sideslip_shield`, beyond the paper) with and without, per
+policy: what chose it, then what it gives on the test table.
+
+Chosen on validation conditions only: the 20 of `validation_conditions` (the training
+distribution) and 20 more from its low-friction edge (μ ~ U[0.40, 0.45], v0 ~ U[80, 130] km/h,
+seed 777: the shipped policies' β misses sit at μ 0.4, where the 20 standard ones hold only a
+few draws), over the seeds of a `tv sweep` (never the shipped policy's own choice); per policy
+and set: wins (max |e_x|, max |β| and RMS e_y each ≤ manual, no spin), the three counts and the
+mean max |e_x| ratio to manual. Reported afterwards, not chosen on: the paper's test table
+(`scripts/seed_table.py`'s counts over the 13 distinct conditions).
+
+Usage: ``python scripts/sideslip_shield_study.py RUN_DIR|POLICY.pt … --controller-params envelope
+[--json docs/study/sideslip_shield.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+import numpy as np
+from seed_table import targets
+from tqdm import tqdm
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.evaluation.evaluate import (
+    EvalCondition,
+    beats_manual,
+    evaluate,
+    run_tuner,
+    validation_conditions,
+)
+from tv_rl_tuner.training.returns import evaluation_conditions
+from tv_rl_tuner.tuners import DeployedPolicyTuner, ManualTuner
+
+EDGE = {"n": 20, "seed": 777, "mu_range": (0.40, 0.45), "v0_kmh_range": (80.0, 130.0)}
+
+
+def condition_sets() -> dict[str, list[EvalCondition]]:
+    edge = evaluation_conditions(EDGE["n"], EDGE["seed"], EDGE["mu_range"], EDGE["v0_kmh_range"])
+    return {"validation": validation_conditions(),
+            "validation_low_mu": [EvalCondition(mu, v0) for mu, v0 in edge]}
+
+
+def counts(tuner: DeployedPolicyTuner, loop: ClosedLoop, conds: list[EvalCondition],
+           manual: dict) -> dict:
+    """Wins, max |e_x| / max |β| / RMS e_y ≤ manual and the mean max |e_x| ratio on ``conds``."""
+    out = {"wins": 0, "ex_le_manual": 0, "beta_le_manual": 0, "ey_le_manual": 0,
+           "shield_periods": 0}
+    ratios = []
+    for c in conds:
+        _, m = run_tuner(loop, tuner, c)
+        mm = manual[c.key]
+        out["wins"] += beats_manual(m, mm)
+        out["ex_le_manual"] += m.max_abs_ex <= mm.max_abs_ex
+        out["beta_le_manual"] += m.max_abs_beta_deg <= mm.max_abs_beta_deg
+        out["ey_le_manual"] += m.rms_ey <= mm.rms_ey
+        out["shield_periods"] += loop.shield_periods
+        ratios.append(m.max_abs_ex / mm.max_abs_ex)
+    out["mean_ex_ratio"] = float(np.mean(ratios))
+    return out
+
+
+def policy_file(path: Path) -> Path:
+    return path / "policy.pt" if path.is_dir() else path
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("policies", type=Path, nargs="+", help="tv train folders or policy files")
+    ap.add_argument("--controller-params", default="envelope")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    cp = load_controller_params(args.controller_params)
+    plain = ClosedLoop(controller_params=cp)
+    shielded = ClosedLoop(controller_params=cp)
+    shielded.set_sideslip_shield()
+    sets = condition_sets()
+    manual = {name: {c.key: run_tuner(plain, ManualTuner(cp.w_df_manual), c)[1] for c in conds}
+              for name, conds in sets.items()}
+    runs = []
+    for path in tqdm(args.policies, desc="policies", unit="policy"):
+        tuner = DeployedPolicyTuner.from_checkpoint(policy_file(path))
+        row: dict = {"policy": str(path)}
+        for name, conds in sets.items():
+            row[name] = {"none": counts(tuner, plain, conds, manual[name]),
+                         "shield": counts(tuner, shielded, conds, manual[name])}
+        row["test_table"] = {}
+        for label, names in (("none", []), ("shield", ["DDPG"])):
+            ev = evaluate([tuner, ManualTuner(cp.w_df_manual)], "paper", loop=plain,
+                          shielded=names)
+            row["test_table"][label] = targets(ev.rows())
+        runs.append(row)
+    summary = {}
+    for part in (*sets, "test_table"):
+        summary[part] = {}
+        for label in ("none", "shield"):
+            keys = [k for k in runs[0][part][label] if k != "n"]
+            summary[part][label] = {k: statistics.median(r[part][label][k] for r in runs)
+                                    for k in keys}
+            print(f"{part:18s} {label:6s} median over {len(runs)}: "
+                  + ", ".join(f"{k} {v:.4g}" for k, v in summary[part][label].items()))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"controller_params": args.controller_params,
+                                         "low_mu_validation": EDGE, "median": summary,
+                                         "runs": runs}, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
