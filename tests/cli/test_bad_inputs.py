@@ -125,8 +125,6 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["launch", "--foxglove-host", ""], "--foxglove-host: must not be empty"),
         (["launch", "--timeout", "0"], "--timeout"),
         (["launch", "--domain-guard"], "--domain-guard applies to --weights policy"),
-        (["launch", "--inputs", "standard", "--sideslip-shield"],
-         "--sideslip-shield needs the tyre-force inputs"),
         (["launch", "--controller-params", "nosuch"], CP_NOSUCH),
         (["launch", "--weights", "policy", "--domain-guard", "--controller-params", "paper"],
          "ddpg_paper.guard.json beside the policy: make it with 'tv guard"),

@@ -122,23 +122,29 @@ def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: 
     assert guarded.max_abs_ex <= manual.max_abs_ex * (1 + 1e-9)
 
 
-def test_sideslip_shield_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
+@pytest.mark.parametrize("inputs", ["vehicle_state", "standard"])
+def test_sideslip_shield_lockstep_graph_equals_in_process_loop(tmp_path: Path,
+                                                               inputs: str) -> None:
     """``tv launch --sideslip-shield``: the controller node predicts each period from the state
-    it receives and its own correction and friction estimate, and puts the same periods on the
-    manual W_df as `ClosedLoop.set_sideslip_shield` (the paper manoeuvre at μ 0.4, where the
-    shipped policy alone exceeds manual's max |β|); the graph equals the in-process loop."""
+    it has (the VehicleState; on standard inputs the odometry and the wheel model's T̂_act) and
+    its own correction and friction estimate, and puts the same periods on the manual W_df as
+    the in-process loop with the shield (`ClosedLoop` / `StandardInputLoop`) on the paper
+    manoeuvre at μ 0.4, where the shipped policy alone exceeds manual's max |β|."""
+    from tv_controller.standard_loop import StandardInputLoop
     from tv_rl_tuner.tuners import MANUAL_W_DF
 
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
            "--mu", "0.4", "--v0", "100", "--duration", "6", "--controller-params", "envelope",
-           "--weights", "policy", "--sideslip-shield", "--trace", str(trace),
-           "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs")]
+           "--weights", "policy", "--sideslip-shield", "--inputs", inputs,
+           "--trace", str(trace), "--summary-json", str(summary),
+           "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     graph = dict(np.load(trace))
     policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
-    loop = ClosedLoop(controller_params=load_controller_params("envelope"))
+    loop_type = StandardInputLoop if inputs == "standard" else ClosedLoop
+    loop = loop_type(controller_params=load_controller_params("envelope"))
     loop.set_sideslip_shield()
     ref, _ = loop.run(0.4, kmh_to_mps(100), "paper", w_df=lambda _j, obs: policy(obs),
                       duration=6.0)

@@ -122,3 +122,24 @@ def test_bad_configuration_is_refused() -> None:
     with pytest.raises(ValueError, match="state must have 10 entries"):
         shield.predicted_peak_beta(np.zeros(6), np.zeros(4), initial_estimate(cl.c), 0.0,
                                     np.zeros(4), LOW)
+
+
+def test_standard_input_loop_with_the_shield() -> None:
+    """On standard inputs the model starts from the odometry and the wheel model's T̂_act: with
+    the manual W_df nothing changes; with a constant low W_df the vetoed periods are exactly the
+    manual ones, and the batch loop refuses the shield."""
+    from tv_controller.closed_loop import BatchClosedLoop
+    from tv_controller.standard_loop import StandardInputLoop
+
+    plain, shielded = StandardInputLoop(VP, CP), StandardInputLoop(VP, CP)
+    shielded.set_sideslip_shield()
+    tr_a, _ = plain.run(0.4, 27.78, "paper", duration=6.0)
+    tr_b, _ = shielded.run(0.4, 27.78, "paper", duration=6.0)
+    assert np.array_equal(tr_a.data, tr_b.data) and shielded.shield_periods == 0
+    tr, _ = shielded.run(0.4, 27.78, "paper", w_df=LOW, duration=6.0)
+    w = tr.data[:: shielded.steps_per_agent, T_WDF:T_WDF + 4]
+    is_manual = np.all(w == CP.w_df_manual_array, axis=1)
+    assert np.all(is_manual | np.all(w == LOW, axis=1))
+    assert int(is_manual.sum()) == shielded.shield_periods > 0
+    with pytest.raises(ValueError, match="single-vehicle"):
+        BatchClosedLoop(VP, CP).set_sideslip_shield()

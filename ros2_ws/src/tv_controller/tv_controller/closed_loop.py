@@ -127,6 +127,24 @@ class _Base:
         w, _ = self._w(self.controller_params.w_df_manual if fallback is None else fallback)
         self.in_period_guard = (box, w)
 
+    sideslip_shield: SideslipShield | None = None
+    shield_periods = 0  # agent periods of this episode the shield put on the manual W_df
+
+    def set_sideslip_shield(self, on: bool = True) -> None:
+        """Turn the sideslip shield (`tv_controller.sideslip_shield`, beyond the paper) on or
+        off: at the start of every agent period a W_df whose one-period model prediction
+        reaches a larger peak |β| than the manual W_df's is replaced by the manual W_df, as the
+        controller node with ``sideslip_shield: true`` does. The model is the controller's
+        nominal vehicle on μ̂; a constant W_df then runs period by period as well.
+        Single-vehicle loops only (`ClosedLoop`, `StandardInputLoop`)."""
+        if not on:
+            self.sideslip_shield = None
+            return
+        vp = self.controller_vehicle_params or self.vehicle_params
+        self.sideslip_shield = SideslipShield(vp.as_array(), self.c,
+                                              self.controller_params.w_df_manual_array,
+                                              self.steps_per_agent, self.dt_control)
+
     def _w(self, w: Any) -> tuple[np.ndarray, int]:
         cp = self.controller_params
         return validate_w_df(w, cp.w_df_min, cp.w_df_max)
@@ -157,23 +175,6 @@ class ClosedLoop(_Base):
     `set_in_period_guard` adds the controller's half of the domain guard and
     `set_sideslip_shield` the sideslip shield (both beyond the paper).
     """
-
-    sideslip_shield: SideslipShield | None = None
-    shield_periods = 0  # agent periods of this episode the shield put on the manual W_df
-
-    def set_sideslip_shield(self, on: bool = True) -> None:
-        """Turn the sideslip shield (`tv_controller.sideslip_shield`, beyond the paper) on or
-        off: at the start of every agent period a W_df whose one-period model prediction
-        reaches a larger peak |β| than the manual W_df's is replaced by the manual W_df, as the
-        controller node with ``sideslip_shield: true`` does. The model is the controller's
-        nominal vehicle on μ̂; a constant W_df then runs period by period as well."""
-        if not on:
-            self.sideslip_shield = None
-            return
-        vp = self.controller_vehicle_params or self.vehicle_params
-        self.sideslip_shield = SideslipShield(vp.as_array(), self.c,
-                                              self.controller_params.w_df_manual_array,
-                                              self.steps_per_agent, self.dt_control)
 
     def reset(self, mu: float | None = None, v0: float | None = None, scenario: Any = "paper",
               duration: float | None = None) -> np.ndarray:
@@ -342,6 +343,10 @@ class BatchClosedLoop(_Base):
         errors_batch_nb(self.X, self.EST, self.delta_seq, self.tff_seq, k, self.mu, self.p, self.c,
                         err)
         return np.concatenate([err, self.X[:, :6]], axis=1)
+
+    def set_sideslip_shield(self, on: bool = True) -> None:
+        if on:
+            raise ValueError("the sideslip shield runs in single-vehicle loops only")
 
     def _run_to(self, k1: int, W: np.ndarray) -> None:
         kern = run_batch_par_nb if self.parallel else run_batch_nb

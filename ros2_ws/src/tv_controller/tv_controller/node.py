@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,7 +69,7 @@ PARAMS = [
     Param("sideslip_shield", False, "beyond the paper: at the start of each agent period the "
           "controller's model (nominal vehicle on its friction estimate, driver inputs held) "
           "predicts the period with the tuner's and the manual W_df; a larger peak |beta| puts "
-          "the period on the manual W_df (source sideslip_shield); tyre-force inputs only"),
+          "the period on the manual W_df (source sideslip_shield)"),
     *STANDARD_PARAMS,  # inputs:=standard: odometry + IMU + driver input (standard_node.py)
     WHEEL_MODEL_PARAM,
 ]
@@ -118,9 +119,6 @@ class ControllerNode(StandardControllerMixin, Node):
         self.shield_key: tuple[int, bytes] | None = None  # (agent period, W_df) decided
         self.shield_vetoed = False
         if cfg["sideslip_shield"]:
-            if cfg["inputs"] == "standard":
-                raise ValueError("sideslip_shield needs the tyre-force inputs "
-                                 "(inputs:=vehicle_state): on standard inputs it is not built yet")
             self.shield = SideslipShield(vehicle.as_array(), self.core.c, self.manual,
                                          self.n_agent, cfg["control_period"])
             warm = np.array([20.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])  # compile / load the kernel now
@@ -261,26 +259,28 @@ class ControllerNode(StandardControllerMixin, Node):
         delta = msg.steering_angle if di is None else di.steering_angle
         tff = np.zeros(4) if di is None else np.asarray(di.drive_torque, dtype=np.float64)
         w, source = weights
-        w, source = self._shielded(msg, delta, tff, w, source)
+        w, source = self._shielded(
+            msg.step, lambda: np.array([msg.vx, msg.vy, msg.yaw, msg.yaw_rate, msg.x, msg.y,
+                                        *msg.wheel_torque], dtype=np.float64),
+            self.core, delta, tff, w, source)
         # w: the manual weights (validated at start-up) or weights validated on receipt
         out = self.core.step(delta, tff, msg.vx, msg.vy, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
                              msg.wheel_torque, w, checked=True,
                              choose=self._guard(msg.step, msg.vx, msg.vy, msg.yaw_rate))
         self._publish_step(msg.step, msg.header, out, out.w_df, self._guarded_source(source))
 
-    def _shielded(self, msg: VehicleState, delta: float, tff: np.ndarray, w: np.ndarray,
-                  source: str) -> tuple[np.ndarray, str]:
-        """The sideslip shield (``sideslip_shield``): decided once per agent period and W_df —
-        at the period's first step in lockstep, as `ClosedLoop` does — from the state, the
-        controller's correction and CIM state before this step, and the driver's inputs."""
+    def _shielded(self, step: int, state: Callable[[], np.ndarray], core: object, delta: float,
+                  tff: np.ndarray, w: np.ndarray, source: str) -> tuple[np.ndarray, str]:
+        """The sideslip shield (``sideslip_shield``) for control step ``step``: decided once per
+        agent period and W_df — at the period's first step in lockstep, as `ClosedLoop` does —
+        from the model's start ``state()`` (10,), the correction and CIM state of ``core`` (a
+        `TorqueVectoringController`) before this step, and the driver's inputs."""
         if self.shield is None or source == "fallback":
             return w, source
-        key = (msg.step // self.n_agent, w.tobytes())
+        key = (step // self.n_agent, w.tobytes())
         if key != self.shield_key:
-            x = np.array([msg.vx, msg.vy, msg.yaw, msg.yaw_rate, msg.x, msg.y,
-                          *msg.wheel_torque], dtype=np.float64)
             self.shield_key = key
-            self.shield.choose(x, self.core.u, self.core.est, delta, tff, w)
+            self.shield.choose(state(), core.u, core.est, delta, tff, w)
             self.shield_vetoed = self.shield.last_vetoed
         return (self.manual, "sideslip_shield") if self.shield_vetoed else (w, source)
 

@@ -55,6 +55,13 @@ class StandardInputController:
         if self.wheels is not None:
             self.wheels.reset()
 
+    def model_state(self, s: StandardSample) -> np.ndarray:
+        """The vehicle state (10,) this controller believes in before the step of ``s``: the
+        odometry's vx, vy, ψ, r, X, Y and the delivered torques T̂_act of the wheel model (the
+        last command without it) — where the sideslip shield's model starts."""
+        t_act = self.wheels.t_act if self.wheels is not None else self.core.last_command
+        return np.array([s.vx, s.vy, s.yaw, s.r, s.x, s.y, *t_act], dtype=np.float64)
+
     def step(self, s: StandardSample, w_df: np.ndarray | None = None,
              checked: bool = False, choose: Choose | None = None) -> ControlOutput:
         """One control step (the samples in time order; W_df and ``choose`` as in

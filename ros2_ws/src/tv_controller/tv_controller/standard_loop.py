@@ -109,7 +109,7 @@ class StandardInputLoop(_Base):
         fx, fy = np.empty(4), np.empty(4)
         buf = np.empty((self.n_steps, N_TRACE))
         w = self._w(self.controller_params.w_df_manual)[0]
-        k, terminated, n_clipped = 0, False, 0
+        k, terminated, n_clipped, shield_periods = 0, False, 0, 0
         guard = None if self.in_period_guard is None else InPeriodGuard(
             *self.in_period_guard, self.steps_per_agent)
         while k < self.n_steps and not terminated:
@@ -125,6 +125,10 @@ class StandardInputLoop(_Base):
             if k % self.steps_per_agent == 0:
                 w, n = self._w(schedule(k // self.steps_per_agent, obs))
                 n_clipped += n
+                if self.sideslip_shield is not None and self.tv_enabled:
+                    w = self.sideslip_shield.choose(ctrl.model_state(sample), ctrl.core.u,
+                                                    ctrl.core.est, delta, tff, w)
+                    shield_periods += int(self.sideslip_shield.last_vetoed)
             choose = None
             if guard is not None:
                 def choose(error, mu_hat, w_k, k=k, s=sample):
@@ -151,6 +155,7 @@ class StandardInputLoop(_Base):
             k += 1
             terminated = bool(is_terminated_nb(x))
         self.guard_steps = 0 if guard is None else guard.steps_replaced
+        self.shield_periods = shield_periods
         trace = Trace(buf[:k].copy(), x.copy(), terminated, k * self.dt_control, mu, float(v0),
                       self.tv_enabled, n_clipped)
         return trace, compute_metrics(trace, self.c)

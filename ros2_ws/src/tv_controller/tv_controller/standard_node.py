@@ -81,7 +81,8 @@ class StandardControllerMixin:
             return
         imu, di = pair
         sample = self.std_in.sample(msg, ns, imu, di)
-        w, source = weights
+        w, source = self._shielded(step, lambda: self.std_core.model_state(sample),
+                                   self.std_core.core, sample.delta, sample.tff, *weights)
         out = self.std_core.step(sample, w, checked=True,
                                  choose=self._guard(step, sample.vx, sample.vy, sample.r))
         self._publish_step(step, Header(stamp=msg.header.stamp, frame_id=topics.BASE_FRAME), out,

@@ -93,8 +93,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sideslip-shield", action="store_true",
                         help="the controller's sideslip shield: a period whose one-period model "
                         "prediction has a larger peak |β| with the tuner's W_df than with the "
-                        "manual one runs on the manual W_df (tyre-force inputs; beyond the "
-                        "paper, docs/results.md)")
+                        "manual one runs on the manual W_df (beyond the paper, "
+                        "docs/results.md)")
     parser.add_argument("--ga", type=input_file, default=None,
                         help="tv ga result JSON for --weights ga")
     parser.add_argument("--seed", type=parameter_type("tv_tuner", "seed"), default=0,
@@ -149,8 +149,6 @@ def check_inputs(args: argparse.Namespace) -> str | None:
             return str(exc)
     if getattr(args, "domain_guard", False) and args.weights != "policy":
         return "--domain-guard applies to --weights policy"
-    if getattr(args, "sideslip_shield", False) and getattr(args, "inputs", "") == "standard":
-        return "--sideslip-shield needs the tyre-force inputs (--inputs vehicle_state)"
     if args.weights == "policy":
         from tv_rl_tuner.shipped import shipped_policy
 
