@@ -2,7 +2,8 @@
 # The README's main job: the ROS 2 node graph (sim, controller, tuner as separate processes, and
 # the MCAP recorder) on the default scenario -- lockstep, paper manoeuvre, mu 0.4, 100 km/h --
 # with the recommended controller preset (envelope: docs/design.md, chosen by `tv handling`) and
-# its shipped DDPG policy behind the domain guard; prints the run's summary. Expects
+# its shipped DDPG policy behind the domain guard and (the envelope preset's default) the
+# controller's sideslip shield; prints the run's summary. Expects
 # `source scripts/env.sh`.
 set -euo pipefail
 out=${1:-runs/main}

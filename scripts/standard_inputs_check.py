@@ -31,6 +31,7 @@ import numpy as np
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
+from tv_controller.sideslip_shield import shield_by_default
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, make_grid
 from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY, shipped_policy
@@ -102,8 +103,14 @@ def main() -> int:
     cp = load_controller_params(args.controller_params)
     policy = DeployedPolicyTuner.from_checkpoint(args.policy)
     schedules = {"manual": None, "policy": lambda _j, obs: policy(obs)}
+    # what tv launch runs: the policy behind the sideslip shield with a preset whose tuner has
+    # it by default (the manual W_df is never predicted, so the manual runs are the same)
+    shield = shield_by_default(args.controller_params)
     std_loop = StandardInputLoop(controller_params=cp, yaw_acceleration=args.yaw_acceleration,
                                  wheel_model=not args.no_wheel_model)
+    ref_loop = ClosedLoop(controller_params=cp)
+    std_loop.set_sideslip_shield(shield)
+    ref_loop.set_sideslip_shield(shield)
     rows = []
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="tv-standard-") as tmp:
@@ -111,7 +118,7 @@ def main() -> int:
             for weights in WEIGHTS:
                 ref = launch(cond, weights, "vehicle_state", Path(tmp), args.policy,
                              args.controller_params) if args.graph_reference else \
-                    in_process(ClosedLoop(controller_params=cp), cond, schedules[weights])
+                    in_process(ref_loop, cond, schedules[weights])
                 std = in_process(std_loop, cond, schedules[weights]) if args.in_process \
                     else launch(cond, weights, "standard", Path(tmp), args.policy,
                                 args.controller_params)
@@ -132,6 +139,7 @@ def main() -> int:
                "in-process ClosedLoop (= the default-input graph bit for bit)",
                "yaw_acceleration": args.yaw_acceleration, "wheel_model": not args.no_wheel_model,
                "controller_params": args.controller_params, "policy": args.policy.name,
+               "sideslip_shield": shield,
                "passed": n_pass, "cases": len(rows),
                "max_abs_d_max_abs_ex": float(np.max(np.abs([r["d_max_abs_ex"] for r in rows]))),
                "max_abs_d_max_abs_beta": float(np.max(np.abs([r["d_max_abs_beta"]

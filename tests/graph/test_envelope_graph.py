@@ -30,8 +30,8 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
            "--scenario", "sine_with_dwell", "--manoeuvre-arg", "amplitude_deg=120",
            "--mu", "0.5", "--v0", "80", "--duration", "5", "--controller-params", "envelope",
-           "--weights", "policy", "--trace", str(trace), "--summary-json", str(summary),
-           "--log-dir", str(tmp_path / "logs")]
+           "--weights", "policy", "--no-sideslip-shield", "--trace", str(trace),
+           "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     graph = dict(np.load(trace))
@@ -55,7 +55,7 @@ def _launch_guarded(tmp_path: Path, *args: str) -> tuple[dict, dict]:
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", *args,
            "--controller-params", "envelope", "--weights", "policy", "--domain-guard",
-           "--trace", str(trace), "--summary-json", str(summary),
+           "--no-sideslip-shield", "--trace", str(trace), "--summary-json", str(summary),
            "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
@@ -122,31 +122,37 @@ def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: 
     assert guarded.max_abs_ex <= manual.max_abs_ex * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("inputs", ["vehicle_state", "standard"])
-def test_sideslip_shield_lockstep_graph_equals_in_process_loop(tmp_path: Path,
-                                                               inputs: str) -> None:
-    """``tv launch --sideslip-shield``: the controller node predicts each period from the state
-    it has (the VehicleState; on standard inputs the odometry and the wheel model's T̂_act) and
-    its own correction and friction estimate, and puts the same periods on the manual W_df as
-    the in-process loop with the shield (`ClosedLoop` / `StandardInputLoop`) on the paper
-    manoeuvre at μ 0.4, where the shipped policy alone exceeds manual's max |β|."""
+@pytest.mark.parametrize("inputs,guarded", [("vehicle_state", False), ("standard", False),
+                                            ("vehicle_state", True)])
+def test_sideslip_shield_lockstep_graph_equals_in_process_loop(tmp_path: Path, inputs: str,
+                                                               guarded: bool) -> None:
+    """``tv launch --weights policy`` with the envelope preset runs the controller's sideslip
+    shield by default: the node predicts each period from the state it has (the VehicleState;
+    on standard inputs the odometry and the wheel model's T̂_act) and its own correction and
+    friction estimate, and puts the same periods on the manual W_df as the in-process loop with
+    the shield (`ClosedLoop` / `StandardInputLoop`), also behind the domain guard (what `make
+    run` runs), on the paper manoeuvre at μ 0.4, where the policy alone exceeds manual's
+    max |β|."""
     from tv_controller.standard_loop import StandardInputLoop
     from tv_rl_tuner.tuners import MANUAL_W_DF
 
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
            "--mu", "0.4", "--v0", "100", "--duration", "6", "--controller-params", "envelope",
-           "--weights", "policy", "--sideslip-shield", "--inputs", inputs,
+           "--weights", "policy", "--inputs", inputs, *(["--domain-guard"] if guarded else []),
            "--trace", str(trace), "--summary-json", str(summary),
            "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     graph = dict(np.load(trace))
-    policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
-    loop_type = StandardInputLoop if inputs == "standard" else ClosedLoop
-    loop = loop_type(controller_params=load_controller_params("envelope"))
+    if guarded:
+        loop, tuner, _ = _guarded(ClosedLoop)
+    else:
+        loop_type = StandardInputLoop if inputs == "standard" else ClosedLoop
+        loop = loop_type(controller_params=load_controller_params("envelope"))
+        tuner = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
     loop.set_sideslip_shield()
-    ref, _ = loop.run(0.4, kmh_to_mps(100), "paper", w_df=lambda _j, obs: policy(obs),
+    ref, _ = loop.run(0.4, kmh_to_mps(100), "paper", w_df=lambda _j, obs: tuner(obs),
                       duration=6.0)
     assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
     assert loop.shield_periods > 0  # it acted

@@ -246,7 +246,8 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "calibrating" not in err  # it used the file
     rows = json.loads((tmp_path / "h.json").read_text())["rows"]
-    assert {r["variant"] for r in rows} >= {"ddpg_guarded", "envelope"}
+    # the envelope preset runs its policy behind the sideslip shield by default
+    assert {r["variant"] for r in rows} >= {"ddpg_guarded_shielded", "envelope"}
     # a tv train run folder: its config.json gives the preset and the training distribution
     run = tmp_path / "run"
     run.mkdir()

@@ -242,3 +242,30 @@ def test_shielded_rows_run_behind_the_sideslip_shield():
                for c in ev.grid.conditions())
     with pytest.raises(ValueError, match="shielded tuners"):
         evaluate([ManualTuner()], make_grid("tiny"), shielded=["DDPG"])
+
+
+@pytest.mark.parametrize(("flags", "shielded"), [
+    ([], ["DDPG"]),                                   # envelope: on by default
+    (["--no-sideslip-shield"], []),
+    (["--controller-params", "paper", "--policy", "PAPER"], []),   # paper: off by default
+    (["--controller-params", "paper", "--policy", "PAPER", "--sideslip-shield"], ["DDPG"]),
+])
+def test_tv_eval_sideslip_shield_default_follows_the_preset(tmp_path, flags, shielded):
+    from tv_rl_tuner.shipped import shipped_policy
+
+    out = tmp_path / "eval.json"
+    flags = [str(shipped_policy("paper")) if f == "PAPER" else f for f in flags]
+    args = _parse([*flags, "--no-ga", "--grid", "tiny", "--json", str(out)])
+    assert eval_cli.main(args) == 0
+    assert json.loads(out.read_text())["sideslip_shield"] == shielded
+
+
+def test_shield_defaults_per_preset():
+    from tv_controller.sideslip_shield import shield_by_default, shield_on
+
+    assert shield_by_default("envelope") and shield_by_default("/x/envelope.yaml")
+    assert not shield_by_default("paper") and not shield_by_default(None)
+    assert shield_on("auto", "envelope") and not shield_on("auto", "paper")
+    assert shield_on("enabled", "paper") and not shield_on("disabled", "envelope")
+    with pytest.raises(ValueError, match="not one of"):
+        shield_on("on", "envelope")

@@ -34,6 +34,19 @@ def domain_guard_file(args: argparse.Namespace) -> Path:
     return guard_path(Path(args.policy or shipped_policy(preset)))
 
 
+def launch_shield(args: argparse.Namespace) -> bool:
+    """Whether ``tv launch`` runs the controller's sideslip shield: ``--sideslip-shield`` /
+    ``--no-sideslip-shield``, else on for ``--weights policy`` with a preset whose tuner runs
+    behind it by default (`sideslip_shield.shield_by_default`: the recommended envelope)."""
+    from tv_controller.sideslip_shield import shield_by_default
+
+    flag = getattr(args, "sideslip_shield", None)
+    if flag is not None:
+        return bool(flag)
+    return getattr(args, "weights", "") == "policy" and \
+        shield_by_default(getattr(args, "controller_params", None))
+
+
 def stop_process(proc: subprocess.Popen, timeout: float = STOP_TIMEOUT) -> int:
     """SIGINT a node process, wait ``timeout`` s, then SIGKILL; return its exit code."""
     if proc.poll() is None:
@@ -153,8 +166,7 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
         tuner_params["domain_guard"] = True
         tuner_params["domain_guard_box"] = ctrl_params["domain_guard_box"] = \
             str(domain_guard_file(args).resolve())
-    if getattr(args, "sideslip_shield", False):
-        ctrl_params["sideslip_shield"] = True
+    ctrl_params["sideslip_shield"] = "enabled" if launch_shield(args) else "disabled"
     preset = getattr(args, "controller_params", None)
     if preset:  # the controller and the tuner's observation use one controller parameter set
         preset = str(Path(preset).resolve()) if Path(preset).suffix in (".yaml", ".yml") \

@@ -17,6 +17,10 @@ tv_controller:
     stats_path: ""                     # per-step timing JSON written at shutdown (benchmarks)
     domain_guard_box: ""               # beyond the paper: tv guard's file; manual W_df for the
                                        # rest of an agent period from a step outside its box
+    sideslip_shield: auto              # beyond the paper: a period whose model prediction has a
+                                       # larger peak |beta| with the tuner's W_df than with the
+                                       # manual one runs on manual (auto: enabled with envelope;
+                                       # enabled | disabled)
     inputs: vehicle_state              # vehicle_state (/tv/vehicle_state) | standard (/tv/odom +
                                        # /tv/imu + /tv/driver_input: a vehicle stack's messages)
     input_qos: reliable                # standard inputs: reliable | sensor_data (best effort)

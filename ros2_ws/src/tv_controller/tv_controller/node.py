@@ -38,7 +38,7 @@ from tv_common.ros_params import Param, declare, run_node
 from tv_controller.controller import Choose, TorqueVectoringController
 from tv_controller.observation_box import InPeriodGuard, load_step_box
 from tv_controller.params import RECOMMENDED_PRESET, load_controller_params, validate_w_df
-from tv_controller.sideslip_shield import SideslipShield
+from tv_controller.sideslip_shield import SHIELD_MODES, SideslipShield, shield_on
 from tv_controller.standard_inputs import STANDARD_PARAMS, WHEEL_MODEL_PARAM
 from tv_controller.standard_node import StandardControllerMixin
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
@@ -66,10 +66,11 @@ PARAMS = [
           "the first step of an agent period whose error, state or friction estimate leave its "
           "controller box, that period runs on the manual W_df (source domain_guard); empty: "
           "off"),
-    Param("sideslip_shield", False, "beyond the paper: at the start of each agent period the "
+    Param("sideslip_shield", "auto", "beyond the paper: at the start of each agent period the "
           "controller's model (nominal vehicle on its friction estimate, driver inputs held) "
           "predicts the period with the tuner's and the manual W_df; a larger peak |beta| puts "
-          "the period on the manual W_df (source sideslip_shield)"),
+          "the period on the manual W_df (source sideslip_shield); auto: enabled with the "
+          "envelope preset, disabled with paper", choices=SHIELD_MODES),
     *STANDARD_PARAMS,  # inputs:=standard: odometry + IMU + driver input (standard_node.py)
     WHEEL_MODEL_PARAM,
 ]
@@ -118,7 +119,7 @@ class ControllerNode(StandardControllerMixin, Node):
         self.shield: SideslipShield | None = None
         self.shield_key: tuple[int, bytes] | None = None  # (agent period, W_df) decided
         self.shield_vetoed = False
-        if cfg["sideslip_shield"]:
+        if shield_on(cfg["sideslip_shield"], cfg["preset"]):
             self.shield = SideslipShield(vehicle.as_array(), self.core.c, self.manual,
                                          self.n_agent, cfg["control_period"])
             warm = np.array([20.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])  # compile / load the kernel now

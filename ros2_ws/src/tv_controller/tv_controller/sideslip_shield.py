@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,6 +33,27 @@ from tv_sim.vehicle import N_STATE
 
 #: the model's integration step, s (the simulator's default physics step)
 MODEL_DT = 0.001
+#: ``sideslip_shield`` of the controller node; ``auto``: on with a preset of `SHIELDED_PRESETS`
+#: (not on/off: a ROS parameter file or ``-p`` reads those as YAML booleans)
+SHIELD_MODES = ("auto", "enabled", "disabled")
+#: the presets whose tuner runs behind the shield by default: the recommended ``envelope``,
+#: chosen on validation conditions (docs/results.md: over 10 seeds the median wins on the
+#: low-friction validation set 12.5 → 18 of 20, the standard set 19 → 19); never ``paper``, the
+#: paper's configuration (where it does not help either: 15 → 15)
+SHIELDED_PRESETS = ("envelope",)
+
+
+def shield_by_default(preset: str | None) -> bool:
+    """Whether a tuner's W_df runs behind the shield by default with controller preset
+    ``preset`` (a name or a YAML path, whose stem names it)."""
+    return Path(str(preset or "")).stem in SHIELDED_PRESETS
+
+
+def shield_on(mode: str, preset: str | None) -> bool:
+    """The controller node's ``sideslip_shield`` (`SHIELD_MODES`) resolved for ``preset``."""
+    if mode not in SHIELD_MODES:
+        raise ValueError(f"sideslip_shield {mode!r} is not one of {SHIELD_MODES}")
+    return shield_by_default(preset) if mode == "auto" else mode == "enabled"
 
 
 @dataclass

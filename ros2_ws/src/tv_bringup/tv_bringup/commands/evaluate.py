@@ -49,10 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="training returns CSV: also plot the reward curve")
     parser.add_argument("--objective", choices=("relative", "paper"), default="relative",
                         help="the objective of the rows' 'objective' value (default: %(default)s)")
-    parser.add_argument("--sideslip-shield", action="store_true",
-                        help="beyond the paper: run the DDPG row behind the sideslip shield (a "
-                        "period whose one-period model prediction has a larger peak |β| with "
-                        "the policy's W_df than with the manual one runs on the manual W_df)")
+    parser.add_argument("--sideslip-shield", action=argparse.BooleanOptionalAction,
+                        default=None,
+                        help="beyond the paper: run the DDPG row behind the controller's "
+                        "sideslip shield (a period whose one-period model prediction has a "
+                        "larger peak |β| with the policy's W_df than with the manual one runs on "
+                        "the manual W_df; default: on with the envelope preset, off with paper)")
     add_controller_params(parser, "of every run")
     parser.add_argument("--grid", choices=GRIDS, default="paper",
                         help="paper: all SPEC §7 conditions; tiny: one μ and one v0 (tests)")
@@ -89,7 +91,12 @@ def main(args: argparse.Namespace) -> int:
     cp = controller_params(args.controller_params)
     tuners = build_tuners(args, cp)
     t0 = time.perf_counter()
-    shielded = [t.name for t in tuners if t.name == "DDPG"] if args.sideslip_shield else []
+    from tv_controller.sideslip_shield import shield_by_default
+
+    shield = args.sideslip_shield
+    if shield is None:
+        shield = shield_by_default(args.controller_params)
+    shielded = [t.name for t in tuners if t.name == "DDPG"] if shield else []
     ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp),
                   objective=args.objective, shielded=shielded)
     wall = time.perf_counter() - t0

@@ -41,9 +41,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "on its training distribution (beyond the paper; the policy's "
                         "POLICY.guard.json if there is one, else calibrated now; "
                         "tv_rl_tuner.domain_guard)")
-    parser.add_argument("--sideslip-shield", action="store_true",
+    parser.add_argument("--sideslip-shield", action=argparse.BooleanOptionalAction,
+                        default=None,
                         help="run the policy behind the controller's sideslip shield (beyond "
-                        "the paper; tv_controller.sideslip_shield)")
+                        "the paper; tv_controller.sideslip_shield; default: on with the "
+                        "envelope preset, off with paper)")
     parser.add_argument("--vehicle", type=nonempty, default="paper",
                         help="vehicle parameter set or YAML")
     parser.add_argument("--json", type=output_file, default=None, metavar="PATH",
@@ -72,7 +74,12 @@ def main(args: argparse.Namespace) -> int:
         vp = load_params(args.vehicle)
     except (FileNotFoundError, ValueError) as exc:
         raise CliError(str(exc)) from exc
+    from tv_controller.sideslip_shield import shield_by_default
+
     tuner, guard = None, None
+    if args.sideslip_shield is None:
+        args.sideslip_shield = args.policy is not None and \
+            shield_by_default(args.controller_params)
     if args.policy is not None:
         tuner = load_policy(args.policy, cp)
         tuner.name = "ddpg" + ("_guarded" if args.guard else "") + \

@@ -40,6 +40,7 @@ from tv_bringup.supervisor import (
     build_children,
     domain_guard_file,
     graph_environment,
+    launch_shield,
     shutdown_failures,
     stop_all,
     watch,
@@ -90,11 +91,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "outside the box of its steps (controller); the boxes from the "
                         "policy's POLICY.guard.json ('tv guard'); beyond the paper, "
                         "docs/results.md")
-    parser.add_argument("--sideslip-shield", action="store_true",
+    parser.add_argument("--sideslip-shield", action=argparse.BooleanOptionalAction,
+                        default=None,
                         help="the controller's sideslip shield: a period whose one-period model "
                         "prediction has a larger peak |β| with the tuner's W_df than with the "
                         "manual one runs on the manual W_df (beyond the paper, "
-                        "docs/results.md)")
+                        "docs/results.md; default: on for --weights policy with the envelope "
+                        "preset, else off)")
     parser.add_argument("--ga", type=input_file, default=None,
                         help="tv ga result JSON for --weights ga")
     parser.add_argument("--seed", type=parameter_type("tv_tuner", "seed"), default=0,
@@ -244,7 +247,7 @@ def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float
            "inputs": getattr(args, "inputs", "vehicle_state"),
            "control_steps": m.pop("control_steps"), "lost_states": m.pop("lost_states"),
            "wall_s": round(wall, 3), **m}
-    if getattr(args, "domain_guard", False) or getattr(args, "sideslip_shield", False):
+    if getattr(args, "domain_guard", False) or launch_shield(args):
         # how much of the run the guard and/or the shield gave to manual
         manual = np.asarray(controller.parameters.get("manual_w_df", [100.0] * 4), dtype=float)
         out["manual_w_df_steps"] = int(np.all(data["w_df"] == manual, axis=1).sum())
