@@ -134,7 +134,7 @@ class _Base:
         """Turn the sideslip shield (`tv_controller.sideslip_shield`, beyond the paper) on or
         off: at the start of every agent period a W_df whose one-period model prediction
         reaches a larger peak |β| than the manual W_df's is replaced by the manual W_df, as the
-        controller node with ``sideslip_shield: true`` does. The model is the controller's
+        controller node with ``sideslip_shield: enabled`` does. The model is the controller's
         nominal vehicle on μ̂; a constant W_df then runs period by period as well.
         Single-vehicle loops only (`ClosedLoop`, `StandardInputLoop`)."""
         if not on:

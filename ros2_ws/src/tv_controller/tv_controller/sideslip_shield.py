@@ -1,5 +1,6 @@
-"""The sideslip shield (beyond the paper, an option): a one-period model prediction that keeps a
-tuner's W_df from raising the sideslip above what the manual W_df would give.
+"""The sideslip shield (beyond the paper; on by default with the envelope preset): a one-period
+model prediction that keeps a tuner's W_df from raising the sideslip above what the manual W_df
+would give.
 
 At the first control step of every agent period, before the step is computed, the controller
 runs its own model of the car twice over the coming period: the nominal vehicle (the
@@ -13,8 +14,9 @@ tune: no margin, no threshold, the horizon is the agent period.
 
 The model is the closed loop's own kernel (`loop_kernels.run_steps_nb`: tyre forces, controller
 step, RK4) on copies of the state, so the in-process loop (`ClosedLoop.set_sideslip_shield`)
-and the controller node (``sideslip_shield: true``) take the same decision from the same
-numbers. Cost: two periods of the model, ≈ 0.1 ms each, once per agent period.
+and the controller node (``sideslip_shield: enabled``) take the same decision from the same
+numbers. Cost: two periods of the model, 1.4 ms together on the development machine, once per
+agent period.
 """
 
 from __future__ import annotations

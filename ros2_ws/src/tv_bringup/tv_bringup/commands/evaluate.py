@@ -101,6 +101,10 @@ def main(args: argparse.Namespace) -> int:
                   objective=args.objective, shielded=shielded)
     wall = time.perf_counter() - t0
     print(format_tables(ev))
+    if shielded:
+        print("DDPG ran behind the controller's sideslip shield (the default with "
+              f"{args.controller_params}; --no-sideslip-shield: the policy alone)",
+              file=sys.stderr)
     print(f"\n{len(ev.runs)} runs ({', '.join(ev.tuners)}) in {wall:.1f} s", file=sys.stderr)
     if args.json is not None:
         data = {
