@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--foxglove", action="store_true",
                         help="also run both modes with the tv_foxglove bridge and a client "
                              "subscribed to every topic, and compare")
+    parser.add_argument("--sideslip-shield", action="store_true",
+                        help="also run both modes with the controller's sideslip shield enabled "
+                             "(two model periods at each agent period's first step), and compare")
     parser.add_argument("--launch-runs", type=int, default=3,
                         help="tv launch runs per layout for start-up, rate and RSS (default: 3)")
     parser.add_argument("--rt-priority", type=int, default=80,
@@ -175,9 +178,10 @@ def _start_timer(seconds: float, out: Path, rt: object | None) -> subprocess.Pop
 
 
 def run_graph(mode: str, duration: float, workdir: Path, foxglove: bool = False,
-              composed: bool = False, rt: object | None = None) -> dict:
+              composed: bool = False, rt: object | None = None, shield: bool = False) -> dict:
     """One sim + controller + tuner run (``composed``: one process; ``rt``: `RtConfig` as
-    ``tv launch --rt``; with ``foxglove``: plus the bridge and a client); the sim's timing
+    ``tv launch --rt``; with ``foxglove``: plus the bridge and a client; ``shield``: the
+    controller's sideslip shield enabled); the sim's timing
     statistics plus CPU, peak RSS, jitter and, in realtime, the bare timer of the same run and
     which process made each missed deadline late (`tv_bringup.deadlines`)."""
     import rclpy
@@ -191,7 +195,7 @@ def run_graph(mode: str, duration: float, workdir: Path, foxglove: bool = False,
 
     lockstep = mode == "lockstep"
     tag = mode + ("-composed" if composed else "") + ("-rt" if rt is not None else "") + \
-        ("-foxglove" if foxglove else "")
+        ("-foxglove" if foxglove else "") + ("-shield" if shield else "")
     stats_path = workdir / f"{tag}-stats.json"
     ctrl_stats = workdir / f"{tag}-controller-stats.json"
     context = rclpy.Context()
@@ -214,7 +218,8 @@ def run_graph(mode: str, duration: float, workdir: Path, foxglove: bool = False,
     spin.start()
     common = {"use_sim_time": lockstep}
     ctrl_params = {**common, "preset": PRESET, "wait_for_weights": lockstep, "wait_for_sim": True,
-                   "stats_path": "" if lockstep else str(ctrl_stats)}
+                   "stats_path": "" if lockstep else str(ctrl_stats),
+                   "sideslip_shield": "enabled" if shield else "disabled"}
     tuner_params = {**common, "preset": PRESET, "trigger": "state" if lockstep else "timer",
                     "mode": "policy"}
     sim_params = {"mode": mode, "duration": duration, "min_subscribers": 2 + foxglove,
@@ -463,6 +468,16 @@ def main(args: argparse.Namespace) -> int:
             key: [run.get(key) for run in runs] for key, runs in (
                 ("missed_deadlines", (realtime, rt_fx)), ("latency_ms_p50", (realtime, rt_fx)),
                 ("latency_ms_p99", (realtime, rt_fx)), ("x_real_time", (lockstep, ls_fx)))}
+    if args.sideslip_shield:
+        rt_sh = run_graph("realtime", args.realtime_s, workdir, shield=True)
+        ls_sh = run_graph("lockstep", args.lockstep_s, workdir, shield=True)
+        result["realtime_shield"] = rt_sh
+        result["lockstep_shield"] = ls_sh
+        result["shield_effect"] = {  # [without, with] the sideslip shield
+            key: [run.get(key) for run in runs] for key, runs in (
+                ("missed_deadline_share", (realtime, rt_sh)),
+                ("latency_ms_p50", (realtime, rt_sh)), ("latency_ms_p99", (realtime, rt_sh)),
+                ("latency_ms_max", (realtime, rt_sh)), ("x_real_time", (lockstep, ls_sh)))}
     report(result, args.json)
     return 0
 
