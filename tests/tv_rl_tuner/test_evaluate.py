@@ -261,7 +261,7 @@ def test_tv_eval_sideslip_shield_default_follows_the_preset(tmp_path, flags, shi
 
 
 def test_shield_defaults_per_preset():
-    from tv_controller.sideslip_shield import shield_by_default, shield_on
+    from tv_controller.sideslip_shield import shield_by_default, shield_flag, shield_on
 
     assert shield_by_default("envelope") and shield_by_default("/x/envelope.yaml")
     assert not shield_by_default("paper") and not shield_by_default(None)
@@ -269,3 +269,7 @@ def test_shield_defaults_per_preset():
     assert shield_on("enabled", "paper") and not shield_on("disabled", "envelope")
     with pytest.raises(ValueError, match="not one of"):
         shield_on("on", "envelope")
+    # a command's flag: given wins; else on where a policy runs with envelope
+    assert shield_flag(None, "envelope") and not shield_flag(None, "envelope", applies=False)
+    assert shield_flag(True, "paper") and not shield_flag(False, "envelope")
+    assert not shield_flag(None, "paper")

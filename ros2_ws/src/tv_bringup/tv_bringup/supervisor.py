@@ -38,13 +38,11 @@ def launch_shield(args: argparse.Namespace) -> bool:
     """Whether ``tv launch`` runs the controller's sideslip shield: ``--sideslip-shield`` /
     ``--no-sideslip-shield``, else on for ``--weights policy`` with a preset whose tuner runs
     behind it by default (`sideslip_shield.shield_by_default`: the recommended envelope)."""
-    from tv_controller.sideslip_shield import shield_by_default
+    from tv_controller.sideslip_shield import shield_flag
 
-    flag = getattr(args, "sideslip_shield", None)
-    if flag is not None:
-        return bool(flag)
-    return getattr(args, "weights", "") == "policy" and \
-        shield_by_default(getattr(args, "controller_params", None))
+    return shield_flag(getattr(args, "sideslip_shield", None),
+                       getattr(args, "controller_params", None),
+                       getattr(args, "weights", "") == "policy")
 
 
 def stop_process(proc: subprocess.Popen, timeout: float = STOP_TIMEOUT) -> int:

@@ -51,6 +51,15 @@ def shield_by_default(preset: str | None) -> bool:
     return Path(str(preset or "")).stem in SHIELDED_PRESETS
 
 
+def shield_flag(flag: bool | None, preset: str | None, applies: bool = True) -> bool:
+    """A command's ``--sideslip-shield`` / ``--no-sideslip-shield`` (``flag``; None: neither)
+    resolved: the flag if given, else on where it ``applies`` (a policy runs) with a preset of
+    `SHIELDED_PRESETS`."""
+    if flag is not None:
+        return bool(flag)
+    return applies and shield_by_default(preset)
+
+
 def shield_on(mode: str, preset: str | None) -> bool:
     """The controller node's ``sideslip_shield`` (`SHIELD_MODES`) resolved for ``preset``."""
     if mode not in SHIELD_MODES:

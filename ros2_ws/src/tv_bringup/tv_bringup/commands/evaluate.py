@@ -91,11 +91,9 @@ def main(args: argparse.Namespace) -> int:
     cp = controller_params(args.controller_params)
     tuners = build_tuners(args, cp)
     t0 = time.perf_counter()
-    from tv_controller.sideslip_shield import shield_by_default
+    from tv_controller.sideslip_shield import shield_flag
 
-    shield = args.sideslip_shield
-    if shield is None:
-        shield = shield_by_default(args.controller_params)
+    shield = shield_flag(args.sideslip_shield, args.controller_params)
     shielded = [t.name for t in tuners if t.name == "DDPG"] if shield else []
     ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp),
                   objective=args.objective, shielded=shielded)

@@ -74,12 +74,11 @@ def main(args: argparse.Namespace) -> int:
         vp = load_params(args.vehicle)
     except (FileNotFoundError, ValueError) as exc:
         raise CliError(str(exc)) from exc
-    from tv_controller.sideslip_shield import shield_by_default
+    from tv_controller.sideslip_shield import shield_flag
 
     tuner, guard = None, None
-    if args.sideslip_shield is None:
-        args.sideslip_shield = args.policy is not None and \
-            shield_by_default(args.controller_params)
+    args.sideslip_shield = shield_flag(args.sideslip_shield, args.controller_params,
+                                       args.policy is not None)
     if args.policy is not None:
         tuner = load_policy(args.policy, cp)
         tuner.name = "ddpg" + ("_guarded" if args.guard else "") + \
