@@ -128,7 +128,11 @@ class _Base:
         self.in_period_guard = (box, w)
 
     sideslip_shield: SideslipShield | None = None
-    shield_periods = 0  # agent periods of this episode the shield put on the manual W_df
+
+    @property
+    def shield_periods(self) -> int:
+        """Agent periods of this episode the shield put on the manual W_df."""
+        return 0 if self.sideslip_shield is None else self.sideslip_shield.periods_vetoed
 
     def set_sideslip_shield(self, on: bool = True) -> None:
         """Turn the sideslip shield (`tv_controller.sideslip_shield`, beyond the paper) on or
@@ -199,7 +203,8 @@ class ClosedLoop(_Base):
         self.terminated = False
         self.n_clipped = 0
         self.guard_steps = 0
-        self.shield_periods = 0
+        if self.sideslip_shield is not None:
+            self.sideslip_shield.periods_vetoed = 0
         return self.observation()
 
     @property
@@ -242,7 +247,6 @@ class ClosedLoop(_Base):
         shield = self.sideslip_shield
         if shield is not None and self.tv_enabled:
             w = shield.choose(self.x, self.u, self.est, self.delta_seq[k0], self.tff_seq[k0], w)
-            self.shield_periods += int(shield.last_vetoed)
         self._run_to(min(k0 + self.steps_per_agent, self.n_steps), w)
         e = self.buf[k0 : self.k, T_ERR : T_ERR + 3]
         j = self.agent_step

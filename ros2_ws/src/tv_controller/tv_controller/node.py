@@ -43,6 +43,7 @@ from tv_controller.standard_inputs import STANDARD_PARAMS, WHEEL_MODEL_PARAM
 from tv_controller.standard_node import StandardControllerMixin
 from tv_msgs.msg import CgForces, ControlWeights, DriverInput, VehicleState, WheelTorques
 from tv_sim.params import load_params
+from tv_sim.vehicle import initial_state
 
 PARAMS = [
     Param("preset", RECOMMENDED_PRESET, "controller parameter set name or YAML path (W_E, W_df "
@@ -118,13 +119,12 @@ class ControllerNode(StandardControllerMixin, Node):
             self.core.reset()
         self.shield: SideslipShield | None = None
         self.shield_key: tuple[int, bytes] | None = None  # (agent period, W_df) decided
-        self.shield_vetoed = False
         if shield_on(cfg["sideslip_shield"], cfg["preset"]):
             self.shield = SideslipShield(vehicle.as_array(), self.core.c, self.manual,
                                          self.n_agent, cfg["control_period"])
-            warm = np.array([20.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])  # compile / load the kernel now
-            self.shield.predicted_peak_beta(warm, self.core.u, self.core.est, 0.0, np.zeros(4),
-                                            self.manual)
+            # compile / load the kernel now
+            self.shield.predicted_peak_beta(initial_state(20.0), self.core.u, self.core.est, 0.0,
+                                            np.zeros(4), self.manual)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.weights: Weights | None = None
         self.applied_source = ""
@@ -282,8 +282,8 @@ class ControllerNode(StandardControllerMixin, Node):
         if key != self.shield_key:
             self.shield_key = key
             self.shield.choose(state(), core.u, core.est, delta, tff, w)
-            self.shield_vetoed = self.shield.last_vetoed
-        return (self.manual, "sideslip_shield") if self.shield_vetoed else (w, source)
+        # last_vetoed: the decision of this period and W_df (choose runs once per key)
+        return (self.manual, "sideslip_shield") if self.shield.last_vetoed else (w, source)
 
     def _guard(self, step: int, vx: float, vy: float, r: float) -> Choose | None:
         """The in-period domain guard (``domain_guard_box``) for this step: the manual W_df from

@@ -109,7 +109,9 @@ class StandardInputLoop(_Base):
         fx, fy = np.empty(4), np.empty(4)
         buf = np.empty((self.n_steps, N_TRACE))
         w = self._w(self.controller_params.w_df_manual)[0]
-        k, terminated, n_clipped, shield_periods = 0, False, 0, 0
+        k, terminated, n_clipped = 0, False, 0
+        if self.sideslip_shield is not None:
+            self.sideslip_shield.periods_vetoed = 0
         guard = None if self.in_period_guard is None else InPeriodGuard(
             *self.in_period_guard, self.steps_per_agent)
         while k < self.n_steps and not terminated:
@@ -128,7 +130,6 @@ class StandardInputLoop(_Base):
                 if self.sideslip_shield is not None and self.tv_enabled:
                     w = self.sideslip_shield.choose(ctrl.model_state(sample), ctrl.core.u,
                                                     ctrl.core.est, delta, tff, w)
-                    shield_periods += int(self.sideslip_shield.last_vetoed)
             choose = None
             if guard is not None:
                 def choose(error, mu_hat, w_k, k=k, s=sample):
@@ -155,7 +156,6 @@ class StandardInputLoop(_Base):
             k += 1
             terminated = bool(is_terminated_nb(x))
         self.guard_steps = 0 if guard is None else guard.steps_replaced
-        self.shield_periods = shield_periods
         trace = Trace(buf[:k].copy(), x.copy(), terminated, k * self.dt_control, mu, float(v0),
                       self.tv_enabled, n_clipped)
         return trace, compute_metrics(trace, self.c)
