@@ -21,21 +21,15 @@ import json
 import statistics
 from pathlib import Path
 
-import numpy as np
 from seed_table import targets
 from tqdm import tqdm
+from tuner_study import validate
 
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.evaluation.evaluate import (
-    EvalCondition,
-    beats_manual,
-    evaluate,
-    run_tuner,
-    validation_conditions,
-)
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, evaluate, validation_conditions
 from tv_rl_tuner.training.returns import evaluation_conditions
-from tv_rl_tuner.tuners import DeployedPolicyTuner, ManualTuner
+from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
 
 EDGE = {"n": 20, "seed": 777, "mu_range": (0.40, 0.45), "v0_kmh_range": (80.0, 130.0)}
 
@@ -46,23 +40,17 @@ def condition_sets() -> dict[str, list[EvalCondition]]:
             "validation_low_mu": [EvalCondition(mu, v0) for mu, v0 in edge]}
 
 
-def counts(tuner: DeployedPolicyTuner, loop: ClosedLoop, conds: list[EvalCondition],
-           manual: dict) -> dict:
-    """Wins, max |e_x| / max |β| / RMS e_y ≤ manual and the mean max |e_x| ratio on ``conds``."""
-    out = {"wins": 0, "ex_le_manual": 0, "beta_le_manual": 0, "ey_le_manual": 0,
-           "shield_periods": 0}
-    ratios = []
-    for c in conds:
-        _, m = run_tuner(loop, tuner, c)
-        mm = manual[c.key]
-        out["wins"] += beats_manual(m, mm)
-        out["ex_le_manual"] += m.max_abs_ex <= mm.max_abs_ex
-        out["beta_le_manual"] += m.max_abs_beta_deg <= mm.max_abs_beta_deg
-        out["ey_le_manual"] += m.rms_ey <= mm.rms_ey
-        out["shield_periods"] += loop.shield_periods
-        ratios.append(m.max_abs_ex / mm.max_abs_ex)
-    out["mean_ex_ratio"] = float(np.mean(ratios))
-    return out
+def counts(policy: Path, preset: str, conds: list[EvalCondition],
+           loop: ClosedLoop | None) -> dict:
+    """Wins, max |e_x| / max |β| / RMS e_y ≤ manual and the mean max |e_x| ratio on ``conds``
+    (`tuner_study.validate`; the policy on ``loop``, None: without the shield)."""
+    v = validate(policy, preset, conds, loop)
+    rows = v["rows"]
+    return {"wins": v["wins"], "ex_le_manual": sum(r["ex_le_manual"] for r in rows),
+            "beta_le_manual": sum(r["dbeta_deg"] <= 0 for r in rows),
+            "ey_le_manual": sum(r["drms_ey"] <= 0 for r in rows),
+            "shield_periods": sum(r["shield_periods"] for r in rows),
+            "mean_ex_ratio": v["mean_ex_ratio"]}
 
 
 def policy_file(path: Path) -> Path:
@@ -81,15 +69,13 @@ def main() -> int:
     shielded = ClosedLoop(controller_params=cp)
     shielded.set_sideslip_shield()
     sets = condition_sets()
-    manual = {name: {c.key: run_tuner(plain, ManualTuner(cp.w_df_manual), c)[1] for c in conds}
-              for name, conds in sets.items()}
     runs = []
     for path in tqdm(args.policies, desc="policies", unit="policy"):
-        tuner = DeployedPolicyTuner.from_checkpoint(policy_file(path))
+        tuner = PolicyTuner.from_checkpoint(policy_file(path))
         row: dict = {"policy": str(path)}
         for name, conds in sets.items():
-            row[name] = {"none": counts(tuner, plain, conds, manual[name]),
-                         "shield": counts(tuner, shielded, conds, manual[name])}
+            row[name] = {label: counts(policy_file(path), args.controller_params, conds, loop)
+                         for label, loop in (("none", None), ("shield", shielded))}
         row["test_table"] = {}
         for label, names in (("none", []), ("shield", ["DDPG"])):
             ev = evaluate([tuner, ManualTuner(cp.w_df_manual)], "paper", loop=plain,

@@ -65,9 +65,11 @@ def manual_metrics(preset: str, cond: EvalCondition):
     return preset_loop(preset).run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario)[1]
 
 
-def validate(policy_path: Path, preset: str, conditions: list[EvalCondition]) -> dict:
-    """The policy against manual on ``conditions`` with controller preset ``preset``."""
-    loop = preset_loop(preset)
+def validate(policy_path: Path, preset: str, conditions: list[EvalCondition],
+             loop: ClosedLoop | None = None) -> dict:
+    """The policy against manual on ``conditions`` with controller preset ``preset``; the
+    policy's runs on ``loop`` if given (e.g. behind the sideslip shield), else the preset's."""
+    loop = loop or preset_loop(preset)
     tuner = PolicyTuner.from_checkpoint(policy_path)
     rows = []
     for cond in conditions:
@@ -78,7 +80,8 @@ def validate(policy_path: Path, preset: str, conditions: list[EvalCondition]) ->
         dey = m.rms_ey - ref.rms_ey
         rows.append({"mu": cond.mu, "v0_kmh": cond.v0_kmh, "ex_ratio": ex, "dbeta_deg": dbeta,
                      "drms_ey": dey, "terminated": m.terminated and not ref.terminated,
-                     "win": beats_manual(m, ref)})
+                     "ex_le_manual": m.max_abs_ex <= ref.max_abs_ex,
+                     "shield_periods": loop.shield_periods, "win": beats_manual(m, ref)})
     return {"wins": sum(r["win"] for r in rows), "n": len(rows),
             "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),
             "worst_dbeta_deg": float(max(r["dbeta_deg"] for r in rows)),
