@@ -201,9 +201,11 @@ def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
         raise ValueError(f"shielded tuners {sorted(unknown)} are not among {names}")
     no_tv = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
                        tv_enabled=False)
-    shield_loop = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
-                             controller_vehicle_params=loop.controller_vehicle_params)
-    shield_loop.set_sideslip_shield()
+    shield_loop = None
+    if shielded:
+        shield_loop = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
+                                 controller_vehicle_params=loop.controller_vehicle_params)
+        shield_loop.set_sideslip_shield()
     obj = make_objective(objective)
     ev = Evaluation(grid, [*names, NO_TV])
     per = loop.steps_per_agent
