@@ -65,10 +65,15 @@ def training_env(objective: str) -> dict[str, Any]:
 def bench_ours(episodes: int, seed: int, conditions: list, objective: str) -> dict[str, Any]:
     from tv_rl_tuner.training.online import default_config, make_env, train
     from tv_rl_tuner.training.returns import evaluate_returns, greedy
+    from tv_rl_tuner.training.selection import default_select_every, make_selector
 
     t0 = time.perf_counter()
-    res = train(default_config(objective), episodes, seed, env_kwargs=training_env(objective))
+    env = make_env(training_env(objective))
+    selector = make_selector(env, default_select_every(objective))  # as tv train does
+    res = train(default_config(objective), episodes, seed, env=env, selector=selector)
     wall = time.perf_counter() - t0
+    if selector is not None and selector.best_actor_state is not None:
+        res.agent.actor.load_state_dict(selector.best_actor_state)  # the policy.pt of tv train
     ev = evaluate_returns(greedy(res.agent), conditions, make_env({"objective": objective}))
     t = res.timing
     return {
@@ -76,7 +81,9 @@ def bench_ours(episodes: int, seed: int, conditions: list, objective: str) -> di
         "sim_s": t.sim_s,
         "learn_s": t.learn_s,
         "act_s": t.act_s,
-        "other_s": wall - t.sim_s - t.learn_s - t.act_s,
+        "select_s": t.select_s,
+        "selected_episode": selector.best.episode if selector and selector.best else None,
+        "other_s": wall - t.sim_s - t.learn_s - t.act_s - t.select_s,
         "agent_steps": res.agent_steps,
         "gradient_steps": res.agent.updates,
         "steps_per_s": res.agent_steps / wall if wall > 0 else None,

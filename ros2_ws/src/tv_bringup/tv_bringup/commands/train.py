@@ -159,6 +159,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--v0-range", type=range_arg, default=None, metavar="LO,HI",
                         help="training distribution of the initial speed in km/h (default "
                         "80,130, the paper's)")
+    parser.add_argument("--select-every", type=nonnegative_int, default=None, metavar="N",
+                        help="checkpoint selection: score the greedy actor every N episodes "
+                        "from --select-from (and at the last) against the manual W_df on 20 "
+                        "held-out conditions of the training distribution and keep the best as "
+                        "policy.pt (checkpoint.pt stays the final agent); 0: off, the final "
+                        "actor (default: 100, chosen by the seed study, ~0.7 s per candidate; "
+                        "with --objective paper: 0, the paper's; beyond the paper, "
+                        "docs/design.md)")
+    parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",
+                        help="first candidate episode of --select-every (default 250)")
     add_controller_params(parser, "the agent is trained with")
     parser.add_argument("--guard", action="store_true",
                         help="also write the policy's domain guard, policy.guard.json beside it "
@@ -179,6 +189,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.action_cost and args.objective == "paper":
         print("tv train: --action-cost applies to the objectives beyond the paper's",
+              file=sys.stderr)
+        return 2
+    if args.offline is not None and (args.select_every or args.select_from is not None):
+        print("tv train: --select-every/--select-from apply to online training only",
               file=sys.stderr)
         return 2
     if args.objective_terms is not None and args.objective != "relative":
@@ -205,7 +219,12 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
 
     from tv_rl_tuner.training.artefacts import write_outputs
     from tv_rl_tuner.training.offline import load_agent
-    from tv_rl_tuner.training.online import default_action_cost, train
+    from tv_rl_tuner.training.online import default_action_cost, make_env, train
+    from tv_rl_tuner.training.selection import (
+        STUDY_SELECT_FROM,
+        default_select_every,
+        make_selector,
+    )
 
     agent = None
     if args.init is not None:
@@ -226,6 +245,10 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         env_kwargs["mu_range"] = args.mu_range
     if args.v0_range is not None:
         env_kwargs["v0_kmh_range"] = args.v0_range
+    env = make_env(env_kwargs)
+    every = default_select_every(args.objective) if args.select_every is None \
+        else args.select_every
+    selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM)
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once
 
@@ -237,8 +260,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         bar.update(1)
 
     try:
-        result = train(_config(args), args.episodes, args.seed, agent=agent,
-                       env_kwargs=env_kwargs, on_episode=progress)
+        result = train(_config(args), args.episodes, args.seed, agent=agent, env=env,
+                       on_episode=progress, selector=selector)
     finally:
         bar.close()
     init = str(args.init) if args.init is not None else None
@@ -248,9 +271,15 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     t = result.timing
     n = len(result.records)
     print(f"{n} episodes, {result.agent_steps} agent steps in {t.total_s:.1f} s "
-          f"(simulation {t.sim_s:.1f} s, act {t.act_s:.1f} s, learning {t.learn_s:.1f} s); "
-          f"final return {result.returns[-1]:.4g} → {args.out}" if n else
-          f"no episode completed → {args.out}", file=sys.stderr)
+          f"(simulation {t.sim_s:.1f} s, act {t.act_s:.1f} s, learning {t.learn_s:.1f} s, "
+          f"selection {t.select_s:.1f} s); final return {result.returns[-1]:.4g} → {args.out}"
+          if n else f"no episode completed → {args.out}", file=sys.stderr)
+    best = selector.best if selector is not None else None
+    if best is not None:
+        print(f"  checkpoint selection: episode {best.episode} of "
+              f"{', '.join(str(s.episode) for s in selector.scores)} ({best.wins}/{best.n} "
+              f"wins against manual, mean max |e_x| ratio {best.mean_ex_ratio:.3f}) → policy.pt",
+              file=sys.stderr)
     if args.guard and n and not result.interrupted:
         paths["guard"] = _write_guard(args, cp, paths["policy"])
     for name, path in paths.items():

@@ -76,15 +76,17 @@ def _write(path: str | os.PathLike[str], payload: dict[str, Any]) -> Path:
     return path
 
 
-def save_actor(path: str | os.PathLike[str], agent: DDPGAgent, extra: dict | None = None) -> Path:
-    """Write a small deployment file (config + actor + ``extra``) readable by :func:`load_actor`."""
+def save_actor(path: str | os.PathLike[str], agent: DDPGAgent, extra: dict | None = None,
+               actor_state: dict | None = None) -> Path:
+    """Write a small deployment file (config + actor + ``extra``) readable by :func:`load_actor`;
+    ``actor_state``: another state dict of the agent's actor (a selected checkpoint's)."""
     extra = dict(extra or {})
     _check_plain(extra, "extra")
     payload = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "config": dataclasses.asdict(agent.config),
-        "actor": agent.actor.state_dict(),
+        "actor": agent.actor.state_dict() if actor_state is None else actor_state,
         "extra": extra,
     }
     return _write(path, payload)

@@ -61,6 +61,7 @@ def checkpoint_extra(result: TrainResult, threads: int, **more: Any) -> dict[str
         "timing": result.timing.as_dict(),
         "final_return": returns[-1] if returns else None,
         "mean_return_last_50": float(np.mean(returns[-50:])) if returns else None,
+        "selection": result.selector.describe() if result.selector is not None else None,
         **more,
     }
 
@@ -88,13 +89,16 @@ def write_json(path: str | os.PathLike[str], data: Any) -> Path:
 
 def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int = 1,
                   plot: bool = True, **extra: Any) -> dict[str, Path]:
-    """Write checkpoint.pt, policy.pt, returns.csv, reward_curve.png, config.json into ``out``."""
+    """Write checkpoint.pt (the agent at the end, to resume from), policy.pt (its actor, or the
+    actor the run's checkpoint selection chose), returns.csv, reward_curve.png, config.json into
+    ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta = checkpoint_extra(result, threads, **extra)
+    selected = result.selector.best_actor_state if result.selector is not None else None
     paths = {
         "checkpoint": save_checkpoint(out / "checkpoint.pt", result.agent, meta),
-        "policy": save_actor(out / "policy.pt", result.agent, meta),
+        "policy": save_actor(out / "policy.pt", result.agent, meta, actor_state=selected),
         "returns": write_csv(out / "returns.csv", result.records),
         "config": write_json(out / "config.json", {
             "ddpg": dataclasses.asdict(result.agent.config), **meta}),

@@ -17,6 +17,10 @@ Same ``seed`` and same torch thread count → bit-identical returns (the agent's
 replay sampling are seeded from ``seed``; the environment's conditions too; the plant is
 deterministic).
 
+With a ``selector`` (`tv_rl_tuner.training.selection.CheckpointSelector`, ``tv train
+--select-every``) the greedy actor is scored at the selector's candidate episodes; the training
+itself (returns, agent, seeds) is the same with and without it.
+
 Next to it: `tv_rl_tuner.training.offline` (gradient steps on a recorded dataset),
 `tv_rl_tuner.training.returns` (deterministic evaluation returns) and
 `tv_rl_tuner.training.artefacts` (the files of ``tv train --out``).
@@ -117,20 +121,22 @@ class EpisodeRecord:
 @dataclass
 class Timing:
     """Wall-clock split of a training run, s: simulation (env reset + step), agent act (actor
-    forward + noise), learning (store + gradient steps) and the rest (loop, callbacks)."""
+    forward + noise), learning (store + gradient steps), checkpoint selection and the rest
+    (loop, callbacks)."""
 
     total_s: float = 0.0
     sim_s: float = 0.0
     act_s: float = 0.0
     learn_s: float = 0.0
+    select_s: float = 0.0
 
     @property
     def other_s(self) -> float:
-        return self.total_s - self.sim_s - self.act_s - self.learn_s
+        return self.total_s - self.sim_s - self.act_s - self.learn_s - self.select_s
 
     def as_dict(self) -> dict[str, float]:
         return {"total_s": self.total_s, "sim_s": self.sim_s, "act_s": self.act_s,
-                "learn_s": self.learn_s, "other_s": self.other_s}
+                "learn_s": self.learn_s, "select_s": self.select_s, "other_s": self.other_s}
 
 
 @dataclass
@@ -144,6 +150,8 @@ class TrainResult:
     timing: Timing = field(default_factory=Timing)
     interrupted: bool = False
     env_settings: dict[str, Any] = field(default_factory=dict)
+    #: the checkpoint selector of the run (None: the final actor is the policy)
+    selector: Any = None
 
     @property
     def returns(self) -> list[float]:
@@ -181,6 +189,7 @@ def train(
     env_kwargs: Mapping[str, Any] | None = None,
     agent: DDPGAgent | None = None,
     on_episode: EpisodeCallback | None = None,
+    selector: Any = None,
 ) -> TrainResult:
     """Train DDPG for ``episodes`` episodes of the single environment (see the module docstring).
 
@@ -188,7 +197,8 @@ def train(
     from a checkpoint) replaces the freshly built one. ``on_episode(record, result)`` is called
     after each episode (progress bars; raising KeyboardInterrupt there stops training like
     Ctrl-C). A KeyboardInterrupt ends the loop and returns the completed episodes with
-    ``interrupted=True``.
+    ``interrupted=True``. ``selector`` (a `selection.CheckpointSelector`) scores the greedy
+    actor at its candidate episodes, before ``on_episode``.
     """
     if episodes < 0:
         raise ValueError(f"episodes must be >= 0, got {episodes}")
@@ -196,13 +206,18 @@ def train(
     if agent is None:
         config = config or default_config(env.objective.name)
         agent = DDPGAgent(dataclasses.replace(config, seed=seed))
-    result = TrainResult(agent, seed, episodes, env_settings=env_settings(env))
+    result = TrainResult(agent, seed, episodes, env_settings=env_settings(env),
+                         selector=selector)
     t_start = time.perf_counter()
     try:
         for episode in range(1, episodes + 1):
             record = _run_episode(env, agent, episode, seed if episode == 1 else None,
                                   result.timing, t_start)
             result.records.append(record)
+            if selector is not None and selector.wants(episode, episodes):
+                t0 = time.perf_counter()
+                selector.offer(episode, agent)
+                result.timing.select_s += time.perf_counter() - t0
             result.timing.total_s = time.perf_counter() - t_start
             if on_episode is not None:
                 on_episode(record, result)

@@ -1,0 +1,161 @@
+"""Checkpoint selection inside ``tv train`` (beyond the paper): the greedy actor of a few
+episodes of the run is scored against the manual W_df on conditions held out from training, and
+the best of them becomes the run's ``policy.pt``.
+
+A DDPG run does not end at its best policy: over 650 episodes its greedy actor wins a varying
+share of conditions from one snapshot to the next (docs/results.md, "Checkpoint selection").
+`CheckpointSelector` scores the actor at the *candidate* episodes (`candidates`: from ``start``
+every ``every`` episodes, and the last) on the **selection conditions** — 20 draws from the
+training distribution with their own seed (`SELECTION_SEED`), disjoint from the validation
+conditions that choose learner settings and shipped policies and from the test table — and
+keeps the best by the rule used throughout: the most wins without a trade (max |e_x|, max |β|
+and RMS e_y each ≤ manual, no termination: `evaluate.beats_manual`), then the lowest mean max
+|e_x| ratio to manual, then the later episode. The actor runs alone (no shield, no guard) on the
+training loop's vehicle and controller.
+
+Cost: 20 greedy episodes per candidate plus 20 manual ones once (≈ 0.7 s per candidate on the
+development machine); nothing is evaluated while the run is below ``start``.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, beats_manual, run_tuner
+from tv_rl_tuner.training.returns import evaluation_conditions
+from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
+
+#: seed of the selection conditions (validation: 12 345 and 54 321; low-μ validation: 777)
+SELECTION_SEED = 2468
+#: number of selection conditions
+SELECTION_N = 20
+
+
+def selection_conditions(mu_range: tuple[float, float] = MU_RANGE,
+                         v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
+                         ) -> list[EvalCondition]:
+    """The `SELECTION_N` selection conditions, drawn by `SELECTION_SEED` from the run's training
+    distribution (paper manoeuvre)."""
+    pairs = evaluation_conditions(SELECTION_N, SELECTION_SEED, tuple(mu_range),
+                                  tuple(v0_kmh_range))
+    return [EvalCondition(mu, v0) for mu, v0 in pairs]
+
+
+def candidates(episodes: int, every: int, start: int) -> list[int]:
+    """The candidate episodes of a run of ``episodes`` episodes: ``start``, ``start + every``, …
+    and the last episode (if it is ≥ ``start``); none if ``every`` is 0."""
+    if every < 0 or start < 1:
+        raise ValueError(f"selection: every must be >= 0 and start >= 1, got {every}, {start}")
+    if every == 0 or episodes < start:
+        return []
+    return sorted({*range(start, episodes + 1, every), episodes})
+
+
+@dataclass(frozen=True)
+class Score:
+    """A candidate's result on the selection conditions."""
+
+    episode: int
+    wins: int
+    mean_ex_ratio: float
+    n: int
+
+    @property
+    def key(self) -> tuple[int, float, int]:
+        """Larger is better: wins, then the lower mean ratio, then the later episode."""
+        return (self.wins, -self.mean_ex_ratio, self.episode)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"episode": self.episode, "wins": self.wins, "n": self.n,
+                "mean_ex_ratio": self.mean_ex_ratio}
+
+
+@dataclass
+class CheckpointSelector:
+    """Scores a run's greedy actor at its candidate episodes and keeps the best one.
+
+    loop: the closed loop to evaluate on (the training environment's vehicle, controller and
+    simulator settings; reset by every run); conditions: the selection conditions;
+    every, start: the candidate schedule (`candidates`).
+    """
+
+    loop: ClosedLoop
+    conditions: list[EvalCondition]
+    every: int
+    start: int
+    scores: list[Score] = field(default_factory=list)
+    best_actor_state: dict[str, Any] | None = field(default=None, repr=False)
+    _manual: list[Any] | None = field(default=None, repr=False)
+
+    @property
+    def best(self) -> Score | None:
+        return max(self.scores, key=lambda s: s.key) if self.scores else None
+
+    def wants(self, episode: int, episodes: int) -> bool:
+        """Whether ``episode`` of a run of ``episodes`` is a candidate."""
+        return episode in candidates(episodes, self.every, self.start)
+
+    def score(self, actor: Any, obs_scaling: tuple[Any, Any],
+              action_scaling: tuple[float, float], episode: int = 0) -> Score:
+        """The greedy ``actor`` against the manual W_df on the selection conditions."""
+        if self._manual is None:
+            manual = ManualTuner(self.loop.controller_params.w_df_manual)
+            self._manual = [run_tuner(self.loop, manual, c)[1] for c in self.conditions]
+        tuner = PolicyTuner(actor, obs_scaling, action_scaling)
+        wins, ratios = 0, []
+        for cond, ref in zip(self.conditions, self._manual, strict=True):
+            _, m = run_tuner(self.loop, tuner, cond)
+            wins += beats_manual(m, ref)
+            ratios.append(m.max_abs_ex / ref.max_abs_ex)
+        return Score(episode, int(wins), float(np.mean(ratios)), len(self.conditions))
+
+    def offer(self, episode: int, agent: Any) -> Score:
+        """Score the agent's greedy actor at ``episode``; keep a copy of it if it is the best."""
+        c = agent.config
+        actor = copy.deepcopy(agent.actor)  # the agent's own actor is left as it is
+        s = self.score(actor, (c.obs_scale, c.obs_offset), (c.action_low, c.action_high),
+                       episode)
+        best = self.best
+        self.scores.append(s)
+        if best is None or s.key > best.key:
+            self.best_actor_state = copy.deepcopy(actor.state_dict())
+        return s
+
+    def describe(self) -> dict[str, Any]:
+        """What config.json records of the selection."""
+        best = self.best
+        return {"every": self.every, "start": self.start, "conditions_seed": SELECTION_SEED,
+                "conditions": [{"mu": c.mu, "v0_kmh": c.v0_kmh} for c in self.conditions],
+                "candidates": [s.as_dict() for s in self.scores],
+                "chosen_episode": best.episode if best is not None else None}
+
+
+#: ``tv train``'s candidate schedule for the objectives beyond the paper's, chosen by the seed
+#: study on validation conditions (docs/results.md, "Checkpoint selection"): episodes 250, 350,
+#: 450, 550 and 650 of the 650
+STUDY_SELECT_EVERY = 100
+STUDY_SELECT_FROM = 250
+
+
+def default_select_every(objective: str) -> int:
+    """``tv train --select-every``'s default: 0 (off: the final actor, the paper's) for the
+    ``paper`` objective, else `STUDY_SELECT_EVERY`."""
+    return 0 if objective == "paper" else STUDY_SELECT_EVERY
+
+
+def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
+                  ) -> CheckpointSelector | None:
+    """The selector of a run on training environment ``env`` (its vehicle, controller,
+    simulator settings and training distribution); None if ``every`` is 0."""
+    candidates(1, every, start)  # checks the schedule
+    if every == 0:
+        return None
+    loop = ClosedLoop(env.loop.vehicle_params, env.controller_params, env.sim_config)
+    return CheckpointSelector(loop, selection_conditions(env.mu_range, env.v0_kmh_range),
+                              every, start)

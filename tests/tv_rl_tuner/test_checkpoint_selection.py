@@ -1,0 +1,139 @@
+"""Checkpoint selection of ``tv train`` (`tv_rl_tuner.training.selection`)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from tv_bringup.cli import main as tv_main
+from tv_common.units import kmh_to_mps
+from tv_controller.closed_loop import ClosedLoop
+from tv_rl_tuner.env.environment import TorqueVectoringEnv
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, validation_conditions
+from tv_rl_tuner.rl.checkpoint import load_actor, load_checkpoint
+from tv_rl_tuner.rl.ddpg import DDPGAgent
+from tv_rl_tuner.training.artefacts import write_outputs
+from tv_rl_tuner.training.online import default_config, train
+from tv_rl_tuner.training.selection import (
+    CheckpointSelector,
+    candidates,
+    default_select_every,
+    make_selector,
+    selection_conditions,
+)
+
+#: three selection conditions (the low-μ edge, where low weights lose on β) to keep tests short
+CONDS = [EvalCondition(0.41, 120.0), EvalCondition(0.5, 100.0), EvalCondition(0.58, 85.0)]
+
+
+def test_candidate_schedule():
+    assert candidates(650, 100, 250) == [250, 350, 450, 550, 650]
+    assert candidates(600, 100, 250) == [250, 350, 450, 550, 600]  # and the last
+    assert candidates(650, 0, 250) == []
+    assert candidates(200, 100, 250) == []  # the run never reaches the first candidate
+    with pytest.raises(ValueError):
+        candidates(650, -1, 250)
+    with pytest.raises(ValueError):
+        candidates(650, 100, 0)
+    assert default_select_every("paper") == 0 and default_select_every("relative") == 100
+
+
+def test_selection_conditions_are_held_out_from_validation_and_training_range():
+    sel = selection_conditions()
+    assert len(sel) == 20
+    assert not {c.key for c in sel} & {c.key for c in validation_conditions()}
+    assert all(0.4 <= c.mu <= 0.6 and 80 <= c.v0_kmh <= 130 for c in sel)
+    wide = selection_conditions((0.3, 0.8), (60.0, 140.0))
+    assert any(c.mu < 0.4 or c.mu > 0.6 for c in wide)
+
+
+def constant_agent(w: float) -> DDPGAgent:
+    """An agent whose greedy actor outputs the constant W_df ``w`` (zero output weights)."""
+    agent = DDPGAgent(default_config("relative", initial_action=w))
+    with torch.no_grad():
+        agent.actor.net[-1].weight.zero_()
+    return agent
+
+
+def greedy_w(agent: DDPGAgent) -> np.ndarray:
+    return agent.act(np.zeros(9), explore=False)
+
+
+def test_score_equals_an_independent_count():
+    loop = ClosedLoop()
+    sel = CheckpointSelector(ClosedLoop(), CONDS, every=1, start=1)
+    agent = constant_agent(45.0)
+    score = sel.offer(7, agent)
+    w = greedy_w(agent)
+    wins, ratios = 0, []
+    for c in CONDS:
+        _, m = loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper", w_df=w)
+        _, ref = loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper")
+        wins += (m.max_abs_ex <= ref.max_abs_ex and m.max_abs_beta_deg <= ref.max_abs_beta_deg
+                 and m.rms_ey <= ref.rms_ey and not m.terminated)
+        ratios.append(m.max_abs_ex / ref.max_abs_ex)
+    assert score.episode == 7 and score.n == 3
+    assert score.wins == wins
+    assert score.mean_ex_ratio == pytest.approx(np.mean(ratios), rel=1e-12)
+    assert score.mean_ex_ratio < 0.95  # W_df 45 lowers max |e_x| (docs/results.md)
+
+
+def test_offer_keeps_the_best_and_leaves_the_agent_alone():
+    sel = CheckpointSelector(ClosedLoop(), CONDS, every=1, start=1)
+    low, manual_like = constant_agent(45.0), constant_agent(100.0)
+    before = {k: v.clone() for k, v in low.actor.state_dict().items()}
+    s_low = sel.offer(1, low)
+    s_manual = sel.offer(2, manual_like)
+    assert all(torch.equal(before[k], v) for k, v in low.actor.state_dict().items())
+    assert low.actor.training  # not switched to eval mode
+    best = max((s_low, s_manual), key=lambda s: s.key)
+    assert sel.best == best
+    chosen = low if best is s_low else manual_like
+    assert all(torch.equal(chosen.actor.state_dict()[k], v)
+               for k, v in sel.best_actor_state.items())
+    # a later, equal score wins the tie (the later episode)
+    sel.offer(3, chosen)
+    assert sel.best.episode == 3
+    assert [s.episode for s in sel.scores] == [1, 2, 3]
+
+
+def test_training_is_the_same_with_selection_and_policy_is_the_chosen_actor(tmp_path):
+    cfg = default_config("relative", batch_size=8, learning_starts=4, buffer_size=1000)
+    env_kwargs = {"duration": 1.5}
+    plain = train(cfg, 4, seed=2, env_kwargs=env_kwargs)
+    env = TorqueVectoringEnv(**env_kwargs)
+    sel = make_selector(env, every=2, start=1)
+    sel.conditions = CONDS[:2]
+    picked = train(cfg, 4, seed=2, env=env, selector=sel)
+    assert picked.returns == plain.returns
+    assert torch.equal(torch.cat([p.flatten() for p in picked.agent.actor.parameters()]),
+                       torch.cat([p.flatten() for p in plain.agent.actor.parameters()]))
+    assert [s.episode for s in sel.scores] == [1, 3, 4]
+    assert picked.timing.select_s > 0
+    paths = write_outputs(tmp_path, picked, plot=False)
+    policy = load_actor(paths["policy"]).actor.state_dict()
+    assert all(torch.equal(policy[k], v) for k, v in sel.best_actor_state.items())
+    final = load_checkpoint(paths["checkpoint"]).agent.actor.state_dict()
+    assert all(torch.equal(final[k], v) for k, v in picked.agent.actor.state_dict().items())
+    meta = json.loads(paths["config"].read_text())["selection"]
+    assert meta["chosen_episode"] == sel.best.episode
+    assert [c["episode"] for c in meta["candidates"]] == [1, 3, 4]
+
+
+def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
+    base = ["train", "--episodes", "2", "--seed", "1", "--quiet", "--duration", "1.5"]
+    assert tv_main([*base, "--out", str(tmp_path / "p"), "--objective", "paper"]) == 0
+    assert json.loads((tmp_path / "p" / "config.json").read_text())["selection"] is None
+    # the default schedule starts at episode 250: a 2-episode run has no candidate
+    assert tv_main([*base, "--out", str(tmp_path / "r")]) == 0
+    meta = json.loads((tmp_path / "r" / "config.json").read_text())["selection"]
+    assert meta["every"] == 100 and meta["start"] == 250 and meta["chosen_episode"] is None
+    capsys.readouterr()
+    data = tmp_path / "d.npz"
+    data.write_bytes(b"")
+    assert tv_main(["train", "--offline", str(data), "--select-every", "5",
+                    "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--select-every/--select-from apply to online training only" in err
+    assert len(err.strip().splitlines()) == 1
