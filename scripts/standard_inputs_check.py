@@ -1,6 +1,10 @@
 #!/usr/bin/env python3
 """Standard inputs against tyre-force inputs on the paper's 14 conditions (issue 14).
 
+The paper's conditions (SPEC §7) are its 14 table cells — 7 μ at 100 km/h and 7 v0 at μ 0.4,
+13 distinct — "plus the out-of-distribution case"; the summary counts the paper's conditions
+and the OOD case separately (``paper_conditions``, ``ood``) besides all cases.
+
 For each condition of ``make_grid("paper")`` and each of the manual and the shipped policy
 weights, a lockstep ``tv launch --inputs standard`` (controller and tuner on ``/tv/odom`` +
 ``/tv/imu`` + ``/tv/driver_input``) is compared with the same run on the default inputs
@@ -141,12 +145,18 @@ def main() -> int:
                "controller_params": args.controller_params, "policy": args.policy.name,
                "sideslip_shield": shield,
                "passed": n_pass, "cases": len(rows),
+               **{part: {"passed": sum(r["pass"] for r in rs), "cases": len(rs)}
+                  for part, rs in (("paper_conditions", [r for r in rows
+                                                         if r["scenario"] == "paper"]),
+                                   ("ood", [r for r in rows if r["scenario"] != "paper"]))},
                "max_abs_d_max_abs_ex": float(np.max(np.abs([r["d_max_abs_ex"] for r in rows]))),
                "max_abs_d_max_abs_beta": float(np.max(np.abs([r["d_max_abs_beta"]
                                                               for r in rows]))),
                "wall_s": round(time.monotonic() - t0, 1)}
+    pc, ood = summary["paper_conditions"], summary["ood"]
     print(f"{n_pass} of {len(rows)} cases within {args.tolerance:.0%} with the same termination "
-          f"({summary['wall_s']} s)")
+          f"({summary['wall_s']} s): the paper's conditions {pc['passed']} of {pc['cases']} "
+          f"(13 distinct × manual/policy), the OOD case {ood['passed']} of {ood['cases']}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"summary": summary, "rows": rows}, indent=1) + "\n")
