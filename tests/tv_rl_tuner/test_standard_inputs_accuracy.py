@@ -17,12 +17,12 @@ The recommended configuration — what ``tv launch --inputs standard --weights p
 default: preset ``envelope`` with its shipped policy behind the sideslip shield — meets 5 % in
 every run on the paper's 14 conditions (SPEC §7: the 14 table cells, 13 distinct, manual and
 policy: 26 runs, all within 1.1 %); the misses are the out-of-distribution case that SPEC §7
-adds to them ("plus the out-of-distribution case"), with manual weights (max |e_x| +11.3 %: decided in
-the step steer, where the wheel torques ring at ~25 Hz, beyond what 100 Hz yaw-rate samples
-resolve) and with the policy (−7.3 %: the shield keeps the policy's W_df in one period more on
-standard inputs, 19 vetoes against 20 — its decision compares two predicted peaks, and the two
-inputs start the model from slightly different states), strict xfails too: 26 of 28 with it.
-The ``paper`` preset (no shield) with its shipped (``relative``-objective) policy: 28 of 28.
+adds to them ("plus the out-of-distribution case"), with manual weights (max |e_x| +11.3 %:
+decided in the step steer, where the wheel torques ring at ~25 Hz, beyond what 100 Hz yaw-rate
+samples resolve) and with the policy (−7.3 %: the shield keeps the policy's W_df in one period
+more on standard inputs, 19 vetoes against 20 — its decision compares two predicted peaks, and
+the two inputs start the model from slightly different states), strict xfails too: 26 of 28 with
+it. The ``paper`` preset (no shield) with its shipped (``relative``-objective) policy: 28 of 28.
 """
 
 from __future__ import annotations

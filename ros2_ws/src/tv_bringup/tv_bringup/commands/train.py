@@ -164,7 +164,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "from --select-from (and at the last) against the manual W_df on 20 "
                         "held-out conditions of the training distribution and keep the best as "
                         "policy.pt (checkpoint.pt stays the final agent); 0: off, the final "
-                        "actor (default: 100, chosen by the seed study, ~0.7 s per candidate; "
+                        "actor (default: 100, chosen by the seed study, ~3 s per 650 episodes; "
                         "with --objective paper: 0, the paper's; beyond the paper, "
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",

@@ -32,13 +32,16 @@ import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, make_objective
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig, Losses, Transition
+
+if TYPE_CHECKING:
+    from tv_rl_tuner.training.selection import CheckpointSelector
 
 #: Columns of returns.csv, in order (wall_s: cumulative wall time at the episode's end).
 CSV_COLUMNS = ("episode", "return", "sigma", "terminated", "steps", "wall_s", "mu", "v0_kmh",
@@ -151,7 +154,7 @@ class TrainResult:
     interrupted: bool = False
     env_settings: dict[str, Any] = field(default_factory=dict)
     #: the checkpoint selector of the run (None: the final actor is the policy)
-    selector: Any = None
+    selector: CheckpointSelector | None = None
 
     @property
     def returns(self) -> list[float]:
@@ -189,7 +192,7 @@ def train(
     env_kwargs: Mapping[str, Any] | None = None,
     agent: DDPGAgent | None = None,
     on_episode: EpisodeCallback | None = None,
-    selector: Any = None,
+    selector: CheckpointSelector | None = None,
 ) -> TrainResult:
     """Train DDPG for ``episodes`` episodes of the single environment (see the module docstring).
 

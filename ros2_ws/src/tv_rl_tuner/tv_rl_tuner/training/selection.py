@@ -13,8 +13,9 @@ and RMS e_y each ≤ manual, no termination: `evaluate.beats_manual`), then the 
 |e_x| ratio to manual, then the later episode. The actor runs alone (no shield, no guard) on the
 training loop's vehicle and controller.
 
-Cost: 20 greedy episodes per candidate plus 20 manual ones once (≈ 0.7 s per candidate on the
-development machine); nothing is evaluated while the run is below ``start``.
+Cost: 20 greedy episodes per candidate plus 20 manual ones once — 2.9 s for the default five
+candidates of a 650-episode run (``tv bench train``); nothing is evaluated before ``start``. An
+interrupted run keeps the best candidate scored so far (the final actor if there is none).
 """
 
 from __future__ import annotations
