@@ -29,7 +29,11 @@ def policy_meta(run: Path, objective: str = "paper") -> dict:
     env = make_env({"objective": objective})
     ev = evaluate_returns(load_actor(run / "policy.pt"), conds, env)
     manual = evaluate_returns(lambda _o: np.asarray(MANUAL_W_DF), conds, env)
+    chosen = (cfg.get("selection") or {}).get("chosen_episode")
+    selected = {} if chosen is None else {  # tv train's checkpoint selection chose policy.pt
+        "selected_episode": chosen, "selection": cfg["selection"]["candidates"]}
     return {
+        **selected,
         "file": "policy.pt of the run (actor only, tv_rl_tuner.rl.checkpoint.save_actor format)",
         "command": cfg.get("command") or f"tv train --objective {objective} --episodes "
                                           f"{cfg['episodes']} --seed {cfg['seed']} --out {run}",
