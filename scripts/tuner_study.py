@@ -44,12 +44,7 @@ from tv_controller.params import load_controller_params
 from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
 from tv_rl_tuner.env.objective import RELATIVE_TERMS
 from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_name
-from tv_rl_tuner.evaluation.evaluate import (
-    EvalCondition,
-    beats_manual,
-    run_tuner,
-    validation_conditions,
-)
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, validation_conditions, versus_manual
 from tv_rl_tuner.tuners import PolicyTuner
 
 
@@ -70,18 +65,8 @@ def validate(policy_path: Path, preset: str, conditions: list[EvalCondition],
     """The policy against manual on ``conditions`` with controller preset ``preset``; the
     policy's runs on ``loop`` if given (e.g. behind the sideslip shield), else the preset's."""
     loop = loop or preset_loop(preset)
-    tuner = PolicyTuner.from_checkpoint(policy_path)
-    rows = []
-    for cond in conditions:
-        _, m = run_tuner(loop, tuner, cond)
-        ref = manual_metrics(preset, cond)
-        ex = m.max_abs_ex / ref.max_abs_ex
-        dbeta = m.max_abs_beta_deg - ref.max_abs_beta_deg
-        dey = m.rms_ey - ref.rms_ey
-        rows.append({"mu": cond.mu, "v0_kmh": cond.v0_kmh, "ex_ratio": ex, "dbeta_deg": dbeta,
-                     "drms_ey": dey, "terminated": m.terminated and not ref.terminated,
-                     "ex_le_manual": m.max_abs_ex <= ref.max_abs_ex,
-                     "shield_periods": loop.shield_periods, "win": beats_manual(m, ref)})
+    rows = versus_manual(loop, PolicyTuner.from_checkpoint(policy_path), conditions,
+                         [manual_metrics(preset, cond) for cond in conditions])
     return {"wins": sum(r["win"] for r in rows), "n": len(rows),
             "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),
             "worst_dbeta_deg": float(max(r["dbeta_deg"] for r in rows)),

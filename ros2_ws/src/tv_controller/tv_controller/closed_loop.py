@@ -204,7 +204,7 @@ class ClosedLoop(_Base):
         self.n_clipped = 0
         self.guard_steps = 0
         if self.sideslip_shield is not None:
-            self.sideslip_shield.periods_vetoed = 0
+            self.sideslip_shield.reset()
         return self.observation()
 
     @property

@@ -101,6 +101,11 @@ class SideslipShield:
         self._delta = np.empty(self.steps + 1)
         self._tff = np.empty((self.steps + 1, 4))
 
+    def reset(self) -> None:
+        """A new episode: no period vetoed yet."""
+        self.periods_vetoed = 0
+        self.last_vetoed = False
+
     def predicted_peak_beta(self, x: ArrayLike, u: ArrayLike, est: ArrayLike, delta: float,
                             tff: ArrayLike, w_df: ArrayLike) -> float:
         """Peak |β| (rad) of the model over one agent period from state ``x`` (10,), correction

@@ -111,7 +111,7 @@ class StandardInputLoop(_Base):
         w = self._w(self.controller_params.w_df_manual)[0]
         k, terminated, n_clipped = 0, False, 0
         if self.sideslip_shield is not None:
-            self.sideslip_shield.periods_vetoed = 0
+            self.sideslip_shield.reset()
         guard = None if self.in_period_guard is None else InPeriodGuard(
             *self.in_period_guard, self.steps_per_agent)
         while k < self.n_steps and not terminated:

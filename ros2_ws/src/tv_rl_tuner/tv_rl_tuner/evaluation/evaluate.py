@@ -163,6 +163,26 @@ def run_tuner(loop: ClosedLoop, tuner: Tuner, cond: EvalCondition) -> tuple[Trac
     return loop.run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario, w_df=w)
 
 
+def versus_manual(loop: ClosedLoop, tuner: Tuner, conditions: Sequence[EvalCondition],
+                  manual: Sequence[Metrics]) -> list[dict[str, Any]]:
+    """``tuner`` on ``loop`` against the manual W_df's runs ``manual`` (one per condition): per
+    condition the max |e_x| ratio, the change of max |β| (°) and of RMS e_y (N), whether max
+    |e_x| ≤ manual's, a termination where manual completes, the periods ``loop``'s sideslip
+    shield put on manual and the validation win (`beats_manual`) — the measurement that chooses
+    settings, shipped policies (``scripts/tuner_study.py``) and ``tv train``'s checkpoints."""
+    rows = []
+    for cond, ref in zip(conditions, manual, strict=True):
+        _, m = run_tuner(loop, tuner, cond)
+        rows.append({"mu": cond.mu, "v0_kmh": cond.v0_kmh,
+                     "ex_ratio": m.max_abs_ex / ref.max_abs_ex,
+                     "dbeta_deg": m.max_abs_beta_deg - ref.max_abs_beta_deg,
+                     "drms_ey": m.rms_ey - ref.rms_ey,
+                     "terminated": m.terminated and not ref.terminated,
+                     "ex_le_manual": m.max_abs_ex <= ref.max_abs_ex,
+                     "shield_periods": loop.shield_periods, "win": beats_manual(m, ref)})
+    return rows
+
+
 @dataclass
 class Evaluation:
     grid: Grid

@@ -28,7 +28,7 @@ import numpy as np
 
 from tv_controller.closed_loop import ClosedLoop
 from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
-from tv_rl_tuner.evaluation.evaluate import EvalCondition, beats_manual, run_tuner
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, versus_manual
 from tv_rl_tuner.training.returns import evaluation_conditions
 from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
 
@@ -94,6 +94,9 @@ class CheckpointSelector:
     best_actor_state: dict[str, Any] | None = field(default=None, repr=False)
     _manual: list[Any] | None = field(default=None, repr=False)
 
+    def __post_init__(self) -> None:
+        candidates(1, self.every, self.start)  # an invalid schedule fails before training
+
     @property
     def best(self) -> Score | None:
         return max(self.scores, key=lambda s: s.key) if self.scores else None
@@ -108,13 +111,10 @@ class CheckpointSelector:
         if self._manual is None:
             manual = ManualTuner(self.loop.controller_params.w_df_manual)
             self._manual = [run_tuner(self.loop, manual, c)[1] for c in self.conditions]
-        tuner = PolicyTuner(actor, obs_scaling, action_scaling)
-        wins, ratios = 0, []
-        for cond, ref in zip(self.conditions, self._manual, strict=True):
-            _, m = run_tuner(self.loop, tuner, cond)
-            wins += beats_manual(m, ref)
-            ratios.append(m.max_abs_ex / ref.max_abs_ex)
-        return Score(episode, int(wins), float(np.mean(ratios)), len(self.conditions))
+        rows = versus_manual(self.loop, PolicyTuner(actor, obs_scaling, action_scaling),
+                             self.conditions, self._manual)
+        return Score(episode, sum(r["win"] for r in rows),
+                     float(np.mean([r["ex_ratio"] for r in rows])), len(rows))
 
     def offer(self, episode: int, agent: Any) -> Score:
         """Score the agent's greedy actor at ``episode``; keep a copy of it if it is the best."""
@@ -125,7 +125,7 @@ class CheckpointSelector:
         best = self.best
         self.scores.append(s)
         if best is None or s.key > best.key:
-            self.best_actor_state = copy.deepcopy(actor.state_dict())
+            self.best_actor_state = actor.state_dict()  # of the private copy
         return s
 
     def describe(self) -> dict[str, Any]:
@@ -154,8 +154,8 @@ def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
                   ) -> CheckpointSelector | None:
     """The selector of a run on training environment ``env`` (its vehicle, controller,
     simulator settings and training distribution); None if ``every`` is 0."""
-    candidates(1, every, start)  # checks the schedule
     if every == 0:
+        candidates(1, every, start)  # checks the schedule
         return None
     loop = ClosedLoop(env.loop.vehicle_params, env.controller_params, env.sim_config)
     return CheckpointSelector(loop, selection_conditions(env.mu_range, env.v0_kmh_range),
