@@ -32,17 +32,24 @@ class Lifecycle:
         self.change = col.node.create_client(ChangeState, f"/{node}/change_state")
         self.get = col.node.create_client(GetState, f"/{node}/get_state")
 
-    def _call(self, client: object, request: object) -> object:
+    def _call(self, client: object, request: object, attempts: int = 1) -> object:
+        """``request`` to ``client``'s service, sent up to ``attempts`` times: DDS can drop a
+        service's reply when its reply writer has not yet matched a new client's reader
+        (ros2/ros2#1253, rmw_fastrtps#390), so a query that is safe to repeat is repeated."""
         assert client.wait_for_service(timeout_sec=30.0), f"{client.srv_name} not offered"
-        future = client.call_async(request)
-        deadline = time.monotonic() + 10.0
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert future.done(), f"no answer from {client.srv_name}"
-        return future.result()
+        for _ in range(attempts):
+            future = client.call_async(request)
+            deadline = time.monotonic() + 10.0
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+        raise AssertionError(f"no answer from {client.srv_name}")
 
     def state(self) -> str:
-        return self._call(self.get, GetState.Request()).current_state.label
+        # get_state only reads: repeating it after a lost reply cannot change the node
+        return self._call(self.get, GetState.Request(), attempts=3).current_state.label
 
     def transition(self, transition_id: int) -> bool:
         return self._call(self.change, ChangeState.Request(
