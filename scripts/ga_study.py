@@ -1,0 +1,107 @@
+#!/usr/bin/env python3
+"""The GA baseline over seeds, chosen on validation conditions as the DDPG policy is.
+
+The shipped DDPG policy of a preset is the validation-best of a seed study
+(`scripts/tuner_study.py`); a GA result from one seed is a weaker baseline than that (one GA
+seed's W_df can be below or far above manual on e_x: the GA's cost averages 8 conditions, and the
+W_df that lowers the mean may lose on others). This script runs ``tv ga`` for every seed
+(``tv ga --controller-params PRESET --seed S --out DIR/ga-S.json --quiet``, other options the
+defaults; a finished seed is not rerun), runs each result's constant W_df against the manual
+W_df on the 20 standard **validation conditions** (training distribution, disjoint from the test
+table) and picks the shipped GA result by the rule used for the DDPG policy: the most wins
+without a trade (max |e_x|, max |β| and RMS e_y each ≤ manual, no spin), then the lowest mean
+max |e_x| ratio. The three edge sets of `edge_validation.py` are reported beside it, not chosen
+on. ``--ship`` copies the chosen result to ``tv_rl_tuner/policies/ga_<preset>.json`` with the
+validation line that chose it.
+
+Usage: ``python scripts/ga_study.py --controller-params envelope --seeds 0-4 --out runs/ga-envelope
+[--json docs/study/ga_envelope.json] [--ship]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from edge_validation import all_sets
+from tqdm import tqdm
+from tuner_study import manual_metrics, preset_loop
+
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, versus_manual
+from tv_rl_tuner.shipped import POLICY_DIR
+from tv_rl_tuner.training.sweep import parse_seeds
+from tv_rl_tuner.tuners import load_ga_result
+
+RULE = ("scripts/ga_study.py: most validation wins without a trade, then the lowest mean "
+        "max|e_x| ratio, over the seeds of tv ga (validation conditions only, never the test "
+        "table)")
+
+
+def score(result: Path, preset: str, conds: list[EvalCondition]) -> dict:
+    """The GA result's W_df against manual on ``conds`` (`versus_manual`)."""
+    rows = versus_manual(preset_loop(preset), load_ga_result(result), conds,
+                         [manual_metrics(preset, c) for c in conds])
+    return {"wins": sum(r["win"] for r in rows), "n": len(rows),
+            "ex_le_manual": sum(r["ex_le_manual"] for r in rows),
+            "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),
+            "worst_ex_ratio": float(max(r["ex_ratio"] for r in rows)),
+            "spins": sum(r["terminated"] for r in rows)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--controller-params", default="envelope")
+    ap.add_argument("--seeds", default="0-4", help="GA seeds: 0-4, 0,3,7 (default 0-4)")
+    ap.add_argument("--out", type=Path, required=True, help="folder of the tv ga results")
+    ap.add_argument("--json", type=Path, default=None, help="write the study here")
+    ap.add_argument("--ship", action="store_true",
+                    help="copy the chosen result to tv_rl_tuner/policies/ga_<preset>.json")
+    args = ap.parse_args()
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        ap.error(str(exc))
+    args.out.mkdir(parents=True, exist_ok=True)
+    preset = args.controller_params
+    sets = all_sets()
+    runs = []
+    for seed in tqdm(seeds, desc=f"GA {preset}", unit="seed"):
+        path = args.out / f"ga-{seed}.json"
+        if not path.is_file():
+            subprocess.run(["tv", "ga", "--controller-params", preset, "--seed", str(seed),
+                            "--out", str(path), "--quiet"], check=True, stdout=sys.stderr)
+        data = json.loads(path.read_text())
+        runs.append({"seed": seed, "result": str(path), "w_df": data["best_w_df"],
+                     **{name: score(path, preset, conds) for name, conds in sets.items()}})
+    best = max(runs, key=lambda r: (r["validation"]["wins"], -r["validation"]["mean_ex_ratio"]))
+    for r in runs:
+        mark = "*" if r is best else " "
+        print(f"{mark} seed {r['seed']}: W_df [{', '.join(f'{w:.0f}' for w in r['w_df'])}]  "
+              + ", ".join(f"{name} {r[name]['wins']} wins, ratio {r[name]['mean_ex_ratio']:.3f}"
+                          for name in sets))
+    median = {name: {k: statistics.median(r[name][k] for r in runs)
+                     for k in ("wins", "ex_le_manual", "mean_ex_ratio")} for name in sets}
+    study = {"controller_params": preset, "rule": RULE, "seeds": seeds, "chosen": best["seed"],
+             "median": median, "runs": runs}
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(study, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    if args.ship:
+        data = json.loads(Path(best["result"]).read_text())
+        data["chosen_by"] = RULE
+        data["validation"] = {k: best[k] for k in ("seed", *sets)}
+        target = POLICY_DIR / f"ga_{Path(preset).stem}.json"
+        target.write_text(json.dumps(data, indent=2) + "\n")
+        print(f"shipped seed {best['seed']} → {target}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
