@@ -294,6 +294,35 @@ def test_default_observation_follows_the_seed_study_per_preset():
     assert default_observation("paper", "envelope") == "paper"
 
 
+def test_default_mu_range_follows_the_seed_study_per_preset():
+    """μ ~ U[0.4, 0.7] for the envelope preset with an objective beyond the paper's; the paper's
+    U[0.4, 0.6] for the paper preset, a YAML preset and the paper's objective."""
+    from tv_rl_tuner.training.online import default_mu_range
+
+    assert default_mu_range("relative", "envelope") == (0.4, 0.7)
+    assert default_mu_range("relative", "paper") == (0.4, 0.6)
+    assert default_mu_range("relative", "my_params.yaml") == (0.4, 0.6)
+    assert default_mu_range("paper", "envelope") == (0.4, 0.6)
+
+
+@pytest.mark.parametrize(("extra", "expected"), [
+    ((), [0.4, 0.7]),
+    (("--controller-params", "paper"), [0.4, 0.6]),
+    (("--objective", "paper"), [0.4, 0.6]),
+    (("--mu-range", "0.45,0.5"), [0.45, 0.5]),
+])
+def test_tv_train_trains_on_its_default_mu_range(tmp_path, extra, expected):
+    """The μ range tv train resolves is the one its environment draws from and config.json
+    records: every episode's μ lies inside it."""
+    out = tmp_path / "run"
+    assert run_tv_train(out, "--episodes", "6", "--select-every", "0", *extra) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["env"]["mu_range"] == expected
+    with open(out / "returns.csv", newline="") as fh:
+        mus = [float(r["mu"]) for r in csv.DictReader(fh)]
+    assert len(mus) == 6 and all(expected[0] <= m <= expected[1] for m in mus)
+
+
 def test_policy_meta_script_describes_a_run(tmp_path):
     """scripts/policy_meta.py (run by scripts/reproduce.sh) on a real tv train folder: the
     returns it writes are those of the policy and the manual W_df under the paper objective."""

@@ -24,9 +24,11 @@ simulator and prints the critic TD loss over the dataset before and after.
 recorded as ``reward_weights`` in the checkpoints' extra and config.json. Offline training takes
 its rewards from the dataset (``tv bag dataset --reward-weights``), so the option is refused there.
 
-``--mu-range LO,HI`` and ``--v0-range LO,HI`` (km/h) replace the paper's training distribution
-μ ~ U[0.4, 0.6], v0 ~ U[80, 130] km/h (SPEC §5); they are recorded in config.json, and
-``scripts/tuner_study.py --mu-range --v0-range`` validates on the same wider range.
+``--mu-range LO,HI`` and ``--v0-range LO,HI`` (km/h) replace the training distribution: the
+paper's μ ~ U[0.4, 0.6], v0 ~ U[80, 130] km/h (SPEC §5), except μ ~ U[0.4, 0.7] with the
+``envelope`` preset and an objective beyond the paper's (the seed study's choice,
+`tv_rl_tuner.training.online.STUDY_MU_RANGE`); they are recorded in config.json, and
+``scripts/tuner_study.py --mu-range --v0-range`` validates on the same range.
 
 For the objectives beyond the paper's (default ``relative``) the learner settings default to the
 seed study's (docs/results.md): the actor started at the manual W_df, σ decay 1e-4, and an action
@@ -89,6 +91,16 @@ def observation(args: argparse.Namespace) -> str:
     from tv_rl_tuner.training.online import default_observation
 
     return args.observation or default_observation(args.objective, args.controller_params)
+
+
+def mu_range(args: argparse.Namespace) -> tuple[float, float]:
+    """The training range of μ: ``--mu-range``, else the seed study's default for the objective
+    and preset (`tv_rl_tuner.training.online.default_mu_range`)."""
+    from tv_rl_tuner.training.online import default_mu_range
+
+    if args.mu_range is not None:
+        return tuple(args.mu_range)
+    return default_mu_range(args.objective, args.controller_params)
 
 
 def initial_action(text: str) -> float | str:
@@ -154,8 +166,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="σ decay per agent step (default 1e-4, chosen by the seed study; "
                         "with --objective paper: 1e-3, the paper's)")
     parser.add_argument("--mu-range", type=range_arg, default=None, metavar="LO,HI",
-                        help="training distribution of the road friction μ (default 0.4,0.6, the "
-                        "paper's)")
+                        help="training distribution of the road friction μ (default 0.4,0.7 with "
+                        "--controller-params envelope and an objective beyond the paper's, "
+                        "chosen by the seed study; else 0.4,0.6, the paper's)")
     parser.add_argument("--v0-range", type=range_arg, default=None, metavar="LO,HI",
                         help="training distribution of the initial speed in km/h (default "
                         "80,130, the paper's)")
@@ -241,8 +254,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         env_kwargs["objective"] = make_objective(args.objective, terms=args.objective_terms)
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
-    if args.mu_range is not None:
-        env_kwargs["mu_range"] = args.mu_range
+    args.mu_range = mu_range(args)  # as config.json records it
+    env_kwargs["mu_range"] = args.mu_range
     if args.v0_range is not None:
         env_kwargs["v0_kmh_range"] = args.v0_range
     env = make_env(env_kwargs)
@@ -285,9 +298,9 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     for name, path in paths.items():
         print(f"  {name}: {path}", file=sys.stderr)
     if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
-        print("note: with the paper preset this objective trained unreliable policies in the "
-              "seed study (median 1 of 20 validation conditions won with the default action "
-              "cost, 0 without; docs/results.md); the recommended set-up is tv train's default "
+        print("note: with the paper preset this objective trains unreliable policies (seed "
+              "study: median 13 of 20 validation conditions won with the checkpoint selection, "
+              "1 without; docs/results.md); the recommended set-up is tv train's default "
               "(--controller-params envelope, --observation no_pose)", file=sys.stderr)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tv_rl_tuner.env.environment import TorqueVectoringEnv
+from tv_rl_tuner.env.environment import MU_RANGE, TorqueVectoringEnv
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, make_objective
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig, Losses, Transition
 
@@ -79,6 +79,24 @@ def default_observation(objective: str, preset: str) -> str:
     path): ``paper`` (all nine entries) for the paper's objective and any preset the seed study
     did not choose otherwise for, else `STUDY_OBSERVATION`'s."""
     return "paper" if objective == "paper" else STUDY_OBSERVATION.get(str(preset), "paper")
+
+
+#: The training distribution of the road friction μ per controller preset for the objectives
+#: beyond the paper's, from the session-10 seed study (docs/results.md, "Adopted: the paper's
+#: test range of μ as the training range"): with ``envelope``, μ ~ U[0.4, 0.7] (up to the test
+#: table's highest μ) against the paper's U[0.4, 0.6], over 20 seeds each on four validation
+#: sets: a tie on wins (median 69.5 of 80) decided by the mean max |e_x| ratio (0.943 against
+#: 0.953 on the standard set). The ``paper`` preset was not studied and keeps the paper's.
+STUDY_MU_RANGE: dict[str, tuple[float, float]] = {"envelope": (0.4, 0.7)}
+
+
+def default_mu_range(objective: str, preset: str) -> tuple[float, float]:
+    """``tv train``'s μ range for ``objective`` and controller ``preset`` (a name or a YAML
+    path): the paper's `MU_RANGE` for the paper's objective and any preset the seed study did
+    not choose otherwise for, else `STUDY_MU_RANGE`'s."""
+    if objective == "paper":
+        return tuple(MU_RANGE)
+    return tuple(STUDY_MU_RANGE.get(str(preset), MU_RANGE))
 
 
 def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
