@@ -79,6 +79,9 @@ def main() -> int:
     if shielded:
         loop = ClosedLoop(controller_params=cp)
         loop.set_sideslip_shield()
+    for folder in args.folders:
+        if not runs_below(folder):
+            ap.error(f"no policy file at or below {folder}")
     sets = all_sets()
     out: dict = {"controller_params": args.controller_params, "sideslip_shield": shielded,
                  "edges": EDGES, "folders": {}}

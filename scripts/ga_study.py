@@ -32,6 +32,7 @@ from edge_validation import all_sets
 from tqdm import tqdm
 from tuner_study import manual_metrics, preset_loop
 
+from tv_controller.params import load_controller_params
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, versus_manual
 from tv_rl_tuner.shipped import POLICY_DIR
 from tv_rl_tuner.training.sweep import parse_seeds
@@ -67,15 +68,23 @@ def main() -> int:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
         ap.error(str(exc))
-    args.out.mkdir(parents=True, exist_ok=True)
     preset = args.controller_params
+    try:
+        load_controller_params(preset)
+    except (ValueError, FileNotFoundError) as exc:
+        ap.error(f"--controller-params: {exc}")
+    args.out.mkdir(parents=True, exist_ok=True)
     sets = all_sets()
     runs = []
     for seed in tqdm(seeds, desc=f"GA {preset}", unit="seed"):
         path = args.out / f"ga-{seed}.json"
         if not path.is_file():
-            subprocess.run(["tv", "ga", "--controller-params", preset, "--seed", str(seed),
-                            "--out", str(path), "--quiet"], check=True, stdout=sys.stderr)
+            done = subprocess.run(["tv", "ga", "--controller-params", preset, "--seed",
+                                   str(seed), "--out", str(path), "--quiet"], stdout=sys.stderr)
+            if done.returncode:
+                print(f"ga_study: tv ga failed for seed {seed} (exit {done.returncode})",
+                      file=sys.stderr)
+                return done.returncode
         data = json.loads(path.read_text())
         runs.append({"seed": seed, "result": str(path), "w_df": data["best_w_df"],
                      **{name: score(path, preset, conds) for name, conds in sets.items()}})
