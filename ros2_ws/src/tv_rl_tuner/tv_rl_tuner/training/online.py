@@ -82,8 +82,8 @@ def default_observation(objective: str, preset: str) -> str:
 
 
 #: The training distribution of the road friction μ per controller preset for the objectives
-#: beyond the paper's, from the session-10 seed study (docs/results.md, "Adopted: the paper's
-#: test range of μ as the training range"): with ``envelope``, μ ~ U[0.4, 0.7] (up to the test
+#: beyond the paper's, from the session-10 seed study (docs/results.md, "Adopted: the test
+#: table's range of μ as the training range of `envelope`"): μ ~ U[0.4, 0.7] (up to the test
 #: table's highest μ) against the paper's U[0.4, 0.6], over 20 seeds each on four validation
 #: sets: a tie on wins (median 69.5 of 80) decided by the mean max |e_x| ratio (0.943 against
 #: 0.953 on the standard set). The ``paper`` preset was not studied and keeps the paper's.
