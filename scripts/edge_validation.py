@@ -28,16 +28,16 @@ import json
 import statistics
 from pathlib import Path
 
-from seed_table import targets
+from seed_table import policy_targets
 from sideslip_shield_study import condition_sets, counts
 from tqdm import tqdm
 
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_controller.sideslip_shield import shield_flag
-from tv_rl_tuner.evaluation.evaluate import EvalCondition, evaluate
+from tv_rl_tuner.evaluation.evaluate import EvalCondition
 from tv_rl_tuner.training.returns import evaluation_conditions
-from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
+from tv_rl_tuner.tuners import PolicyTuner
 
 EDGES = {"validation_high_mu": {"n": 20, "seed": 778, "mu_range": (0.60, 0.70),
                                 "v0_kmh_range": (80.0, 130.0)},
@@ -79,22 +79,22 @@ def main() -> int:
     if shielded:
         loop = ClosedLoop(controller_params=cp)
         loop.set_sideslip_shield()
-    for folder in args.folders:
-        if not runs_below(folder):
+    policies = {folder: runs_below(folder) for folder in args.folders}
+    for folder, found in policies.items():
+        if not found:
             ap.error(f"no policy file at or below {folder}")
     sets = all_sets()
     out: dict = {"controller_params": args.controller_params, "sideslip_shield": shielded,
                  "edges": EDGES, "folders": {}}
-    for folder in args.folders:
+    for folder, found in policies.items():
         rows = []
-        for policy in tqdm(runs_below(folder), desc=str(folder), unit="run"):
+        for policy in tqdm(found, desc=str(folder), unit="run"):
             row: dict = {"policy": str(policy)}
             for name, conds in sets.items():
                 row[name] = counts(policy, args.controller_params, conds, loop)
             row["total_wins"] = sum(row[name]["wins"] for name in sets)
-            ev = evaluate([PolicyTuner.from_checkpoint(policy), ManualTuner(cp.w_df_manual)],
-                          "paper", loop=plain, shielded=["DDPG"] if shielded else [])
-            row["test_table"] = targets(ev.rows())
+            row["test_table"] = policy_targets(PolicyTuner.from_checkpoint(policy), plain,
+                                               shielded)
             rows.append(row)
         median = {name: {k: spread([r[name][k] for r in rows])
                          for k in ("wins", "mean_ex_ratio")} for name in sets}

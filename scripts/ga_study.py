@@ -27,14 +27,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 from edge_validation import all_sets
 from tqdm import tqdm
-from tuner_study import manual_metrics, preset_loop
+from tuner_study import validate_tuner
 
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.evaluation.evaluate import EvalCondition, versus_manual
-from tv_rl_tuner.shipped import POLICY_DIR
+from tv_rl_tuner.evaluation.evaluate import EvalCondition
+from tv_rl_tuner.shipped import ga_path
 from tv_rl_tuner.training.sweep import parse_seeds
 from tv_rl_tuner.tuners import load_ga_result
 
@@ -44,14 +43,13 @@ RULE = ("scripts/ga_study.py: most validation wins without a trade, then the low
 
 
 def score(result: Path, preset: str, conds: list[EvalCondition]) -> dict:
-    """The GA result's W_df against manual on ``conds`` (`versus_manual`)."""
-    rows = versus_manual(preset_loop(preset), load_ga_result(result), conds,
-                         [manual_metrics(preset, c) for c in conds])
-    return {"wins": sum(r["win"] for r in rows), "n": len(rows),
+    """The GA result's W_df against manual on ``conds`` (`tuner_study.validate_tuner`)."""
+    v = validate_tuner(load_ga_result(result), preset, conds)
+    rows = v["rows"]
+    return {"wins": v["wins"], "n": v["n"],
             "ex_le_manual": sum(r["ex_le_manual"] for r in rows),
-            "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),
-            "worst_ex_ratio": float(max(r["ex_ratio"] for r in rows)),
-            "spins": sum(r["terminated"] for r in rows)}
+            "mean_ex_ratio": v["mean_ex_ratio"],
+            "worst_ex_ratio": float(max(r["ex_ratio"] for r in rows)), "spins": v["spins"]}
 
 
 def main() -> int:
@@ -106,7 +104,7 @@ def main() -> int:
         data = json.loads(Path(best["result"]).read_text())
         data["chosen_by"] = RULE
         data["validation"] = {k: best[k] for k in ("seed", *sets)}
-        target = POLICY_DIR / f"ga_{Path(preset).stem}.json"
+        target = ga_path(preset)
         target.write_text(json.dumps(data, indent=2) + "\n")
         print(f"shipped seed {best['seed']} → {target}")
     return 0

@@ -37,6 +37,14 @@ def targets(rows: list[dict]) -> dict:
             "ey_le_manual": sum(ey), "wins": sum(win), "spins_where_manual_completes": spins}
 
 
+def policy_targets(tuner, loop: ClosedLoop, shielded: bool = False) -> dict:
+    """`targets` of ``tuner`` against the manual W_df of ``loop``'s controller preset on the test
+    table (`evaluate` on ``loop``; the tuner behind the sideslip shield if ``shielded``)."""
+    ev = evaluate([tuner, ManualTuner(loop.controller_params.w_df_manual)], "paper", loop=loop,
+                  shielded=[tuner.name] if shielded else [])
+    return targets(ev.rows())
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -47,9 +55,7 @@ def main() -> int:
     loop = ClosedLoop(controller_params=load_controller_params(args.controller_params))
     out = []
     for run in args.runs:
-        ev = evaluate([PolicyTuner.from_checkpoint(run / "policy.pt"), ManualTuner()], "paper",
-                      loop=loop)
-        t = targets(ev.rows())
+        t = policy_targets(PolicyTuner.from_checkpoint(run / "policy.pt"), loop)
         out.append({"run": str(run), **t})
         print(f"{run}: e_x ≤ manual {t['ex_le_manual']}/{t['n']}, mean ratio "
               f"{t['mean_ex_ratio']:.3f}, β ≤ manual {t['beta_le_manual']}, RMS e_y ≤ manual "

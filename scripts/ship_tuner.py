@@ -18,7 +18,7 @@ from pathlib import Path
 
 from tv_controller.params import load_controller_params
 from tv_rl_tuner.domain_guard import calibrate_boxes, guard_path
-from tv_rl_tuner.shipped import POLICY_DIR
+from tv_rl_tuner.shipped import POLICY_DIR, ga_path
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
 
@@ -50,7 +50,7 @@ def main() -> int:
             "validation": validation}
     (POLICY_DIR / f"ddpg_{args.preset}.json").write_text(json.dumps(meta, indent=1) + "\n")
     if args.ga is not None:
-        shutil.copyfile(args.ga, POLICY_DIR / f"ga_{args.preset}.json")
+        shutil.copyfile(args.ga, ga_path(args.preset))
     shipped = POLICY_DIR / f"ddpg_{args.preset}.pt"
     env = cfg.get("env") or {}
     calibrate_boxes(DeployedPolicyTuner.from_checkpoint(shipped),

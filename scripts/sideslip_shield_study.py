@@ -21,15 +21,15 @@ import json
 import statistics
 from pathlib import Path
 
-from seed_table import targets
+from seed_table import policy_targets
 from tqdm import tqdm
 from tuner_study import validate
 
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.evaluation.evaluate import EvalCondition, evaluate, validation_conditions
+from tv_rl_tuner.evaluation.evaluate import EvalCondition, validation_conditions
 from tv_rl_tuner.training.returns import evaluation_conditions
-from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
+from tv_rl_tuner.tuners import PolicyTuner
 
 EDGE = {"n": 20, "seed": 777, "mu_range": (0.40, 0.45), "v0_kmh_range": (80.0, 130.0)}
 
@@ -77,10 +77,8 @@ def main() -> int:
             row[name] = {label: counts(policy_file(path), args.controller_params, conds, loop)
                          for label, loop in (("none", None), ("shield", shielded))}
         row["test_table"] = {}
-        for label, names in (("none", []), ("shield", ["DDPG"])):
-            ev = evaluate([tuner, ManualTuner(cp.w_df_manual)], "paper", loop=plain,
-                          shielded=names)
-            row["test_table"][label] = targets(ev.rows())
+        for label, shielded in (("none", False), ("shield", True)):
+            row["test_table"][label] = policy_targets(tuner, plain, shielded)
         runs.append(row)
     summary = {}
     for part in (*sets, "test_table"):

@@ -45,7 +45,7 @@ from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
 from tv_rl_tuner.env.objective import RELATIVE_TERMS
 from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_name
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, validation_conditions, versus_manual
-from tv_rl_tuner.tuners import PolicyTuner
+from tv_rl_tuner.tuners import PolicyTuner, Tuner
 
 
 @functools.cache
@@ -64,8 +64,14 @@ def validate(policy_path: Path, preset: str, conditions: list[EvalCondition],
              loop: ClosedLoop | None = None) -> dict:
     """The policy against manual on ``conditions`` with controller preset ``preset``; the
     policy's runs on ``loop`` if given (e.g. behind the sideslip shield), else the preset's."""
+    return validate_tuner(PolicyTuner.from_checkpoint(policy_path), preset, conditions, loop)
+
+
+def validate_tuner(tuner: Tuner, preset: str, conditions: list[EvalCondition],
+                   loop: ClosedLoop | None = None) -> dict:
+    """`validate` for any tuner (e.g. a GA result's constant W_df, `scripts/ga_study.py`)."""
     loop = loop or preset_loop(preset)
-    rows = versus_manual(loop, PolicyTuner.from_checkpoint(policy_path), conditions,
+    rows = versus_manual(loop, tuner, conditions,
                          [manual_metrics(preset, cond) for cond in conditions])
     return {"wins": sum(r["win"] for r in rows), "n": len(rows),
             "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),

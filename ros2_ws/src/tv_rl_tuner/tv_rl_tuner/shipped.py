@@ -30,7 +30,12 @@ def shipped_policy(preset: str | None = "paper") -> Path:
     return path if path.is_file() else SHIPPED_POLICY
 
 
+def ga_path(preset: str | None = "paper") -> Path:
+    """Where the GA result of ``preset`` is shipped (``scripts/ga_study.py --ship`` writes it)."""
+    return POLICY_DIR / f"ga_{_preset_name(preset)}.json"
+
+
 def shipped_ga(preset: str | None = "paper") -> Path | None:
     """The shipped GA result of ``preset``, or None if there is none."""
-    path = POLICY_DIR / f"ga_{_preset_name(preset)}.json"
+    path = ga_path(preset)
     return path if path.is_file() else None
