@@ -52,26 +52,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", default=None,
                         help="objective of the training and the evaluation returns (default: "
                              "tv train's; 'paper' = the paper's reward)")
+    parser.add_argument("--no-reference-prefetch", dest="prefetch", action="store_false",
+                        help="compute each episode's manual reference run at its reset, in "
+                             "the training thread (the default prefetches it in a worker "
+                             "thread: the same numbers, less wall time)")
 
 
 # ----------------------------------------------------------------------------- ours
-def training_env(objective: str) -> dict[str, Any]:
-    """``tv train``'s environment settings for ``objective`` (both learners train on it)."""
+def training_env(objective: str, prefetch: bool = True) -> dict[str, Any]:
+    """``tv train``'s environment settings for ``objective`` (both learners train on it);
+    ``prefetch``: the reference runs in a worker thread (`TorqueVectoringEnv`)."""
     from tv_rl_tuner.training.online import default_action_cost
 
-    return {"objective": objective, "action_cost": default_action_cost(objective)}
+    return {"objective": objective, "action_cost": default_action_cost(objective),
+            "prefetch_reference": prefetch}
 
 
-def bench_ours(episodes: int, seed: int, conditions: list, objective: str) -> dict[str, Any]:
+def bench_ours(episodes: int, seed: int, conditions: list, objective: str,
+               prefetch: bool = True) -> dict[str, Any]:
     from tv_rl_tuner.training.online import default_config, make_env, train
     from tv_rl_tuner.training.returns import evaluate_returns, greedy
     from tv_rl_tuner.training.selection import default_select_every, make_selector
 
     t0 = time.perf_counter()
-    env = make_env(training_env(objective))
+    env = make_env(training_env(objective, prefetch))
     selector = make_selector(env, default_select_every(objective))  # as tv train does
     res = train(default_config(objective), episodes, seed, env=env, selector=selector)
     wall = time.perf_counter() - t0
+    env.close()
     if selector is not None and selector.best_actor_state is not None:
         res.agent.actor.load_state_dict(selector.best_actor_state)  # the policy.pt of tv train
     ev = evaluate_returns(greedy(res.agent), conditions, make_env({"objective": objective}))
@@ -103,7 +111,7 @@ def sb3_version() -> str | None:
     return str(stable_baselines3.__version__)
 
 
-def make_sb3_env(config, counters: dict[str, float], objective: str):
+def make_sb3_env(config, counters: dict[str, float], objective: str, prefetch: bool = True):
     """Our training env behind our observation scaling (and reward scale), timing its calls."""
     import gymnasium as gym
     from gymnasium import spaces
@@ -132,10 +140,11 @@ def make_sb3_env(config, counters: dict[str, float], objective: str):
             counters["sim_s"] += time.perf_counter() - t0
             return self._obs(obs), r * config.reward_scale, term, trunc, info
 
-    return SB3View(make_env(training_env(objective)))
+    return SB3View(make_env(training_env(objective, prefetch)))
 
 
-def bench_sb3(episodes: int, seed: int, conditions: list, objective: str) -> dict[str, Any]:
+def bench_sb3(episodes: int, seed: int, conditions: list, objective: str,
+              prefetch: bool = True) -> dict[str, Any]:
     import torch
     from stable_baselines3 import DDPG
     from stable_baselines3.common.callbacks import BaseCallback
@@ -147,7 +156,7 @@ def bench_sb3(episodes: int, seed: int, conditions: list, objective: str) -> dic
 
     c = default_config(objective)
     counters = {"sim_s": 0.0, "learn_s": 0.0}
-    env = make_sb3_env(c, counters, objective)
+    env = make_sb3_env(c, counters, objective, prefetch)
     half = 0.5 * (c.action_high - c.action_low)
 
     class PaperDDPG(DDPG):
@@ -241,7 +250,7 @@ def manual_reference(conditions: list, objective: str) -> dict[str, Any]:
 def main(args: argparse.Namespace) -> int:
     import torch
 
-    from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE
+    from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, make_objective
     from tv_rl_tuner.rl.ddpg import configure_torch
     from tv_rl_tuner.training.artefacts import git_revision
     from tv_rl_tuner.training.online import default_config
@@ -255,14 +264,14 @@ def main(args: argparse.Namespace) -> int:
         print(f"tv bench train: stable-baselines3 is not installed; timing our training only. "
               f"Install the benchmark extras with: {SB3_INSTALL}", file=sys.stderr)
     print(f"tv bench train: our DDPG, {args.episodes} episodes …", file=sys.stderr)
-    ours = bench_ours(args.episodes, args.seed, conditions, objective)
+    ours = bench_ours(args.episodes, args.seed, conditions, objective, args.prefetch)
     print(f"  {ours['wall_s']:.1f} s (simulation {ours['sim_s']:.1f} s, learning "
           f"{ours['learn_s']:.1f} s), eval mean return {ours['eval_mean']:.4g}", file=sys.stderr)
     sb3: dict[str, Any] | None = None
     if version is not None:
         print(f"tv bench train: Stable-Baselines3 {version} DDPG, same budget …", file=sys.stderr)
         configure_torch(1)
-        sb3 = bench_sb3(args.episodes, args.seed, conditions, objective)
+        sb3 = bench_sb3(args.episodes, args.seed, conditions, objective, args.prefetch)
         print(f"  {sb3['wall_s']:.1f} s, eval mean return {sb3['eval_mean']:.4g}",
               file=sys.stderr)
     out: dict[str, Any] = {
@@ -276,6 +285,7 @@ def main(args: argparse.Namespace) -> int:
         "git_revision": git_revision(),
         "objective": objective,
         "reward_scale": default_config(objective).reward_scale,
+        "reference_prefetch": args.prefetch and make_objective(objective).needs_reference,
         "ours": ours,
         "manual_reference": manual_reference(conditions, objective),
         "sb3": sb3 if sb3 is not None else {

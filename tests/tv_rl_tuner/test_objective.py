@@ -18,6 +18,7 @@ from tv_rl_tuner.env.objective import (
     Reference,
     make_objective,
     parse_objective_terms,
+    reference_run,
 )
 from tv_rl_tuner.env.reward import reward_terms
 
@@ -141,3 +142,41 @@ def test_paper_objective_is_the_paper_reward():
         _, r, _, _, info = env.step(np.full(4, 250.0))
         want = reward_terms(info["mean_sq_error"], info["max_abs_error"], False).reward
         assert r == want
+
+
+def _episode(env: TorqueVectoringEnv, actions: np.ndarray, **reset) -> list:
+    """Observations, rewards and the reference of one episode on a fixed W_df schedule."""
+    obs, info = env.reset(**reset)
+    out = [obs, info["mu"], info["v0_kmh"], env.ref.max_abs_ex, env.ref.mean_sq_ey]
+    for a in actions:
+        obs, r, term, trunc, _ = env.step(a)
+        out += [obs, r]
+        if term or trunc:
+            break
+    return out
+
+
+def test_prefetched_reference_runs_give_the_same_episodes():
+    """The next episode's manual run computed in the worker thread during this one: the same
+    observations and rewards as at reset, also when a seeded or option reset breaks the
+    prediction, and the prefetched reference equals the independent `reference_run`."""
+    actions = np.random.default_rng(5).uniform(40.0, 1000.0, size=(30, 4))
+    resets = [{"seed": 11}, {}, {}, {"options": {"mu": 0.45}}, {}, {"seed": 12}, {}]
+    runs = {}
+    for prefetch in (True, False):
+        env = TorqueVectoringEnv(prefetch_reference=prefetch, duration=3.0)
+        runs[prefetch] = [_episode(env, actions, **r) for r in resets]
+        if prefetch:
+            assert env._executor is not None  # the worker thread did run
+            pending = env._pending[0]
+            ref = reference_run(ClosedLoop(), pending[0], kmh_to_mps(pending[1]), "paper", 3.0)
+            env.reset()
+            assert (env.mu, env.v0_kmh) == pending
+            assert env.ref.max_abs_ex == ref.max_abs_ex and env.ref.mean_sq_ey == ref.mean_sq_ey
+            assert [p.max_abs_beta for p in env.ref.periods] == \
+                [p.max_abs_beta for p in ref.periods]
+        env.close()
+    for a, b in zip(runs[True], runs[False], strict=True):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y)

@@ -264,6 +264,14 @@ class ClosedLoop(_Base):
             max_abs_beta=float(np.max(np.abs(self.buf[k0 : self.k, T_BETA]))),
         )
 
+    def run_rest(self, w_df: Any = None) -> None:
+        """Run the rest of the episode on one W_df (4,) (None → manual) in one kernel call,
+        without the sideslip shield (`run`'s fast path). The kernel releases the GIL, so this
+        may run in a worker thread while other threads use other loops."""
+        w, n = self._w(self.controller_params.w_df_manual if w_df is None else w_df)
+        self.n_clipped += n
+        self._run_to(self.n_steps, w)
+
     def trace(self) -> Trace:
         """Trace of the control steps run so far (copy)."""
         return Trace(self.buf[: self.k].copy(), self.x.copy(), self.terminated,
@@ -280,9 +288,7 @@ class ClosedLoop(_Base):
         obs = self.reset(mu, v0, scenario, duration)
         if self.sideslip_shield is None and (
                 w_df is None or (not callable(w_df) and np.ndim(w_df) == 1)):
-            w, n = self._w(self.controller_params.w_df_manual if w_df is None else w_df)
-            self.n_clipped += n
-            self._run_to(self.n_steps, w)  # fast path: one kernel call
+            self.run_rest(w_df)  # fast path: one kernel call
         else:
             sched = None if callable(w_df) else np.asarray(
                 self.controller_params.w_df_manual if w_df is None else w_df, dtype=np.float64)

@@ -59,7 +59,7 @@ _EVERYWHERE_LOW = np.full(6, -np.inf)
 _EVERYWHERE_HIGH = np.full(6, np.inf)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_steps_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, dt_phys, dt_ctrl,
                  tv_on, buf):
     """Run control steps k0 … k1−1 of one vehicle (x (10,), correction u (4,) and CIM state

@@ -12,8 +12,10 @@ One `step` is one agent period (Ts = 0.5 s = 50 control steps of the in-process 
   it (`tv_rl_tuner.env.spaces.scale_observation`). Both spaces are float64, as the plant.
 * **Reward** — the ``objective`` (`tv_rl_tuner.env.objective`): ``relative`` (the default: the
   improvement over the manual tuning of the same episode, whose reference run is made at every
-  reset) or ``paper`` (paper units, `tv_rl_tuner.env.reward.reward_terms`: ``r = −0.01 (10 ē_x²
-  + 5 ē_y² + 5 ē_Mz²) + 6 M + N``, with other ``reward_weights`` (w_x, w_y, w_Mz) for the
+  reset — for the next option-free episode already during this one, in a worker thread, so that
+  training uses both cores; the same numbers either way) or ``paper`` (paper units,
+  `tv_rl_tuner.env.reward.reward_terms`: ``r = −0.01 (10 ē_x² + 5 ē_y² + 5 ē_Mz²) + 6 M + N``,
+  with other ``reward_weights`` (w_x, w_y, w_Mz) for the
   experiment of docs/beyond_paper.md).
 * **Termination** when |β| > 8° (or a non-finite state); **truncation** after the episode's
   duration (15 s = 30 agent steps).
@@ -28,6 +30,8 @@ single environments with the same conditions; no auto-reset, see its docstring).
 
 from __future__ import annotations
 
+import copy
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import gymnasium as gym
@@ -45,6 +49,7 @@ from tv_rl_tuner.env.objective import (
     PeriodStats,
     Reference,
     make_objective,
+    reference_of,
     reference_run,
 )
 from tv_rl_tuner.env.reward import (
@@ -161,6 +166,11 @@ class TorqueVectoringEnv(_Common, gym.Env):
             with ``paper``): every period's reward loses λ_a · mean_i ln(W_i / W_manual,i)², so
             weights away from manual must pay for themselves; 0 = none (the env's default).
             The objective itself (`tv eval`, the GA) does not contain it.
+        prefetch_reference: after a reset without ``mu``/``v0_kmh`` options, start the manual
+            reference run of the next such episode (its conditions drawn from a copy of
+            ``np_random``) in a worker thread while this episode runs (``relative`` only; the
+            kernel releases the GIL). A next reset with other conditions (a seed, options)
+            computes its own; results are identical with and without. False: no thread.
     """
 
     metadata = {"render_modes": []}
@@ -177,11 +187,15 @@ class TorqueVectoringEnv(_Common, gym.Env):
         reward_weights: ArrayLike = ERROR_WEIGHTS,
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
+        prefetch_reference: bool = True,
     ) -> None:
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
+        self.prefetch_reference = bool(prefetch_reference)
+        self._executor: ThreadPoolExecutor | None = None  # created at the first prefetch
+        self._pending: tuple[tuple[float, float], Future] | None = None
         self.observation_space = _observation_space()
         self.action_space = _action_space(self.controller_params)
         self.mu: float | None = None
@@ -199,9 +213,44 @@ class TorqueVectoringEnv(_Common, gym.Env):
         self.episode_scenario = options.get("scenario", self.scenario)
         obs = self.loop.reset(self.mu, kmh_to_mps(self.v0_kmh), self.episode_scenario,
                               self.duration)
-        self.ref = self._reference(self.mu, self.v0_kmh, self.episode_scenario)
+        self.ref = self._episode_reference()
+        if not ({"mu", "v0_kmh", "scenario"} & options.keys()):
+            self._prefetch_next_reference()
         self._over = False
         return obs.astype(DTYPE), self._info_base()
+
+    def _episode_reference(self) -> Reference | None:
+        """This episode's reference run: the prefetched one if it has these conditions."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            conditions, future = pending
+            future.result()  # waited for in any case: ref_loop is then free
+            if conditions == (self.mu, self.v0_kmh) and self.episode_scenario is self.scenario:
+                return reference_of(self.ref_loop)
+        return self._reference(self.mu, self.v0_kmh, self.episode_scenario)
+
+    def _prefetch_next_reference(self) -> None:
+        """Start the reference run of the next option-free, unseeded reset (`reset`'s draw on a
+        copy of ``np_random``): its reset here, its kernel in the worker thread (only the
+        kernel: Python work there would hold the GIL against this thread's learning)."""
+        if self.ref_loop is None or not self.prefetch_reference:
+            return
+        mu, v0 = self._draw(copy.deepcopy(self.np_random), None)
+        mu, v0 = float(mu), float(v0)
+        self.ref_loop.reset(mu, kmh_to_mps(v0), self.scenario, self.duration)
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(1, thread_name_prefix="tv-reference")
+        self._pending = ((mu, v0), self._executor.submit(self.ref_loop.run_rest))
+
+    def close(self) -> None:
+        """Stop the reference worker thread (if any); the environment stays usable."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending[1].cancel()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
+        super().close()
 
     def step(self, action: ArrayLike) -> tuple[NDArray[np.float64], float, bool, bool, dict]:
         if self._over:

@@ -179,7 +179,13 @@ def trace_periods(trace, steps_per_agent: int) -> tuple[list[PeriodStats], list[
 
 def reference_run(loop, mu: float, v0: float, scenario, duration: float) -> Reference:
     """The manual run of an episode on ``loop`` (a ClosedLoop with the episode's controller
-    preset; v0 in m/s) as a `Reference`."""
-    trace, _ = loop.run(mu, v0, scenario, w_df=None, duration=duration)
-    periods, lengths = trace_periods(trace, loop.steps_per_agent)
-    return Reference.from_periods(periods, lengths)
+    preset; v0 in m/s) as a `Reference`: ``loop.reset``, ``loop.run_rest()`` (the kernel, which
+    may run in another thread), `reference_of`."""
+    loop.reset(mu, v0, scenario, duration)
+    loop.run_rest()
+    return reference_of(loop)
+
+
+def reference_of(loop) -> Reference:
+    """The `Reference` of the manual run that ``loop`` has just finished."""
+    return Reference.from_periods(*trace_periods(loop.trace(), loop.steps_per_agent))
