@@ -18,7 +18,8 @@ over its runs. Used to compare training ranges (``tv train --mu-range/--v0-range
 on the same footing. Reported afterwards, not chosen on: the test table (`seed_table.targets`).
 
 Usage: ``python scripts/edge_validation.py SWEEP_OR_RUN… --controller-params envelope
-[--no-sideslip-shield] [--json docs/study/edge_validation.json]``
+[--no-sideslip-shield | --shield-horizon H] [--json docs/study/edge_validation.json]``
+(``--shield-horizon 2``/``3``: docs/study/shield_horizon.json, measured and not adopted)
 """
 
 from __future__ import annotations
@@ -70,15 +71,19 @@ def main() -> int:
     ap.add_argument("--controller-params", default="envelope")
     ap.add_argument("--no-sideslip-shield", dest="shield", action="store_false", default=None,
                     help="the policy alone (default: behind the shield where the preset has it)")
+    ap.add_argument("--shield-horizon", type=int, default=1,
+                    help="agent periods the shield predicts (SideslipShield.horizon; 1)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
+    if args.shield_horizon < 1:
+        ap.error(f"--shield-horizon must be >= 1, got {args.shield_horizon}")
     cp = load_controller_params(args.controller_params)
     shielded = shield_flag(args.shield, args.controller_params)
     plain = ClosedLoop(controller_params=cp)
     loop = None
     if shielded:
         loop = ClosedLoop(controller_params=cp)
-        loop.set_sideslip_shield()
+        loop.set_sideslip_shield(horizon=args.shield_horizon)
     policies = {folder: runs_below(folder) for folder in args.folders}
     for folder, found in policies.items():
         if not found:
@@ -86,6 +91,8 @@ def main() -> int:
     sets = all_sets()
     out: dict = {"controller_params": args.controller_params, "sideslip_shield": shielded,
                  "edges": EDGES, "folders": {}}
+    if args.shield_horizon != 1:
+        out["shield_horizon"] = args.shield_horizon
     for folder, found in policies.items():
         rows = []
         for policy in tqdm(found, desc=str(folder), unit="run"):
@@ -94,7 +101,7 @@ def main() -> int:
                 row[name] = counts(policy, args.controller_params, conds, loop)
             row["total_wins"] = sum(row[name]["wins"] for name in sets)
             row["test_table"] = policy_targets(PolicyTuner.from_checkpoint(policy), plain,
-                                               shielded)
+                                               shielded, args.shield_horizon)
             rows.append(row)
         median = {name: {k: spread([r[name][k] for r in rows])
                          for k in ("wins", "mean_ex_ratio")} for name in sets}

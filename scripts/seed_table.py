@@ -37,11 +37,13 @@ def targets(rows: list[dict]) -> dict:
             "ey_le_manual": sum(ey), "wins": sum(win), "spins_where_manual_completes": spins}
 
 
-def policy_targets(tuner, loop: ClosedLoop, shielded: bool = False) -> dict:
+def policy_targets(tuner, loop: ClosedLoop, shielded: bool = False,
+                   shield_horizon: int = 1) -> dict:
     """`targets` of ``tuner`` against the manual W_df of ``loop``'s controller preset on the test
-    table (`evaluate` on ``loop``; the tuner behind the sideslip shield if ``shielded``)."""
+    table (`evaluate` on ``loop``; the tuner behind the sideslip shield with ``shield_horizon``
+    if ``shielded``)."""
     ev = evaluate([tuner, ManualTuner(loop.controller_params.w_df_manual)], "paper", loop=loop,
-                  shielded=[tuner.name] if shielded else [])
+                  shielded=[tuner.name] if shielded else [], shield_horizon=shield_horizon)
     return targets(ev.rows())
 
 

@@ -36,9 +36,10 @@ def _shield(cl: ClosedLoop) -> SideslipShield:
                           cl.dt_control)
 
 
-def _independent_peak(cl: ClosedLoop, w: np.ndarray) -> float:
+def _independent_peak(cl: ClosedLoop, w: np.ndarray, horizon: int = 1) -> float:
     """The shield's prediction step by step: the controller core and `tv_sim.plant`, the
-    friction estimate as the road, the driver inputs of the current step held."""
+    friction estimate as the road, the driver inputs of the current step held; ``w`` in the
+    first agent period, the manual W_df in the ``horizon − 1`` after it."""
     ctrl = TorqueVectoringController(VP, CP, dt_control=cl.dt_control)
     ctrl.u[:] = cl.u
     ctrl.est[:] = cl.est
@@ -46,10 +47,11 @@ def _independent_peak(cl: ClosedLoop, w: np.ndarray) -> float:
     x = cl.x.copy()
     delta, tff = float(cl.delta_seq[cl.k]), cl.tff_seq[cl.k].copy()
     peak = 0.0
-    for _ in range(cl.steps_per_agent):
+    for k in range(cl.steps_per_agent * horizon):
         peak = max(peak, abs(math.atan2(x[1], x[0])))
         fx, fy = plant.tyre_forces(x, delta, mu_hat, VP)
-        out = ctrl.step(delta, tff, x[0], x[1], x[3], fx, fy, x[6:10], w)
+        weights = w if k < cl.steps_per_agent else CP.w_df_manual_array
+        out = ctrl.step(delta, tff, x[0], x[1], x[3], fx, fy, x[6:10], weights)
         x = plant.advance(x, delta, out.torque, mu_hat, VP, 1e-3, 10)
     return peak
 
@@ -65,6 +67,27 @@ def test_prediction_equals_an_independent_step_by_step_run(k: int) -> None:
         assert got == pytest.approx(_independent_peak(cl, w), rel=1e-12, abs=1e-15)
     # the loop's own state is not touched
     assert np.array_equal(cl.x, x0) and np.array_equal(cl.u, u0) and np.array_equal(cl.est, est0)
+
+
+@pytest.mark.parametrize("horizon", [2, 3])
+def test_longer_horizon_predicts_the_manual_weights_after_the_first_period(horizon: int) -> None:
+    cl = _mid_manoeuvre(250)
+    shield = SideslipShield(VP.as_array(), cl.c, CP.w_df_manual_array, cl.steps_per_agent,
+                            cl.dt_control, horizon=horizon)
+    one = _shield(cl)
+    args = (cl.x, cl.u, cl.est, cl.delta_seq[cl.k], cl.tff_seq[cl.k])
+    for w in (LOW, np.array([40.0, 800.0, 800.0, 40.0])):
+        got = shield.predicted_peak_beta(*args, w)
+        assert got == pytest.approx(_independent_peak(cl, w, horizon), rel=1e-12, abs=1e-15)
+        assert got >= one.predicted_peak_beta(*args, w)  # the first period is part of it
+
+
+@pytest.mark.parametrize("horizon", [0, -1, 1.5, True, "2"])
+def test_horizon_must_be_a_whole_number_of_periods(horizon) -> None:
+    cl = ClosedLoop(VP, CP)
+    with pytest.raises(ValueError, match="horizon"):
+        SideslipShield(VP.as_array(), cl.c, CP.w_df_manual_array, cl.steps_per_agent,
+                       cl.dt_control, horizon=horizon)
 
 
 def test_rule_vetoes_exactly_a_larger_predicted_peak() -> None:

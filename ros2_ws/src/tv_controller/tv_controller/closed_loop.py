@@ -134,20 +134,22 @@ class _Base:
         """Agent periods of this episode the shield put on the manual W_df."""
         return 0 if self.sideslip_shield is None else self.sideslip_shield.periods_vetoed
 
-    def set_sideslip_shield(self, on: bool = True) -> None:
+    def set_sideslip_shield(self, on: bool = True, horizon: int = 1) -> None:
         """Turn the sideslip shield (`tv_controller.sideslip_shield`, beyond the paper) on or
         off: at the start of every agent period a W_df whose one-period model prediction
         reaches a larger peak |β| than the manual W_df's is replaced by the manual W_df, as the
         controller node with ``sideslip_shield: enabled`` does. The model is the controller's
-        nominal vehicle on μ̂; a constant W_df then runs period by period as well.
-        Single-vehicle loops only (`ClosedLoop`, `StandardInputLoop`)."""
+        nominal vehicle on μ̂; a constant W_df then runs period by period as well. ``horizon``:
+        agent periods predicted (`SideslipShield.horizon`; 1, the default, was chosen on
+        validation). Single-vehicle loops only (`ClosedLoop`, `StandardInputLoop`)."""
         if not on:
             self.sideslip_shield = None
             return
         vp = self.controller_vehicle_params or self.vehicle_params
         self.sideslip_shield = SideslipShield(vp.as_array(), self.c,
                                               self.controller_params.w_df_manual_array,
-                                              self.steps_per_agent, self.dt_control)
+                                              self.steps_per_agent, self.dt_control,
+                                              horizon=horizon)
 
     def _w(self, w: Any) -> tuple[np.ndarray, int]:
         cp = self.controller_params
@@ -354,7 +356,7 @@ class BatchClosedLoop(_Base):
                         err)
         return np.concatenate([err, self.X[:, :6]], axis=1)
 
-    def set_sideslip_shield(self, on: bool = True) -> None:
+    def set_sideslip_shield(self, on: bool = True, horizon: int = 1) -> None:
         if on:
             raise ValueError("the sideslip shield runs in single-vehicle loops only")
 

@@ -10,7 +10,8 @@ T_act) and its own correction and CIM state, with the driver's inputs held at th
 values (the controller cannot know the next half second of the driver) — once with the tuner's
 W_df and once with the manual W_df. If the tuner's prediction reaches a larger peak sideslip
 |β|, or leaves the model's 8° envelope, the period runs on the manual W_df. There is nothing to
-tune: no margin, no threshold, the horizon is the agent period.
+tune: no margin, no threshold, the horizon is the agent period (``horizon`` > 1 looks further,
+the manual W_df after the first period; measured on validation and not adopted: docs/results.md).
 
 The model is the closed loop's own kernel (`loop_kernels.run_steps_nb`: tyre forces, controller
 step, RK4) on copies of the state, so the in-process loop (`ClosedLoop.set_sideslip_shield`)
@@ -74,7 +75,9 @@ class SideslipShield:
     p_model: the nominal vehicle's parameter array (``VehicleParams.as_array()``);
     c: the controller array (``params.controller_array``); manual: the manual W_df (4,);
     steps: control steps of an agent period; dt_control: control period, s;
-    dt_model: the model's RK4 step, s (a divisor of dt_control).
+    dt_model: the model's RK4 step, s (a divisor of dt_control);
+    horizon: agent periods the model looks ahead — the tuner's W_df for the first, the manual
+    W_df for the others, against the manual W_df throughout (1: the coming period only).
     ``periods_vetoed`` counts the periods it put on the manual W_df.
     """
 
@@ -84,6 +87,7 @@ class SideslipShield:
     steps: int
     dt_control: float
     dt_model: float = MODEL_DT
+    horizon: int = 1
     periods_vetoed: int = 0
     last_vetoed: bool = False
     _n_sub: int = field(init=False, repr=False)
@@ -92,14 +96,20 @@ class SideslipShield:
         self.manual = np.array(self.manual, dtype=np.float64)
         if self.manual.shape != (4,) or self.steps < 1:
             raise ValueError("sideslip shield: manual W_df must have 4 entries and steps ≥ 1")
+        if isinstance(self.horizon, bool) or int(self.horizon) != self.horizon \
+                or self.horizon < 1:
+            raise ValueError(f"sideslip shield: horizon must be a whole number of agent periods "
+                             f"≥ 1, got {self.horizon!r}")
+        self.horizon = int(self.horizon)
         n_sub = self.dt_control / self.dt_model
         if not (math.isfinite(n_sub) and n_sub >= 1 and abs(n_sub - round(n_sub)) < 1e-9):
             raise ValueError(f"sideslip shield: dt_control {self.dt_control} s is not a multiple "
                              f"of the model step {self.dt_model} s")
         self._n_sub = int(round(n_sub))
-        self._buf = np.empty((self.steps, N_TRACE))
-        self._delta = np.empty(self.steps + 1)
-        self._tff = np.empty((self.steps + 1, 4))
+        n = self.steps * self.horizon
+        self._buf = np.empty((n, N_TRACE))
+        self._delta = np.empty(n + 1)
+        self._tff = np.empty((n + 1, 4))
 
     def reset(self) -> None:
         """A new episode: no period vetoed yet."""
@@ -108,9 +118,10 @@ class SideslipShield:
 
     def predicted_peak_beta(self, x: ArrayLike, u: ArrayLike, est: ArrayLike, delta: float,
                             tff: ArrayLike, w_df: ArrayLike) -> float:
-        """Peak |β| (rad) of the model over one agent period from state ``x`` (10,), correction
-        ``u`` (4,) and CIM state ``est`` with the driver inputs (δ rad, T_ff (4,) N m) held and
-        ``w_df`` (4,); inf if the model leaves its envelope (|β| > 8° or non-finite)."""
+        """Peak |β| (rad) of the model over ``horizon`` agent periods from state ``x`` (10,),
+        correction ``u`` (4,) and CIM state ``est`` with the driver inputs (δ rad, T_ff (4,)
+        N m) held, ``w_df`` (4,) in the first period and the manual W_df after it; inf if the
+        model leaves its envelope (|β| > 8° or non-finite)."""
         xs = np.array(x, dtype=np.float64)
         if xs.shape != (N_STATE,):
             raise ValueError(f"sideslip shield: state must have {N_STATE} entries, got {xs.shape}")
@@ -119,9 +130,14 @@ class SideslipShield:
         self._delta[:] = float(delta)
         self._tff[:] = np.asarray(tff, dtype=np.float64)
         w = np.ascontiguousarray(w_df, dtype=np.float64)
-        kn, term = run_steps_nb(xs, us, es, float(es[E_MU]), self.p_model, self.c, self._delta,
+        mu_hat = float(es[E_MU])
+        kn, term = run_steps_nb(xs, us, es, mu_hat, self.p_model, self.c, self._delta,
                                 self._tff, w, 0, self.steps, self._n_sub, self.dt_model,
                                 self.dt_control, True, self._buf)
+        if not term and self.horizon > 1:  # the same steps as one call with the manual W_df
+            kn, term = run_steps_nb(xs, us, es, mu_hat, self.p_model, self.c, self._delta,
+                                    self._tff, self.manual, self.steps, len(self._buf),
+                                    self._n_sub, self.dt_model, self.dt_control, True, self._buf)
         if term:
             return math.inf
         return float(np.max(np.abs(self._buf[: int(kn), T_BETA])))

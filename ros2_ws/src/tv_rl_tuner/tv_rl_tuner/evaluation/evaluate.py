@@ -206,11 +206,11 @@ class Evaluation:
 
 def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
              loop: ClosedLoop | None = None, objective: str = DEFAULT_OBJECTIVE,
-             shielded: Sequence[str] = ()) -> Evaluation:
+             shielded: Sequence[str] = (), shield_horizon: int = 1) -> Evaluation:
     """Run every tuner and no TV on every condition of the grid; each run's episode value under
     ``objective`` (the ``relative`` objective's reference: the manual run of the condition).
     The tuners named in ``shielded`` run behind the sideslip shield
-    (`ClosedLoop.set_sideslip_shield`, beyond the paper)."""
+    (`ClosedLoop.set_sideslip_shield`, beyond the paper) with ``shield_horizon``."""
     grid = make_grid(grid) if isinstance(grid, str) else grid
     names = [t.name for t in tuners]
     if len(set(names + [NO_TV])) != len(names) + 1:
@@ -225,7 +225,7 @@ def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
     if shielded:
         shield_loop = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
                                  controller_vehicle_params=loop.controller_vehicle_params)
-        shield_loop.set_sideslip_shield()
+        shield_loop.set_sideslip_shield(horizon=shield_horizon)
     obj = make_objective(objective)
     ev = Evaluation(grid, [*names, NO_TV])
     per = loop.steps_per_agent
