@@ -76,7 +76,8 @@ def bench_ours(episodes: int, seed: int, conditions: list, objective: str,
 
     t0 = time.perf_counter()
     env = make_env(training_env(objective, prefetch))
-    selector = make_selector(env, default_select_every(objective))  # as tv train does
+    # as tv train does (this env is the paper preset's: --select-shield auto scores it alone)
+    selector = make_selector(env, default_select_every(objective))
     res = train(default_config(objective), episodes, seed, env=env, selector=selector)
     wall = time.perf_counter() - t0
     env.close()

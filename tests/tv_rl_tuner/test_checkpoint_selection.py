@@ -9,6 +9,7 @@ import torch
 from tv_bringup.cli import main as tv_main
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, validation_conditions
 from tv_rl_tuner.rl.checkpoint import load_actor, load_checkpoint
@@ -129,6 +130,13 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     assert tv_main([*base, "--out", str(tmp_path / "r")]) == 0
     meta = json.loads((tmp_path / "r" / "config.json").read_text())["selection"]
     assert meta["every"] == 100 and meta["start"] == 250 and meta["chosen_episode"] is None
+    assert meta["shielded"]  # envelope, --select-shield auto: behind the shield, as deployed
+    for preset, mode, shielded in (("paper", "auto", False), ("envelope", "disabled", False),
+                                   ("paper", "enabled", True)):
+        out = tmp_path / f"{preset}-{mode}"
+        assert tv_main([*base, "--out", str(out), "--controller-params", preset,
+                        "--select-shield", mode]) == 0
+        assert json.loads((out / "config.json").read_text())["selection"]["shielded"] is shielded
     capsys.readouterr()
     data = tmp_path / "d.npz"
     data.write_bytes(b"")
@@ -137,3 +145,35 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--select-every/--select-from apply to online training only" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_select_shield_modes_are_the_controller_nodes():
+    from tv_bringup.commands.train import SELECT_SHIELD_MODES
+    from tv_controller.sideslip_shield import SHIELD_MODES
+
+    assert SELECT_SHIELD_MODES == SHIELD_MODES
+
+
+def test_selector_behind_the_shield_scores_the_shielded_runs():
+    cp = load_controller_params("envelope")
+    env = TorqueVectoringEnv(controller_params=cp, prefetch_reference=False)
+    assert make_selector(env, 100).loop.sideslip_shield is None
+    sel = make_selector(env, 100, shielded=True)
+    assert sel.describe()["shielded"]
+    sel.conditions = CONDS
+    agent = constant_agent(45.0)
+    score = sel.offer(1, agent)
+    w = greedy_w(agent)
+    plain, shielded = ClosedLoop(controller_params=cp), ClosedLoop(controller_params=cp)
+    shielded.set_sideslip_shield()
+    wins, ratios, vetoed = 0, [], 0
+    for c in CONDS:
+        _, m = shielded.run(c.mu, kmh_to_mps(c.v0_kmh), "paper", w_df=w)
+        vetoed += shielded.shield_periods
+        _, ref = plain.run(c.mu, kmh_to_mps(c.v0_kmh), "paper")
+        wins += (m.max_abs_ex <= ref.max_abs_ex and m.max_abs_beta_deg <= ref.max_abs_beta_deg
+                 and m.rms_ey <= ref.rms_ey and not m.terminated)
+        ratios.append(m.max_abs_ex / ref.max_abs_ex)
+    assert vetoed > 0  # the shield did act on these runs
+    assert score.wins == wins
+    assert score.mean_ex_ratio == pytest.approx(np.mean(ratios), rel=1e-12)

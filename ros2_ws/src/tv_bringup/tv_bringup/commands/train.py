@@ -68,6 +68,14 @@ if TYPE_CHECKING:
 
     from tv_controller.params import ControllerParams
 
+#: ``--select-shield``'s modes: the controller node's ``sideslip_shield`` modes
+#: (`tv_controller.sideslip_shield.SHIELD_MODES`, not imported here: it loads the numba kernels)
+SELECT_SHIELD_MODES = ("auto", "enabled", "disabled")
+#: ``--select-shield``'s default: behind the shield where the preset deploys behind it, chosen by
+#: the seed study on validation conditions (docs/results.md, "Adopted: candidates scored behind
+#: the shield")
+SELECT_SHIELD = "auto"
+
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
     from tv_rl_tuner.training.online import default_config
@@ -182,6 +190,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",
                         help="first candidate episode of --select-every (default 250)")
+    parser.add_argument("--select-shield", choices=SELECT_SHIELD_MODES, default=SELECT_SHIELD,
+                        help="score the candidates behind the sideslip shield: auto = where the "
+                        "preset deploys its policy behind it (envelope), enabled, disabled: the "
+                        f"actor alone (default {SELECT_SHIELD}, chosen by the seed study; ~4 s "
+                        "more per training; docs/results.md)")
     add_controller_params(parser, "the agent is trained with")
     parser.add_argument("--guard", action="store_true",
                         help="also write the policy's domain guard, policy.guard.json beside it "
@@ -230,6 +243,7 @@ def main(args: argparse.Namespace) -> int:
 def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     from tqdm import tqdm
 
+    from tv_controller.sideslip_shield import shield_on
     from tv_rl_tuner.training.artefacts import write_outputs
     from tv_rl_tuner.training.offline import load_agent
     from tv_rl_tuner.training.online import default_action_cost, make_env, train
@@ -261,7 +275,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     env = make_env(env_kwargs)
     every = default_select_every(args.objective) if args.select_every is None \
         else args.select_every
-    selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM)
+    selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
+                             shield_on(args.select_shield, args.controller_params))
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once
 

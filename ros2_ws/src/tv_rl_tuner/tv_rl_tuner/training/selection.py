@@ -10,11 +10,13 @@ training distribution with their own seed (`SELECTION_SEED`), disjoint from the 
 conditions that choose learner settings and shipped policies and from the test table — and
 keeps the best by the rule used throughout: the most wins without a trade (max |e_x|, max |β|
 and RMS e_y each ≤ manual, no termination: `evaluate.beats_manual`), then the lowest mean max
-|e_x| ratio to manual, then the later episode. The actor runs alone (no shield, no guard) on the
-training loop's vehicle and controller.
+|e_x| ratio to manual, then the later episode. The actor runs on the training loop's vehicle
+and controller, alone (no guard; no shield unless ``shielded``: then behind the sideslip shield,
+as it is deployed with the envelope preset — `tv train --select-shield`).
 
 Cost: 20 greedy episodes per candidate plus 20 manual ones once — 2.9 s for the default five
-candidates of a 650-episode run (``tv bench train``); nothing is evaluated before ``start``. An
+candidates of a 650-episode run (``tv bench train``), ~7 s behind the shield (``tv train``'s
+default with the envelope preset); nothing is evaluated before ``start``. An
 interrupted run keeps the best candidate scored so far (the final actor if there is none).
 """
 
@@ -82,8 +84,9 @@ class CheckpointSelector:
     """Scores a run's greedy actor at its candidate episodes and keeps the best one.
 
     loop: the closed loop to evaluate on (the training environment's vehicle, controller and
-    simulator settings; reset by every run); conditions: the selection conditions;
-    every, start: the candidate schedule (`candidates`).
+    simulator settings; reset by every run; with its sideslip shield on if the actor is to be
+    scored behind it); conditions: the selection conditions; every, start: the candidate
+    schedule (`candidates`).
     """
 
     loop: ClosedLoop
@@ -132,6 +135,7 @@ class CheckpointSelector:
         """What config.json records of the selection."""
         best = self.best
         return {"every": self.every, "start": self.start, "conditions_seed": SELECTION_SEED,
+                "shielded": self.loop.sideslip_shield is not None,
                 "conditions": [{"mu": c.mu, "v0_kmh": c.v0_kmh} for c in self.conditions],
                 "candidates": [s.as_dict() for s in self.scores],
                 "chosen_episode": best.episode if best is not None else None}
@@ -151,12 +155,14 @@ def default_select_every(objective: str) -> int:
 
 
 def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
-                  ) -> CheckpointSelector | None:
+                  shielded: bool = False) -> CheckpointSelector | None:
     """The selector of a run on training environment ``env`` (its vehicle, controller,
-    simulator settings and training distribution); None if ``every`` is 0."""
+    simulator settings and training distribution), scoring behind the sideslip shield if
+    ``shielded``; None if ``every`` is 0."""
     if every == 0:
         candidates(1, every, start)  # checks the schedule
         return None
     loop = ClosedLoop(env.loop.vehicle_params, env.controller_params, env.sim_config)
+    loop.set_sideslip_shield(shielded)
     return CheckpointSelector(loop, selection_conditions(env.mu_range, env.v0_kmh_range),
                               every, start)
