@@ -3,6 +3,8 @@ manual run; the environment, the GA and `tv eval` agree on it; the paper's rewar
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -180,3 +182,25 @@ def test_prefetched_reference_runs_give_the_same_episodes():
         assert len(a) == len(b)
         for x, y in zip(a, b, strict=True):
             assert np.array_equal(x, y)
+
+
+def test_a_failed_prefetch_surfaces_at_the_next_reset_and_is_not_kept():
+    env = TorqueVectoringEnv(duration=1.0)
+    env.reset(seed=3)
+    assert env._pending is not None
+    env.close()  # the worker and its pending run are gone; the env stays usable
+    assert env._pending is None and env._executor is None
+
+    def failing_in_the_worker():
+        if threading.current_thread() is not threading.main_thread():
+            raise RuntimeError("kernel failed")
+        return ClosedLoop.run_rest(env.ref_loop)
+
+    env.ref_loop.run_rest = failing_in_the_worker
+    env.reset(seed=4)  # prefetches the next episode with the failing run
+    with pytest.raises(RuntimeError, match="kernel failed"):
+        env.reset()
+    assert env._pending is None
+    obs, _ = env.reset(seed=5)  # computed as usual
+    assert np.all(np.isfinite(obs)) and env.ref.max_abs_ex > 0
+    env.close()

@@ -221,10 +221,14 @@ class TorqueVectoringEnv(_Common, gym.Env):
 
     def _episode_reference(self) -> Reference | None:
         """This episode's reference run: the prefetched one if it has these conditions."""
-        pending, self._pending = self._pending, None
+        pending = self._pending
         if pending is not None:
             conditions, future = pending
-            future.result()  # waited for in any case: ref_loop is then free
+            try:
+                future.result()  # waited for in any case: ref_loop is then free
+            finally:  # interrupted while waiting (Ctrl-C): the next reset waits again
+                if future.done():
+                    self._pending = None
             if conditions == (self.mu, self.v0_kmh) and self.episode_scenario is self.scenario:
                 return reference_of(self.ref_loop)
         return self._reference(self.mu, self.v0_kmh, self.episode_scenario)
