@@ -177,3 +177,26 @@ def test_selector_behind_the_shield_scores_the_shielded_runs():
     assert vetoed > 0  # the shield did act on these runs
     assert score.wins == wins
     assert score.mean_ex_ratio == pytest.approx(np.mean(ratios), rel=1e-12)
+
+
+def test_keep_candidates_writes_every_scored_actor(tmp_path, capsys):
+    out = tmp_path / "k"
+    assert tv_main(["train", "--episodes", "3", "--seed", "2", "--quiet", "--duration", "1.5",
+                    "--select-every", "1", "--select-from", "1", "--keep-candidates",
+                    "--out", str(out)]) == 0
+    meta = json.loads((out / "config.json").read_text())["selection"]
+    files = sorted((out / "candidates").glob("policy-ep*.pt"))
+    assert [f.name for f in files] == ["policy-ep0001.pt", "policy-ep0002.pt", "policy-ep0003.pt"]
+    chosen = load_actor(out / "candidates" / f"policy-ep{meta['chosen_episode']:04d}.pt")
+    policy = load_actor(out / "policy.pt")
+    assert all(torch.equal(a, b) for a, b in zip(chosen.actor.state_dict().values(),
+                                                  policy.actor.state_dict().values(), strict=True))
+    final = load_actor(out / "candidates" / "policy-ep0003.pt")  # the last = the final actor
+    ckpt = load_checkpoint(out / "checkpoint.pt")
+    assert all(torch.equal(a, b) for a, b in zip(final.actor.state_dict().values(),
+                                                  ckpt.agent.actor.state_dict().values(),
+                                                  strict=True))
+    capsys.readouterr()
+    assert tv_main(["train", "--episodes", "1", "--objective", "paper", "--keep-candidates",
+                    "--out", str(tmp_path / "p")]) == 2
+    assert "--keep-candidates needs the checkpoint selection" in capsys.readouterr().err

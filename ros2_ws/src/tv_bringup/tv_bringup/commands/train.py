@@ -190,6 +190,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",
                         help="first candidate episode of --select-every (default 250)")
+    parser.add_argument("--keep-candidates", action="store_true",
+                        help="also write every scored candidate's actor as "
+                        "candidates/policy-epNNNN.pt (selection studies without retraining)")
     parser.add_argument("--select-shield", choices=SELECT_SHIELD_MODES, default=SELECT_SHIELD,
                         help="score the candidates behind the sideslip shield: auto = where the "
                         "preset deploys its policy behind it (envelope), enabled, disabled: the "
@@ -220,6 +223,11 @@ def main(args: argparse.Namespace) -> int:
     if args.offline is not None and (args.select_every or args.select_from is not None):
         print("tv train: --select-every/--select-from apply to online training only",
               file=sys.stderr)
+        return 2
+    if args.keep_candidates and (args.offline is not None or args.select_every == 0 or (
+            args.select_every is None and args.objective == "paper")):
+        print("tv train: --keep-candidates needs the checkpoint selection (online training, "
+              "--select-every > 0; off by default with --objective paper)", file=sys.stderr)
         return 2
     if args.objective_terms is not None and args.objective != "relative":
         print("tv train: --objective-terms applies to --objective relative only", file=sys.stderr)
@@ -277,6 +285,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         else args.select_every
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
                              shield_on(args.select_shield, args.controller_params))
+    if selector is not None:
+        selector.keep_all = args.keep_candidates
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once
 

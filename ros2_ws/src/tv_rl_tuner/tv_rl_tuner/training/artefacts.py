@@ -91,7 +91,8 @@ def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int
                   plot: bool = True, **extra: Any) -> dict[str, Path]:
     """Write checkpoint.pt (the agent at the end, to resume from), policy.pt (its actor, or the
     actor the run's checkpoint selection chose), returns.csv, reward_curve.png, config.json into
-    ``out``."""
+    ``out``; with a selector that kept them, every candidate's actor as
+    ``candidates/policy-epNNNN.pt`` (the same format as policy.pt)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta = checkpoint_extra(result, threads, **extra)
@@ -103,6 +104,11 @@ def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int
         "config": write_json(out / "config.json", {
             "ddpg": dataclasses.asdict(result.agent.config), **meta}),
     }
+    kept = result.selector.candidate_states if result.selector is not None else {}
+    for episode, state in sorted(kept.items()):
+        paths[f"candidate {episode}"] = save_actor(
+            out / "candidates" / f"policy-ep{episode:04d}.pt", result.agent,
+            {**meta, "candidate_episode": episode}, actor_state=state)
     if plot and result.records:
         from tv_rl_tuner.evaluation.plots import plot_reward_curve
 

@@ -86,15 +86,18 @@ class CheckpointSelector:
     loop: the closed loop to evaluate on (the training environment's vehicle, controller and
     simulator settings; reset by every run; with its sideslip shield on if the actor is to be
     scored behind it); conditions: the selection conditions; every, start: the candidate
-    schedule (`candidates`).
+    schedule (`candidates`); keep_all: also keep every candidate's actor (``candidate_states``,
+    by episode: ``tv train --keep-candidates``, for selection studies without retraining).
     """
 
     loop: ClosedLoop
     conditions: list[EvalCondition]
     every: int
     start: int
+    keep_all: bool = False
     scores: list[Score] = field(default_factory=list)
     best_actor_state: dict[str, Any] | None = field(default=None, repr=False)
+    candidate_states: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
     _manual: list[Any] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
@@ -129,6 +132,8 @@ class CheckpointSelector:
         self.scores.append(s)
         if best is None or s.key > best.key:
             self.best_actor_state = actor.state_dict()  # of the private copy
+        if self.keep_all:
+            self.candidate_states[episode] = actor.state_dict()
         return s
 
     def describe(self) -> dict[str, Any]:
