@@ -106,9 +106,9 @@ def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int
     }
     kept = result.selector.candidate_states if result.selector is not None else {}
     for episode, state in sorted(kept.items()):
-        paths[f"candidate {episode}"] = save_actor(
+        paths["candidates"] = save_actor(
             out / "candidates" / f"policy-ep{episode:04d}.pt", result.agent,
-            {**meta, "candidate_episode": episode}, actor_state=state)
+            {**meta, "candidate_episode": episode}, actor_state=state).parent
     if plot and result.records:
         from tv_rl_tuner.evaluation.plots import plot_reward_curve
 

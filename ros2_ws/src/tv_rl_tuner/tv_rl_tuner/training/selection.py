@@ -42,11 +42,10 @@ SELECTION_N = 20
 
 def selection_conditions(mu_range: tuple[float, float] = MU_RANGE,
                          v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
-                         ) -> list[EvalCondition]:
-    """The `SELECTION_N` selection conditions, drawn by `SELECTION_SEED` from the run's training
-    distribution (paper manoeuvre)."""
-    pairs = evaluation_conditions(SELECTION_N, SELECTION_SEED, tuple(mu_range),
-                                  tuple(v0_kmh_range))
+                         n: int = SELECTION_N) -> list[EvalCondition]:
+    """The ``n`` (`SELECTION_N`) selection conditions, drawn by `SELECTION_SEED` from the run's
+    training distribution (paper manoeuvre)."""
+    pairs = evaluation_conditions(n, SELECTION_SEED, tuple(mu_range), tuple(v0_kmh_range))
     return [EvalCondition(mu, v0) for mu, v0 in pairs]
 
 

@@ -1,0 +1,109 @@
+#!/usr/bin/env python3
+"""Checkpoint-selection variants re-run on kept candidates, without retraining.
+
+``tv train --keep-candidates`` writes every scored candidate's actor as
+``candidates/policy-epNNNN.pt``. For each run below the given folders this script scores the
+candidates of a variant on that run's selection conditions (`training.selection`: drawn from the
+run's training distribution, config.json, with `SELECTION_SEED`; ``--conditions N`` of them),
+behind the sideslip shield where the run's preset deploys behind it (``--select-shield``, as
+``tv train``), and picks one by `Score.key` — the rule ``tv train`` uses — then links it as
+``OUT/seed-S/policy.pt``, so `edge_validation.py OUT` measures the variant on the validation
+sets. A variant: ``--episodes`` (the candidate episodes, e.g. ``250,350,450,550,650``, tv train's
+default) and ``--conditions`` (20, tv train's). Every score goes to ``OUT/scores.json``.
+
+Usage: ``python scripts/selection_study.py SWEEP --episodes 250,300,...,650 --conditions 20
+--out runs/sel/B``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from tqdm import tqdm
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_controller.sideslip_shield import SHIELD_MODES, shield_on
+from tv_rl_tuner.rl.checkpoint import load_actor
+from tv_rl_tuner.training.selection import CheckpointSelector, Score, selection_conditions
+
+
+def episodes_arg(text: str) -> list[int]:
+    try:
+        episodes = sorted({int(t) for t in text.split(",") if t.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected episodes like 250,350,450, got {text!r}") from None
+    if not episodes or episodes[0] < 1:
+        raise argparse.ArgumentTypeError("expected at least one episode >= 1")
+    return episodes
+
+
+def run_dirs(folder: Path) -> list[Path]:
+    """The runs at or below ``folder`` that kept their candidates."""
+    return sorted({p.parent.parent for p in folder.rglob("candidates/policy-ep*.pt")})
+
+
+def select(run: Path, episodes: list[int], n_conditions: int, mode: str) -> dict:
+    """Score the run's candidates ``episodes`` and pick one (`Score.key`)."""
+    config = json.loads((run / "config.json").read_text())
+    preset = config["controller_params"]
+    env = config["env"]
+    loop = ClosedLoop(controller_params=load_controller_params(preset))
+    loop.set_sideslip_shield(shield_on(mode, preset))
+    conds = selection_conditions(tuple(env["mu_range"]), tuple(env["v0_kmh_range"]),
+                                 n=n_conditions)
+    selector = CheckpointSelector(loop, conds, every=1, start=1)
+    scores: list[Score] = []
+    for episode in episodes:
+        path = run / "candidates" / f"policy-ep{episode:04d}.pt"
+        if not path.is_file():
+            raise SystemExit(f"selection_study: {path} is missing (was the run trained with "
+                             f"--keep-candidates and these --episodes?)")
+        policy = load_actor(path)
+        c = policy.config
+        scores.append(selector.score(policy.actor, (c.obs_scale, c.obs_offset),
+                                     (c.action_low, c.action_high), episode))
+    best = max(scores, key=lambda s: s.key)
+    return {"run": str(run), "shielded": loop.sideslip_shield is not None,
+            "chosen_episode": best.episode, "scores": [s.as_dict() for s in scores]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folders", type=Path, nargs="+", help="tv sweep folders or tv train runs")
+    ap.add_argument("--episodes", type=episodes_arg, required=True,
+                    help="candidate episodes of the variant, e.g. 250,350,450,550,650")
+    ap.add_argument("--conditions", type=int, default=20, help="selection conditions (20)")
+    ap.add_argument("--select-shield", choices=SHIELD_MODES, default="auto",
+                    help="score behind the sideslip shield (auto: where the preset deploys "
+                         "behind it, as tv train)")
+    ap.add_argument("--out", type=Path, required=True, help="the variant's folder")
+    args = ap.parse_args()
+    if args.conditions < 1:
+        ap.error("--conditions must be >= 1")
+    runs = [r for folder in args.folders for r in run_dirs(folder)]
+    if not runs:
+        ap.error("no run with candidates/ below " + ", ".join(map(str, args.folders)))
+    results = []
+    for run in tqdm(runs, desc=str(args.out), unit="run"):
+        r = select(run, args.episodes, args.conditions, args.select_shield)
+        link = args.out / run.name / "policy.pt"
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.unlink(missing_ok=True)
+        link.symlink_to((run / "candidates" / f"policy-ep{r['chosen_episode']:04d}.pt")
+                        .resolve())
+        results.append(r)
+    summary = {"episodes": args.episodes, "conditions": args.conditions,
+               "select_shield": args.select_shield, "runs": results}
+    (args.out / "scores.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(f"{args.out}: {len(results)} runs, chosen episodes "
+          + ", ".join(f"{Path(r['run']).name} {r['chosen_episode']}" for r in results))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
