@@ -129,7 +129,7 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     # the default schedule starts at episode 250: a 2-episode run has no candidate
     assert tv_main([*base, "--out", str(tmp_path / "r")]) == 0
     meta = json.loads((tmp_path / "r" / "config.json").read_text())["selection"]
-    assert meta["every"] == 100 and meta["start"] == 250 and meta["chosen_episode"] is None
+    assert meta["every"] == 50 and meta["start"] == 250 and meta["chosen_episode"] is None
     assert meta["shielded"]  # envelope, --select-shield auto: behind the shield, as deployed
     for preset, mode, shielded in (("paper", "auto", False), ("envelope", "disabled", False),
                                    ("paper", "enabled", True)):

@@ -185,7 +185,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "from --select-from (and at the last) against the manual W_df on 20 "
                         "held-out conditions of the training distribution and keep the best as "
                         "policy.pt (checkpoint.pt stays the final agent); 0: off, the final "
-                        "actor (default: 100, chosen by the seed study, ~3 s per 650 episodes; "
+                        "actor (default: 50, chosen by the seed study, ~12 s per 650 episodes; "
                         "with --objective paper: 0, the paper's; beyond the paper, "
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",
@@ -196,7 +196,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--select-shield", choices=SELECT_SHIELD_MODES, default=SELECT_SHIELD,
                         help="score the candidates behind the sideslip shield: auto = where the "
                         "preset deploys its policy behind it (envelope), enabled, disabled: the "
-                        f"actor alone (default {SELECT_SHIELD}, chosen by the seed study; ~4 s "
+                        f"actor alone (default {SELECT_SHIELD}, chosen by the seed study; ~6 s "
                         "more per training; docs/results.md)")
     add_controller_params(parser, "the agent is trained with")
     parser.add_argument("--guard", action="store_true",

@@ -14,9 +14,9 @@ and RMS e_y each ≤ manual, no termination: `evaluate.beats_manual`), then the 
 and controller, alone (no guard; no shield unless ``shielded``: then behind the sideslip shield,
 as it is deployed with the envelope preset — `tv train --select-shield`).
 
-Cost: 20 greedy episodes per candidate plus 20 manual ones once — 2.9 s for the default five
-candidates of a 650-episode run (``tv bench train``), ~7 s behind the shield (``tv train``'s
-default with the envelope preset); nothing is evaluated before ``start``. An
+Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per candidate alone,
+~1.3 s behind the shield: ~12 s for the default nine candidates of a 650-episode run with the
+envelope preset (``tv train``: 52.6 s in all); nothing is evaluated before ``start``. An
 interrupted run keeps the best candidate scored so far (the final actor if there is none).
 """
 
@@ -146,9 +146,9 @@ class CheckpointSelector:
 
 
 #: ``tv train``'s candidate schedule for the objectives beyond the paper's, chosen by the seed
-#: study on validation conditions (docs/results.md, "Checkpoint selection"): episodes 250, 350,
-#: 450, 550 and 650 of the 650
-STUDY_SELECT_EVERY = 100
+#: study on validation conditions (docs/results.md, "Checkpoint selection"; every 100 until
+#: session 11): episodes 250, 300, …, 650 of the 650
+STUDY_SELECT_EVERY = 50
 STUDY_SELECT_FROM = 250
 
 
