@@ -77,7 +77,7 @@ def bench_ours(episodes: int, seed: int, conditions: list, objective: str,
     t0 = time.perf_counter()
     env = make_env(training_env(objective, prefetch))
     # as tv train does (this env is the paper preset's: --select-shield auto scores it alone)
-    selector = make_selector(env, default_select_every(objective))
+    selector = make_selector(env, default_select_every(objective, "paper"))
     res = train(default_config(objective), episodes, seed, env=env, selector=selector)
     wall = time.perf_counter() - t0
     env.close()

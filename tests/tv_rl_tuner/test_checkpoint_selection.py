@@ -38,6 +38,9 @@ def test_candidate_schedule():
     with pytest.raises(ValueError):
         candidates(650, 100, 0)
     assert default_select_every("paper") == 0 and default_select_every("relative") == 100
+    assert default_select_every("relative", "envelope") == 50
+    assert default_select_every("paper", "envelope") == 0
+    assert default_select_every("relative", "paper") == 100
 
 
 def test_selection_conditions_are_held_out_from_validation_and_training_range():

@@ -185,7 +185,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "from --select-from (and at the last) against the manual W_df on 20 "
                         "held-out conditions of the training distribution and keep the best as "
                         "policy.pt (checkpoint.pt stays the final agent); 0: off, the final "
-                        "actor (default: 50, chosen by the seed study, ~12 s per 650 episodes; "
+                        "actor (default: 50 with the envelope preset, 100 otherwise, chosen by "
+                        "the seed study, ~12 s per 650 episodes behind the shield; "
                         "with --objective paper: 0, the paper's; beyond the paper, "
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",
@@ -281,7 +282,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     if args.v0_range is not None:
         env_kwargs["v0_kmh_range"] = args.v0_range
     env = make_env(env_kwargs)
-    every = default_select_every(args.objective) if args.select_every is None \
+    every = default_select_every(args.objective, args.controller_params) \
+        if args.select_every is None \
         else args.select_every
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
                              shield_on(args.select_shield, args.controller_params))

@@ -14,9 +14,10 @@ and RMS e_y each ≤ manual, no termination: `evaluate.beats_manual`), then the 
 and controller, alone (no guard; no shield unless ``shielded``: then behind the sideslip shield,
 as it is deployed with the envelope preset — `tv train --select-shield`).
 
-Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per candidate alone,
-~1.3 s behind the shield: ~12 s for the default nine candidates of a 650-episode run with the
-envelope preset (``tv train``: 52.6 s in all); nothing is evaluated before ``start``. An
+Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per candidate alone
+(2.9 s for the five of ``tv bench train``, the paper preset), ~1.3 s behind the shield: ~12 s for
+the nine candidates of the envelope preset's default (``tv train``: 52.6 s in all); nothing is
+evaluated before ``start``. An
 interrupted run keeps the best candidate scored so far (the final actor if there is none).
 """
 
@@ -146,16 +147,23 @@ class CheckpointSelector:
 
 
 #: ``tv train``'s candidate schedule for the objectives beyond the paper's, chosen by the seed
-#: study on validation conditions (docs/results.md, "Checkpoint selection"; every 100 until
-#: session 11): episodes 250, 300, …, 650 of the 650
-STUDY_SELECT_EVERY = 50
+#: study on validation conditions (docs/results.md, "Checkpoint selection"): episodes 250, 350,
+#: 450, 550 and 650 of the 650 …
+STUDY_SELECT_EVERY = 100
 STUDY_SELECT_FROM = 250
+#: … and per controller preset where a later study chose otherwise: ``envelope`` every 50 (250,
+#: 300, …, 650; session 11, "Adopted: nine candidates instead of five"; the ``paper`` preset was
+#: not studied and keeps every 100)
+STUDY_SELECT_EVERY_PRESET: dict[str, int] = {"envelope": 50}
 
 
-def default_select_every(objective: str) -> int:
-    """``tv train --select-every``'s default: 0 (off: the final actor, the paper's) for the
-    ``paper`` objective, else `STUDY_SELECT_EVERY`."""
-    return 0 if objective == "paper" else STUDY_SELECT_EVERY
+def default_select_every(objective: str, preset: str | None = None) -> int:
+    """``tv train --select-every``'s default for ``objective`` and controller ``preset`` (a
+    name): 0 (off: the final actor, the paper's) for the ``paper`` objective, else
+    `STUDY_SELECT_EVERY_PRESET`'s or `STUDY_SELECT_EVERY`."""
+    if objective == "paper":
+        return 0
+    return STUDY_SELECT_EVERY_PRESET.get(str(preset), STUDY_SELECT_EVERY)
 
 
 def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
