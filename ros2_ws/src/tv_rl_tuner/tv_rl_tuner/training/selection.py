@@ -17,8 +17,8 @@ as it is deployed with the envelope preset — `tv train --select-shield`).
 Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per candidate alone
 (2.9 s for the five of ``tv bench train``, the paper preset), ~1.3 s behind the shield: ~12 s for
 the nine candidates of the envelope preset's default (``tv train``: 52.6 s in all); nothing is
-evaluated before ``start``. An
-interrupted run keeps the best candidate scored so far (the final actor if there is none).
+evaluated before ``start``. An interrupted run keeps the best candidate scored so far (the final
+actor if there is none).
 """
 
 from __future__ import annotations
