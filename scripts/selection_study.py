@@ -46,6 +46,10 @@ def run_dirs(folder: Path) -> list[Path]:
     return sorted({p.parent.parent for p in folder.rglob("candidates/policy-ep*.pt")})
 
 
+def candidate_path(run: Path, episode: int) -> Path:
+    return run / "candidates" / f"policy-ep{episode:04d}.pt"
+
+
 def select(run: Path, episodes: list[int], n_conditions: int, mode: str) -> dict:
     """Score the run's candidates ``episodes`` and pick one (`Score.key`)."""
     config = json.loads((run / "config.json").read_text())
@@ -58,11 +62,7 @@ def select(run: Path, episodes: list[int], n_conditions: int, mode: str) -> dict
     selector = CheckpointSelector(loop, conds, every=1, start=1)
     scores: list[Score] = []
     for episode in episodes:
-        path = run / "candidates" / f"policy-ep{episode:04d}.pt"
-        if not path.is_file():
-            raise SystemExit(f"selection_study: {path} is missing (was the run trained with "
-                             f"--keep-candidates and these --episodes?)")
-        policy = load_actor(path)
+        policy = load_actor(candidate_path(run, episode))
         c = policy.config
         scores.append(selector.score(policy.actor, (c.obs_scale, c.obs_offset),
                                      (c.action_low, c.action_high), episode))
@@ -88,14 +88,18 @@ def main() -> int:
     runs = [r for folder in args.folders for r in run_dirs(folder)]
     if not runs:
         ap.error("no run with candidates/ below " + ", ".join(map(str, args.folders)))
+    missing = [str(candidate_path(r, e)) for r in runs for e in args.episodes
+               if not candidate_path(r, e).is_file()]
+    if missing:
+        ap.error(f"{len(missing)} candidate files missing, e.g. {missing[0]} (was the run "
+                 f"trained with --keep-candidates and --select-every for these --episodes?)")
     results = []
     for run in tqdm(runs, desc=str(args.out), unit="run"):
         r = select(run, args.episodes, args.conditions, args.select_shield)
         link = args.out / run.name / "policy.pt"
         link.parent.mkdir(parents=True, exist_ok=True)
         link.unlink(missing_ok=True)
-        link.symlink_to((run / "candidates" / f"policy-ep{r['chosen_episode']:04d}.pt")
-                        .resolve())
+        link.symlink_to(candidate_path(run, r["chosen_episode"]).resolve())
         results.append(r)
     summary = {"episodes": args.episodes, "conditions": args.conditions,
                "select_shield": args.select_shield, "runs": results}
