@@ -197,7 +197,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--select-shield", choices=SELECT_SHIELD_MODES, default=SELECT_SHIELD,
                         help="score the candidates behind the sideslip shield: auto = where the "
                         "preset deploys its policy behind it (envelope), enabled, disabled: the "
-                        f"actor alone (default {SELECT_SHIELD}, chosen by the seed study; ~6 s "
+                        f"actor alone (default {SELECT_SHIELD}, chosen by the seed study; ~7 s "
                         "more per training; docs/results.md)")
     add_controller_params(parser, "the agent is trained with")
     parser.add_argument("--guard", action="store_true",
