@@ -360,3 +360,18 @@ def test_bench_report_prints_and_writes_the_same_json(tmp_path, capsys):
     assert sorted(p.name for p in path.parent.iterdir()) == ["bench.json"]  # no temp file left
     report({"wall_s": 2.0}, None)  # printed only
     assert json.loads(capsys.readouterr().out) == {"wall_s": 2.0}
+
+
+def test_tv_train_no_reference_prefetch_gives_the_same_run(tmp_path):
+    """`--no-reference-prefetch` moves the reference runs back into the training thread: the
+    same returns and the same actor."""
+    runs = {}
+    for name, extra in (("prefetch", ()), ("none", ("--no-reference-prefetch",))):
+        out = tmp_path / name
+        assert run_tv_train(out, "--episodes", "4", "--select-every", "0", *extra) == 0
+        with open(out / "returns.csv", newline="") as fh:
+            returns = [float(r["return"]) for r in csv.DictReader(fh)]
+        runs[name] = (returns, load_actor(out / "policy.pt"))
+    assert runs["prefetch"][0] == runs["none"][0]
+    a, b = (r[1].actor.state_dict() for r in runs.values())
+    assert all(torch.equal(a[k], b[k]) for k in a)

@@ -191,6 +191,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",
                         help="first candidate episode of --select-every (default 250)")
+    parser.add_argument("--no-reference-prefetch", dest="reference_prefetch",
+                        action="store_false",
+                        help="compute each episode's manual reference run (relative objective) "
+                        "at its reset instead of during the episode before, in a worker thread "
+                        "(the same numbers; for timing)")
     parser.add_argument("--keep-candidates", action="store_true",
                         help="also write every scored candidate's actor as "
                         "candidates/policy-epNNNN.pt (selection studies without retraining)")
@@ -268,6 +273,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         agent = _reseeded(agent, args.seed)
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["controller_params"] = cp
+    env_kwargs["prefetch_reference"] = args.reference_prefetch
     env_kwargs["objective"] = args.objective
     env_kwargs["action_cost"] = default_action_cost(args.objective) \
         if args.action_cost is None else args.action_cost
