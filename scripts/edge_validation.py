@@ -19,7 +19,7 @@ on the same footing. Reported afterwards, not chosen on: the test table (`seed_t
 
 Usage: ``python scripts/edge_validation.py SWEEP_OR_RUN… --controller-params envelope
 [--no-sideslip-shield | --shield-horizon H] [--json docs/study/edge_validation.json]``
-(``--shield-horizon 2``/``3``: docs/study/shield_horizon.json, measured and not adopted)
+(``--shield-horizon 2``/``3``: docs/study/shield_horizon_{2,3}.json, measured, not adopted)
 """
 
 from __future__ import annotations
@@ -30,14 +30,13 @@ import statistics
 from pathlib import Path
 
 from seed_table import policy_targets
-from sideslip_shield_study import condition_sets, counts
+from sideslip_shield_study import condition_sets, counts, drawn_set
 from tqdm import tqdm
 
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_controller.sideslip_shield import shield_flag
 from tv_rl_tuner.evaluation.evaluate import EvalCondition
-from tv_rl_tuner.training.returns import evaluation_conditions
 from tv_rl_tuner.tuners import PolicyTuner
 
 EDGES = {"validation_high_mu": {"n": 20, "seed": 778, "mu_range": (0.60, 0.70),
@@ -48,11 +47,7 @@ EDGES = {"validation_high_mu": {"n": 20, "seed": 778, "mu_range": (0.60, 0.70),
 
 def all_sets() -> dict[str, list[EvalCondition]]:
     """The standard, low-μ, high-μ and low-speed validation sets (module docstring)."""
-    sets = condition_sets()
-    for name, e in EDGES.items():
-        sets[name] = [EvalCondition(mu, v0) for mu, v0 in
-                      evaluation_conditions(e["n"], e["seed"], e["mu_range"], e["v0_kmh_range"])]
-    return sets
+    return {**condition_sets(), **{name: drawn_set(spec) for name, spec in EDGES.items()}}
 
 
 def runs_below(path: Path) -> list[Path]:

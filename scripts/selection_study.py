@@ -27,6 +27,7 @@ from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_controller.sideslip_shield import SHIELD_MODES, shield_on
 from tv_rl_tuner.rl.checkpoint import load_actor
+from tv_rl_tuner.training.artefacts import candidate_path
 from tv_rl_tuner.training.selection import CheckpointSelector, Score, selection_conditions
 
 
@@ -44,10 +45,6 @@ def episodes_arg(text: str) -> list[int]:
 def run_dirs(folder: Path) -> list[Path]:
     """The runs at or below ``folder`` that kept their candidates."""
     return sorted({p.parent.parent for p in folder.rglob("candidates/policy-ep*.pt")})
-
-
-def candidate_path(run: Path, episode: int) -> Path:
-    return run / "candidates" / f"policy-ep{episode:04d}.pt"
 
 
 def select(run: Path, episodes: list[int], n_conditions: int, mode: str) -> dict:

@@ -34,10 +34,14 @@ from tv_rl_tuner.tuners import PolicyTuner
 EDGE = {"n": 20, "seed": 777, "mu_range": (0.40, 0.45), "v0_kmh_range": (80.0, 130.0)}
 
 
+def drawn_set(spec: dict) -> list[EvalCondition]:
+    """The conditions of a set spec like `EDGE` (n, seed, mu_range, v0_kmh_range)."""
+    return [EvalCondition(mu, v0) for mu, v0 in evaluation_conditions(
+        spec["n"], spec["seed"], spec["mu_range"], spec["v0_kmh_range"])]
+
+
 def condition_sets() -> dict[str, list[EvalCondition]]:
-    edge = evaluation_conditions(EDGE["n"], EDGE["seed"], EDGE["mu_range"], EDGE["v0_kmh_range"])
-    return {"validation": validation_conditions(),
-            "validation_low_mu": [EvalCondition(mu, v0) for mu, v0 in edge]}
+    return {"validation": validation_conditions(), "validation_low_mu": drawn_set(EDGE)}
 
 
 def counts(policy: Path, preset: str, conds: list[EvalCondition],

@@ -146,7 +146,7 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     assert tv_main(["train", "--offline", str(data), "--select-every", "5",
                     "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "--select-every/--select-from apply to online training only" in err
+    assert "--select-every/--select-from/--keep-candidates apply to online training only" in err
     assert len(err.strip().splitlines()) == 1
 
 

@@ -226,14 +226,10 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --action-cost applies to the objectives beyond the paper's",
               file=sys.stderr)
         return 2
-    if args.offline is not None and (args.select_every or args.select_from is not None):
-        print("tv train: --select-every/--select-from apply to online training only",
-              file=sys.stderr)
-        return 2
-    if args.keep_candidates and (args.offline is not None or args.select_every == 0 or (
-            args.select_every is None and args.objective == "paper")):
-        print("tv train: --keep-candidates needs the checkpoint selection (online training, "
-              "--select-every > 0; off by default with --objective paper)", file=sys.stderr)
+    if args.offline is not None and (args.select_every or args.select_from is not None
+                                     or args.keep_candidates):
+        print("tv train: --select-every/--select-from/--keep-candidates apply to online "
+              "training only", file=sys.stderr)
         return 2
     if args.objective_terms is not None and args.objective != "relative":
         print("tv train: --objective-terms applies to --objective relative only", file=sys.stderr)
@@ -292,9 +288,12 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         if args.select_every is None \
         else args.select_every
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
-                             shield_on(args.select_shield, args.controller_params))
-    if selector is not None:
-        selector.keep_all = args.keep_candidates
+                             shield_on(args.select_shield, args.controller_params),
+                             args.keep_candidates)
+    if selector is None and args.keep_candidates:
+        print("tv train: --keep-candidates needs the checkpoint selection (--select-every > 0; "
+              "off by default with --objective paper)", file=sys.stderr)
+        return 2
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once
 

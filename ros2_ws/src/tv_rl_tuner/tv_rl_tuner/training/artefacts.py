@@ -87,6 +87,11 @@ def write_json(path: str | os.PathLike[str], data: Any) -> Path:
     return path
 
 
+def candidate_path(out: str | os.PathLike[str], episode: int) -> Path:
+    """Where ``tv train --keep-candidates`` writes the candidate actor of ``episode``."""
+    return Path(out) / "candidates" / f"policy-ep{episode:04d}.pt"
+
+
 def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int = 1,
                   plot: bool = True, **extra: Any) -> dict[str, Path]:
     """Write checkpoint.pt (the agent at the end, to resume from), policy.pt (its actor, or the
@@ -107,8 +112,8 @@ def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int
     kept = result.selector.candidate_states if result.selector is not None else {}
     for episode, state in sorted(kept.items()):
         paths["candidates"] = save_actor(
-            out / "candidates" / f"policy-ep{episode:04d}.pt", result.agent,
-            {**meta, "candidate_episode": episode}, actor_state=state).parent
+            candidate_path(out, episode), result.agent, {**meta, "candidate_episode": episode},
+            actor_state=state).parent
     if plot and result.records:
         from tv_rl_tuner.evaluation.plots import plot_reward_curve
 

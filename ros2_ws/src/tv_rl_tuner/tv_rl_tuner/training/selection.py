@@ -167,14 +167,14 @@ def default_select_every(objective: str, preset: str | None = None) -> int:
 
 
 def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
-                  shielded: bool = False) -> CheckpointSelector | None:
+                  shielded: bool = False, keep_all: bool = False) -> CheckpointSelector | None:
     """The selector of a run on training environment ``env`` (its vehicle, controller,
     simulator settings and training distribution), scoring behind the sideslip shield if
-    ``shielded``; None if ``every`` is 0."""
+    ``shielded`` and keeping every candidate if ``keep_all``; None if ``every`` is 0."""
     if every == 0:
         candidates(1, every, start)  # checks the schedule
         return None
     loop = ClosedLoop(env.loop.vehicle_params, env.controller_params, env.sim_config)
     loop.set_sideslip_shield(shielded)
     return CheckpointSelector(loop, selection_conditions(env.mu_range, env.v0_kmh_range),
-                              every, start)
+                              every, start, keep_all)
