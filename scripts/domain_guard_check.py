@@ -33,7 +33,7 @@ from tv_controller.params import load_controller_params
 from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_boxes
 from tv_rl_tuner.evaluation.evaluate import beats_manual, validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
-from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
 from tv_sim.params import load_params
 
 
@@ -80,7 +80,7 @@ def main() -> int:
             wins, val_ratio, steps, n_steps = 0, [], 0, 0
             for c, m in zip(conds, manual_val, strict=True):
                 tr, r = gloop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper",
-                                  w_df=lambda _j, o, g=guard: g(o))
+                                  w_df=schedule(guard))
                 steps, n_steps = steps + gloop.guard_steps, n_steps + len(tr.data)
                 val_ratio.append(r.max_abs_ex / m.max_abs_ex)
                 wins += beats_manual(r, m)

@@ -26,14 +26,14 @@ from tv_controller.params import load_controller_params
 from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_boxes
 from tv_rl_tuner.evaluation.evaluate import beats_manual, validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, run_suite, steering_calibration
-from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
 from tv_sim.params import load_params
 
 
 def wins(loop: ClosedLoop, policy, conds, manual) -> int:
     """Validation wins of ``policy`` on ``loop`` (`beats_manual`)."""
     return sum(beats_manual(loop.run(c.mu, kmh_to_mps(c.v0_kmh), "paper",
-                                     w_df=lambda _j, o: policy(o))[1], m)
+                                     w_df=schedule(policy))[1], m)
                for c, m in zip(conds, manual, strict=True))
 
 

@@ -39,7 +39,7 @@ from tv_controller.sideslip_shield import shield_by_default
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, make_grid
 from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY, shipped_policy
-from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
 
 WEIGHTS = ("manual", "policy")
 
@@ -106,7 +106,7 @@ def main() -> int:
             shipped_policy(args.controller_params)
     cp = load_controller_params(args.controller_params)
     policy = DeployedPolicyTuner.from_checkpoint(args.policy)
-    schedules = {"manual": None, "policy": lambda _j, obs: policy(obs)}
+    schedules = {"manual": None, "policy": schedule(policy)}
     # what tv launch runs: the policy behind the sideslip shield with a preset whose tuner has
     # it by default (the manual W_df is never predicted, so the manual runs are the same)
     shield = shield_by_default(args.controller_params)

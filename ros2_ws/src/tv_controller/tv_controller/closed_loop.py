@@ -39,7 +39,12 @@ from tv_controller.loop_kernels import (
     run_steps_nb,
 )
 from tv_controller.metrics import Metrics, compute_metrics
-from tv_controller.observation import N_OBS, OBS_NAMES  # noqa: F401 - re-exported
+from tv_controller.observation import (  # noqa: F401 - N_OBS, OBS_NAMES re-exported
+    DRIVER_SLOTS,
+    N_OBS,
+    OBS_NAMES,
+    check_layout,
+)
 from tv_controller.observation_box import ObservationBox
 from tv_controller.params import (
     ControllerParams,
@@ -109,6 +114,30 @@ class _Base:
         self.dt_control = self.sim_config.dt_control
         self.dt_physics = self.sim_config.dt_physics
         self.scenario: ResolvedScenario | None = None
+
+    #: what entries 5, 7, 8 of the observation hold: ``pose`` (ψ, X, Y, the paper's) or
+    #: ``driver`` (δ, T̄_ff, dT̄_ff/dt: `tv_controller.observation`)
+    observation_layout = "pose"
+
+    def set_observation_layout(self, layout: str) -> None:
+        """From the next observation on, entries 5, 7, 8 in ``layout`` (`OBSERVATION_LAYOUTS`)."""
+        self.observation_layout = check_layout(layout)
+
+    def _driver_entries(self, k: Any) -> np.ndarray:
+        """(…, 3) driver entries at control step(s) ``k`` (`observation.driver_features`)."""
+        k = np.asarray(k)
+        n = self.delta_seq.shape[-1]
+        kk = np.minimum(k, n - 1)
+        if self.delta_seq.ndim == 1:
+            delta, tff = self.delta_seq[kk], self.tff_seq[kk]
+            prev = self.tff_seq[np.maximum(kk - 1, 0)]
+        else:
+            rows = np.arange(len(kk))
+            delta, tff = self.delta_seq[rows, kk], self.tff_seq[rows, kk]
+            prev = self.tff_seq[rows, np.maximum(kk - 1, 0)]
+        t = np.mean(tff, axis=-1)
+        rate = np.where(kk == 0, 0.0, np.mean(tff - prev, axis=-1) / self.dt_control)
+        return np.stack([delta, t, rate], axis=-1)
 
     in_period_guard: tuple[ObservationBox, np.ndarray] | None = None  # box, fallback W_df
     guard_steps = 0  # control steps of this episode the in-period guard ran on the fallback
@@ -215,12 +244,16 @@ class ClosedLoop(_Base):
         return self.terminated or self.k >= self.n_steps
 
     def observation(self) -> np.ndarray:
-        """[e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] at the current control step (SI)."""
+        """[e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] at the current control step (SI; δ, T̄_ff,
+        dT̄_ff/dt in place of ψ, X, Y with the ``driver`` layout)."""
         err = np.empty(3)
         k = min(self.k, self.n_steps)
         errors_nb(self.x, self.delta_seq[k], self.tff_seq[k], self.mu, self.p, self.c, self.est,
                   err)
-        return np.concatenate([err, self.x[:6]])
+        obs = np.concatenate([err, self.x[:6]])
+        if self.observation_layout == "driver":
+            obs[list(DRIVER_SLOTS)] = self._driver_entries(k)
+        return obs
 
     def _run_to(self, k1: int, w: np.ndarray) -> None:
         if self.in_period_guard is not None:
@@ -286,7 +319,17 @@ class ClosedLoop(_Base):
             w_df: WdfSpec = None, duration: float | None = None) -> tuple[Trace, Metrics]:
         """Whole episode. w_df: None (manual), constant (4,), per-agent-step array
         (n_agent_steps, 4) (the last row is held if shorter), or a callable
-        ``policy(agent_step, observation (9,)) -> w_df (4,)``."""
+        ``policy(agent_step, observation (9,)) -> w_df (4,)``; a callable with an
+        ``observation_layout`` attribute (`tv_rl_tuner.tuners.schedule`) gets its observations
+        in that layout (the loop's own is restored afterwards)."""
+        layout = getattr(w_df, "observation_layout", None) if callable(w_df) else None
+        if layout is not None and layout != self.observation_layout:
+            own = self.observation_layout
+            self.set_observation_layout(layout)
+            try:
+                return self.run(mu, v0, scenario, w_df, duration)
+            finally:
+                self.observation_layout = own
         obs = self.reset(mu, v0, scenario, duration)
         if self.sideslip_shield is None and (
                 w_df is None or (not callable(w_df) and np.ndim(w_df) == 1)):
@@ -354,7 +397,10 @@ class BatchClosedLoop(_Base):
         k = np.minimum(self.k_next, self.n_steps)
         errors_batch_nb(self.X, self.EST, self.delta_seq, self.tff_seq, k, self.mu, self.p, self.c,
                         err)
-        return np.concatenate([err, self.X[:, :6]], axis=1)
+        obs = np.concatenate([err, self.X[:, :6]], axis=1)
+        if self.observation_layout == "driver":
+            obs[:, list(DRIVER_SLOTS)] = self._driver_entries(k)
+        return obs
 
     def set_sideslip_shield(self, on: bool = True, horizon: int = 1) -> None:
         if on:

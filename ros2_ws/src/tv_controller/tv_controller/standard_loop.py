@@ -98,6 +98,11 @@ class StandardInputLoop(_Base):
         v0 = sc.v0 if v0 is None else v0
         if v0 is None:
             raise ValueError("v0 is required for this scenario")
+        if getattr(w_df, "observation_layout", "pose") != "pose" \
+                or self.observation_layout != "pose":
+            raise ValueError("the standard-input observation has the pose layout only: a "
+                             "policy that reads the driver's inputs ('tv train --observation "
+                             "driver') does not run on standard inputs yet")
         delta_seq, tff_seq = sample_driver_inputs(sc.manoeuvre, self.n_steps, self.dt_control)
         schedule = self._schedule(w_df)
         ctrl = StandardInputController(self.controller_vehicle, self.controller_params,

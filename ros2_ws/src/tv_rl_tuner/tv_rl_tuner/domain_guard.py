@@ -154,6 +154,7 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
     from tv_rl_tuner.training.returns import evaluation_conditions
 
     loop = ClosedLoop(vehicle_params, controller_params)
+    loop.set_observation_layout(getattr(tuner, "observation_layout", "pose"))
     seen: list[NDArray[np.float64]] = []
     steps: list[NDArray[np.float64]] = []
 
@@ -180,6 +181,7 @@ class GuardedTuner(Tuner):
         self.tuner, self.box = tuner, box
         self.fallback = np.asarray(fallback, dtype=float)
         self.name = tuner.name
+        self.observation_layout = tuner.observation_layout
         self.periods = 0
         self.replaced = 0
         self.last_replaced = False  # whether the last observation got the fallback

@@ -113,8 +113,14 @@ def make_tuner(mode: str, manual: np.ndarray, ga_path: Path | None, policy_path:
         return load_ga_result(ga_path)
     if mode == "policy":
         # numpy forward pass from the checkpoint's weights: no torch in this process
-        return DeployedPolicyTuner.from_checkpoint(policy_path or shipped_policy(preset),
-                                                   bounds)
+        path = policy_path or shipped_policy(preset)
+        tuner = DeployedPolicyTuner.from_checkpoint(path, bounds)
+        if tuner.observation_layout != "pose":
+            raise ValueError(f"policy {path} reads the driver's inputs in place of the pose "
+                             f"('tv train --observation driver', beyond the paper), an "
+                             f"observation this node does not build yet: deploy a no_pose or "
+                             f"paper policy")
+        return tuner
     if mode == "random":
         return RandomTuner(seed, bounds)
     return ConstantTuner(manual)  # unreachable: the parameter's choices are checked

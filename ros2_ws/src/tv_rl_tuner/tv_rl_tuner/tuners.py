@@ -32,6 +32,7 @@ from tv_rl_tuner.env.spaces import (
     W_MAX,
     W_MIN,
     action_to_weights,
+    observation_layout,
     observation_name,
     observation_scale,
     scale_observation,
@@ -50,6 +51,8 @@ class Tuner:
 
     name = "tuner"
     constant = False
+    #: the loop's observation layout this tuner reads (`tv_controller.observation`)
+    observation_layout = "pose"
 
     def batch(self, obs: ArrayLike) -> NDArray[np.float64]:
         raise NotImplementedError
@@ -109,6 +112,7 @@ class PolicyTuner(Tuner):
         self.obs_offset = np.asarray(obs_scaling[1], dtype=np.float64)
         self.low, self.high = float(action_scaling[0]), float(action_scaling[1])
         self.source = source
+        self.observation_layout = layout_of(self.obs_scale)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str]) -> PolicyTuner:
@@ -142,6 +146,7 @@ class DeployedPolicyTuner(Tuner):
     def __init__(self, policy: Any, source: str | None = None) -> None:
         self.policy = policy
         self.source = source
+        self.observation_layout = layout_of(policy.spec.obs_scale)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str],
@@ -163,13 +168,33 @@ class DeployedPolicyTuner(Tuner):
     def reads_pose(self) -> bool:
         """Whether the policy's input holds the pose ψ, X, Y (the paper's observation) — then
         its W_df depend on where the odometry frame starts (`env.spaces`)."""
-        return observation_name(self.policy.spec.obs_scale) != "no_pose"
+        return observation_name(self.policy.spec.obs_scale) in ("paper", None)
 
     def batch(self, obs: ArrayLike) -> NDArray[np.float64]:
         return self.policy(np.asarray(obs, dtype=np.float64))
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "policy": self.source}
+
+
+def layout_of(obs_scale: ArrayLike) -> str:
+    """The observation layout an actor with input scaling ``obs_scale`` reads (``pose`` for a
+    scaling that is none of `env.spaces.OBSERVATIONS`: refused elsewhere)."""
+    name = observation_name(obs_scale)
+    return "pose" if name is None else observation_layout(name)
+
+
+def schedule(tuner: Tuner) -> Any:
+    """``tuner`` as a `ClosedLoop.run` W_df: its constant W_df, or ``(agent_step, observation)
+    -> W_df`` that carries the tuner's ``observation_layout`` (the loop feeds it that layout)."""
+    if tuner.constant:
+        return tuner(np.zeros(9))
+
+    def w(_j: int, obs: NDArray[np.float64]) -> NDArray[np.float64]:
+        return tuner(obs)
+
+    w.observation_layout = tuner.observation_layout  # type: ignore[attr-defined]
+    return w
 
 
 def load_ga_result(path: str | os.PathLike[str]) -> ConstantTuner:

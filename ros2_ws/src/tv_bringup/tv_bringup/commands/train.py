@@ -60,7 +60,7 @@ from tv_bringup.arguments import (
 )
 from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
-from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_scale
+from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_layout, observation_scale
 from tv_rl_tuner.rl.ddpg import DDPGConfig
 
 if TYPE_CHECKING:
@@ -164,9 +164,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
                         "study; with --objective paper: random, the paper's)")
     parser.add_argument("--observation", choices=tuple(OBSERVATIONS), default=None,
-                        help="what the networks see: paper (all nine entries) or no_pose (ψ, X, "
+                        help="what the networks see: paper (all nine entries), no_pose (ψ, X, "
                         "Y masked: a policy independent of the odometry frame; beyond the "
-                        "paper, docs/design.md) (default: no_pose with the envelope preset and "
+                        "paper, docs/design.md) or driver (the driver's δ, mean T_ff and its "
+                        "rate in the pose's place; beyond the paper, not yet deployable on "
+                        "the tuner node) (default: no_pose with the envelope preset and "
                         "an objective beyond the paper's, chosen by the seed study; else paper)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
@@ -240,6 +242,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     cp = controller_params(args.controller_params)
     args.observation = observation(args)  # as config.json records it
+    if args.offline is not None and observation_layout(args.observation) != "pose":
+        print(f"tv train: --observation {args.observation} reads the driver's inputs, which a "
+              "transition dataset does not hold: online training only", file=sys.stderr)
+        return 2
     configure_torch(args.threads)
     try:
         if args.offline is not None:
@@ -256,7 +262,12 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     from tv_controller.sideslip_shield import shield_on
     from tv_rl_tuner.training.artefacts import write_outputs
     from tv_rl_tuner.training.offline import load_agent
-    from tv_rl_tuner.training.online import default_action_cost, make_env, train
+    from tv_rl_tuner.training.online import (
+        check_observation_match,
+        default_action_cost,
+        make_env,
+        train,
+    )
     from tv_rl_tuner.training.selection import (
         STUDY_SELECT_FROM,
         default_select_every,
@@ -270,6 +281,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["controller_params"] = cp
     env_kwargs["prefetch_reference"] = args.reference_prefetch
+    env_kwargs["observation_layout"] = observation_layout(args.observation)
     env_kwargs["objective"] = args.objective
     env_kwargs["action_cost"] = default_action_cost(args.objective) \
         if args.action_cost is None else args.action_cost
@@ -283,6 +295,13 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     env_kwargs["mu_range"] = args.mu_range
     if args.v0_range is not None:
         env_kwargs["v0_kmh_range"] = args.v0_range
+    if agent is not None:
+        try:
+            check_observation_match(agent.config.obs_scale, env_kwargs["observation_layout"])
+        except ValueError as exc:
+            print(f"tv train: --init {args.init}: {exc} (--observation {args.observation})",
+                  file=sys.stderr)
+            return 2
     env = make_env(env_kwargs)
     every = default_select_every(args.objective, args.controller_params) \
         if args.select_every is None \

@@ -171,6 +171,9 @@ class TorqueVectoringEnv(_Common, gym.Env):
             ``np_random``) in a worker thread while this episode runs (``relative`` only; the
             kernel releases the GIL). A next reset with other conditions (a seed, options)
             computes its own; results are identical with and without. False: no thread.
+        observation_layout: ``pose`` (ψ, X, Y: the paper's) or ``driver`` (the driver's inputs
+            δ, T̄_ff, dT̄_ff/dt in their entries, `tv_controller.observation`; beyond the paper,
+            ``tv train --observation driver``).
     """
 
     metadata = {"render_modes": []}
@@ -188,11 +191,13 @@ class TorqueVectoringEnv(_Common, gym.Env):
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
         prefetch_reference: bool = True,
+        observation_layout: str = "pose",
     ) -> None:
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
+        self.loop.set_observation_layout(observation_layout)
         self.prefetch_reference = bool(prefetch_reference)
         self._executor: ThreadPoolExecutor | None = None  # created at the first prefetch
         self._pending: tuple[tuple[float, float], Future] | None = None
@@ -322,6 +327,7 @@ class BatchTorqueVectoringEnv(_Common):
         reward_weights: ArrayLike = ERROR_WEIGHTS,
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
+        observation_layout: str = "pose",
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -330,6 +336,7 @@ class BatchTorqueVectoringEnv(_Common):
                           v0_kmh_range, duration, reward_weights, objective, action_cost)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
+        self.loop.set_observation_layout(observation_layout)
         self.single_observation_space = _observation_space()
         self.single_action_space = _action_space(self.controller_params)
         n = self.num_envs

@@ -15,7 +15,9 @@ agree. The W_df bounds are the controller's (`tv_controller.params.ControllerPar
   ``no_pose`` (beyond the paper) masks the pose ψ, X, Y with the scale `MASKED_SCALE`, so the
   networks see 0 there and the policy depends only on the force errors and the body motion —
   the pose of a real stack's odometry starts wherever its odom frame does, and the paper's
-  policy reads it as an input (docs/design.md, "MDP and observation").
+  policy reads it as an input (docs/design.md, "MDP and observation"); ``driver`` (beyond the
+  paper) reads the loop's ``driver`` layout, the driver's inputs δ, T̄_ff, dT̄_ff/dt in the
+  pose's entries (`tv_controller.observation`), scaled by 0.02 rad, 300 N m, 300 N m/s.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tv_controller.observation import OBS_NAMES
+from tv_controller.observation import OBS_NAMES, layout_names
 from tv_controller.params import ControllerParams
 
 ACTION_DIM = 4
@@ -39,11 +41,17 @@ OBS_DIM = len(OBS_NAMES)
 #: |s| < 1e255 (a finite number, so the scalings stay plain JSON)
 MASKED_SCALE = 1e300
 POSE = ("psi", "X", "Y")
+DRIVER_SCALE = {"delta": 0.02, "T_ff": 300.0, "dT_ff": 300.0}
 OBSERVATIONS = {
     "paper": OBS_SCALE,
     "no_pose": tuple(MASKED_SCALE if name in POSE else scale
                      for name, scale in zip(OBS_NAMES, OBS_SCALE, strict=True)),
+    # the driver layout's δ / 0.02 rad, T̄_ff / 300 N m, dT̄_ff/dt / 300 N m/s in ψ, X, Y's place
+    "driver": tuple(DRIVER_SCALE.get(name, scale) for name, scale
+                    in zip(layout_names("driver"), OBS_SCALE, strict=True)),
 }
+#: the loop's observation layout (`tv_controller.observation`) each variant reads
+OBSERVATION_LAYOUT = {"paper": "pose", "no_pose": "pose", "driver": "driver"}
 
 
 def observation_scale(name: str) -> tuple[float, ...]:
@@ -53,6 +61,12 @@ def observation_scale(name: str) -> tuple[float, ...]:
     except KeyError:
         raise ValueError(f"unknown observation {name!r} (known: "
                          f"{', '.join(OBSERVATIONS)})") from None
+
+
+def observation_layout(name: str | None) -> str:
+    """The loop's observation layout that variant ``name`` reads (None: the paper's)."""
+    observation_scale(name or "paper")
+    return OBSERVATION_LAYOUT[name or "paper"]
 
 
 def observation_name(scale: ArrayLike) -> str | None:

@@ -24,7 +24,7 @@ import numpy as np
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop, Metrics, Trace
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, Reference, make_objective, trace_periods
-from tv_rl_tuner.tuners import Tuner
+from tv_rl_tuner.tuners import Tuner, schedule
 from tv_sim.manoeuvres import SCENARIOS
 
 PAPER_MUS = (0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7)
@@ -154,13 +154,8 @@ def _json_safe(v: Any) -> Any:
 
 
 def run_tuner(loop: ClosedLoop, tuner: Tuner, cond: EvalCondition) -> tuple[Trace, Metrics]:
-    """One episode of ``tuner`` on ``cond``."""
-    if tuner.constant:
-        w: Any = tuner(np.zeros(9))
-    else:
-        def w(_j: int, obs: np.ndarray) -> np.ndarray:
-            return tuner(obs)
-    return loop.run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario, w_df=w)
+    """One episode of ``tuner`` on ``cond`` (in the observation layout the tuner reads)."""
+    return loop.run(cond.mu, kmh_to_mps(cond.v0_kmh), cond.scenario, w_df=schedule(tuner))
 
 
 def versus_manual(loop: ClosedLoop, tuner: Tuner, conditions: Sequence[EvalCondition],

@@ -35,7 +35,7 @@ from tv_controller.handling_metrics import (
 from tv_controller.params import ControllerParams, load_controller_params
 from tv_controller.trace import Trace
 from tv_rl_tuner.evaluation.evaluate import make_grid
-from tv_rl_tuner.tuners import Tuner
+from tv_rl_tuner.tuners import Tuner, schedule
 from tv_sim.manoeuvres import make_manoeuvre
 from tv_sim.params import VehicleParams, load_params
 
@@ -183,11 +183,7 @@ def run_case(case: Case, variant: str, loop: ClosedLoop, vp: VehicleParams,
              tuner: Tuner | None = None) -> CaseResult:
     """One run of ``case`` on ``loop`` (weights: manual, or ``tuner`` per agent period)."""
     man, duration = _manoeuvre(case, vp)
-    if tuner is None or tuner.constant:
-        w: Any = None if tuner is None else tuner(np.zeros(9))
-    else:
-        def w(_j: int, obs: np.ndarray) -> np.ndarray:
-            return tuner(obs)
+    w = None if tuner is None else schedule(tuner)
     trace, _ = loop.run(case.mu, kmh_to_mps(case.v0_kmh), man, w_df=w, duration=duration)
     return CaseResult(case, variant, trace, case_metrics(case, trace, loop))
 

@@ -38,6 +38,7 @@ import numpy as np
 
 from tv_rl_tuner.env.environment import MU_RANGE, TorqueVectoringEnv
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, make_objective
+from tv_rl_tuner.env.spaces import observation_layout, observation_name
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig, Losses, Transition
 
 if TYPE_CHECKING:
@@ -198,7 +199,18 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
             "v0_kmh_range": list(env.v0_kmh_range), "duration_s": env.duration,
             "max_episode_steps": env.max_episode_steps,
             "reward_weights": list(env.reward_weights), "objective": env.objective.name,
-            "objective_terms": list(env.objective.terms), "action_cost": env.action_cost}
+            "objective_terms": list(env.objective.terms), "action_cost": env.action_cost,
+            "observation_layout": env.loop.observation_layout}
+
+
+def check_observation_match(obs_scale: Any, layout: str) -> None:
+    """ValueError unless an actor with input scaling ``obs_scale`` reads the loop's observation
+    ``layout`` (a ``driver`` policy on ψ, X, Y or the reverse would act on the wrong inputs)."""
+    name = observation_name(obs_scale)
+    wanted = observation_layout(name) if name is not None else "pose"
+    if wanted != layout:
+        raise ValueError(f"the actor reads the {name!r} observation ({wanted} layout), the "
+                         f"environment gives the {layout} layout")
 
 
 def train(
@@ -227,6 +239,7 @@ def train(
     if agent is None:
         config = config or default_config(env.objective.name)
         agent = DDPGAgent(dataclasses.replace(config, seed=seed))
+    check_observation_match(agent.config.obs_scale, env.loop.observation_layout)
     result = TrainResult(agent, seed, episodes, env_settings=env_settings(env),
                          selector=selector)
     t_start = time.perf_counter()
