@@ -17,7 +17,7 @@ from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_rl_tuner.shipped import shipped_policy
-from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
 from tv_sim.manoeuvres import make_manoeuvre
 
 from .graph_helpers import assert_graph_equals_trace
@@ -40,7 +40,7 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     loop = ClosedLoop(controller_params=load_controller_params("envelope"))
     ref, metrics = loop.run(0.5, kmh_to_mps(80), make_manoeuvre("sine_with_dwell",
                                                                 amplitude_deg=120.0),
-                            w_df=lambda _j, obs: policy(obs), duration=5.0)
+                            w_df=schedule(policy), duration=5.0)
     assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
     assert np.ptp(ref.w_df) > 1.0  # the policy changed its weights: the observation mattered
     assert ref.mu_hat.min() < 0.6  # the estimator worked (μ 0.5) in both
@@ -158,3 +158,38 @@ def test_sideslip_shield_lockstep_graph_equals_in_process_loop(tmp_path: Path, i
     assert loop.shield_periods > 0  # it acted
     manual = np.all(ref.w_df == MANUAL_W_DF, axis=1)
     assert json.loads(summary.read_text())["manual_w_df_steps"] == int(manual.sum())
+
+
+@pytest.mark.parametrize("inputs", ["vehicle_state", "standard"])
+def test_driver_observation_policy_lockstep_graph_equals_in_process_loop(tmp_path: Path,
+                                                                         inputs: str) -> None:
+    """A policy of ``tv train --observation driver`` (beyond the paper): the tuner node builds
+    δ, T̄_ff and its rate from ``/tv/driver_input`` (on standard inputs from the driver input
+    the observer pairs with the odometry) in place of ψ, X, Y, and the lockstep graph equals the
+    in-process loop, which feeds the policy the same layout (`tuners.schedule`), behind the
+    sideslip shield (the envelope's default), through the driver's first torque ramp."""
+    from tv_controller.standard_loop import StandardInputLoop
+    from tv_rl_tuner.env.spaces import observation_scale
+    from tv_rl_tuner.rl.checkpoint import save_actor
+    from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig
+
+    path = save_actor(tmp_path / "driver.pt", DDPGAgent(DDPGConfig(
+        obs_scale=observation_scale("driver"), seed=5)))
+    trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
+    cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
+           "--mu", "0.5", "--v0", "100", "--duration", "4", "--controller-params", "envelope",
+           "--weights", "policy", "--policy", str(path), "--inputs", inputs,
+           "--trace", str(trace), "--summary-json", str(summary),
+           "--log-dir", str(tmp_path / "logs")]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    graph = dict(np.load(trace))
+    loop_type = StandardInputLoop if inputs == "standard" else ClosedLoop
+    loop = loop_type(controller_params=load_controller_params("envelope"))
+    loop.set_sideslip_shield()
+    tuner = DeployedPolicyTuner.from_checkpoint(path)
+    ref, _ = loop.run(0.5, kmh_to_mps(100), "paper", w_df=schedule(tuner), duration=4.0)
+    assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
+    pose, _ = loop.run(0.5, kmh_to_mps(100), "paper", w_df=lambda _j, obs: tuner(obs),
+                       duration=4.0)  # the same actor on ψ, X, Y
+    assert not np.allclose(pose.w_df, ref.w_df)  # the layout mattered

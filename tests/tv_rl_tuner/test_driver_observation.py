@@ -163,15 +163,43 @@ def test_training_checks_the_actor_against_the_environment():
     assert len(res.records) == 2 and res.env_settings["observation_layout"] == "driver"
 
 
-def test_where_the_driver_layout_is_not_built_it_is_refused(tmp_path):
+def test_standard_input_observer_builds_the_driver_layout():
+    """On standard inputs the tuner's observer (`StandardObserver`, in `StandardInputLoop` and
+    the tuner node) gives the driver entries of the manoeuvre, and the other entries of the
+    pose layout's run."""
     from tv_controller.standard_loop import StandardInputLoop
-    from tv_rl_tuner.node import make_tuner
-    from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
 
-    path, _ = _driver_policy(tmp_path)
-    with pytest.raises(ValueError, match="does not build yet"):
-        make_tuner("policy", np.full(4, 100.0), None, path, 0, (40.0, 1000.0))
-    with pytest.raises(ValueError, match="standard inputs"):
-        StandardInputLoop().run(MU, V0, "paper",
-                                w_df=schedule(DeployedPolicyTuner.from_checkpoint(path)),
-                                duration=1.0)
+    loop = StandardInputLoop()
+    rec, plain = _Recorder("driver"), _Recorder("pose")
+    loop.run(MU, V0, "paper", w_df=rec, duration=4.0)
+    loop.run(MU, V0, "paper", w_df=plain, duration=4.0)
+    keep = [i for i in range(9) if i not in DRIVER_SLOTS]
+    for j in range(len(rec.seen)):
+        t = j * loop.steps_per_agent * loop.dt_control
+        np.testing.assert_allclose(rec.seen[j][list(DRIVER_SLOTS)],
+                                   _expected_driver(t, loop.dt_control), atol=1e-9)
+        np.testing.assert_array_equal(rec.seen[j][keep], plain.seen[j][keep])
+    assert rec.seen[5][8] == pytest.approx(150.0)  # in the ramp at 2.5 s
+
+
+def test_tv_train_refuses_what_does_not_carry_the_driver_layout(tmp_path):
+    """Offline datasets hold pose-layout observations; an --init actor of the other layout."""
+    import subprocess
+    import sys
+
+    from tv_rl_tuner.env.spaces import observation_scale
+    from tv_rl_tuner.rl.checkpoint import save_checkpoint
+    from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig
+
+    data = tmp_path / "d.npz"
+    np.savez(data, x=np.zeros(3))
+    tv = [sys.executable, "-m", "tv_bringup.cli", "train", "--out", str(tmp_path / "o")]
+    res = subprocess.run([*tv, "--offline", str(data), "--observation", "driver"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "online training only" in res.stderr, res.stderr
+    ckpt = save_checkpoint(tmp_path / "c.pt", DDPGAgent(DDPGConfig(
+        obs_scale=observation_scale("no_pose"))))
+    res = subprocess.run([*tv, "--init", str(ckpt), "--observation", "driver",
+                          "--episodes", "1"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "environment gives the driver layout" in res.stderr, \
+        res.stderr

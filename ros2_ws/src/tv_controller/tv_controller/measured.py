@@ -27,6 +27,7 @@ import numpy as np
 
 from tv_common.frames import quaternion_to_yaw, unwrap_angle
 from tv_controller.cim import CommandInterpreter
+from tv_controller.observation import check_layout, driver_features, with_layout
 from tv_controller.params import C_IZ, C_M
 
 YAW_ACCELERATION = ("bdf2", "backward")  #: ṙ schemes of `ImuForces`
@@ -153,24 +154,40 @@ class StandardObserver:
     takes are the driver's T_ff (the controller uses its own last command instead): with the
     paper's CIM, which reads neither, the observation is the controller's error exactly.
     `step` must see every control step in order (it updates ṙ and the CIM state); `peek` does
-    not change the state.
+    not change the state. ``layout`` ``driver`` (`tv_controller.observation`) puts the driver's
+    δ, T̄_ff and its rate over ``dt_control`` (s) since the last `step`'s sample in place of
+    ψ, X, Y.
     """
 
-    def __init__(self, c: np.ndarray, **imu_kwargs: float) -> None:
+    def __init__(self, c: np.ndarray, layout: str = "pose", dt_control: float = 0.01,
+                 **imu_kwargs: float) -> None:
         self.cim = CommandInterpreter(c)
         self.imu = ImuForces.from_controller_array(c, **imu_kwargs)
+        self.layout = check_layout(layout)
+        self.dt_control = float(dt_control)
+        self._prev_tff: np.ndarray | None = None
 
     def reset(self) -> None:
         self.cim.reset()
         self.imu.reset()
+        self._prev_tff = None
 
     def step(self, s: StandardSample) -> np.ndarray:
         """Observation (9,) of this control step; the state follows it."""
-        return self._observe(s, self.imu.update(s.t, s.a_x, s.a_y, s.gyro_z), self.cim.step)
+        obs = self._in_layout(self._observe(s, self.imu.update(s.t, s.a_x, s.a_y, s.gyro_z),
+                                            self.cim.step), s)
+        self._prev_tff = np.array(s.tff, dtype=np.float64)
+        return obs
 
     def peek(self, s: StandardSample) -> np.ndarray:
         """Observation (9,) of ``s`` with the current ṙ, without changing any state."""
-        return self._observe(s, self.imu.forces(s.a_x, s.a_y), self.cim.peek)
+        return self._in_layout(self._observe(s, self.imu.forces(s.a_x, s.a_y), self.cim.peek), s)
+
+    def _in_layout(self, obs: np.ndarray, s: StandardSample) -> np.ndarray:
+        if self.layout == "pose":
+            return obs
+        return with_layout(obs, self.layout,
+                           driver_features(s.delta, s.tff, self._prev_tff, self.dt_control))
 
     @staticmethod
     def _observe(s: StandardSample, actual: np.ndarray, cim: object) -> np.ndarray:

@@ -91,24 +91,22 @@ class StandardInputLoop(_Base):
             w_df: WdfSpec = None, duration: float | None = None) -> tuple[Trace, Metrics]:
         """Whole episode: μ (-), v0 (m/s; None → the scenario's), w_df None (manual), constant
         (4,), per-agent-step array (n_agent_steps, 4) or ``policy(agent_step, obs (9,))``;
-        the observation is the tuner node's on standard inputs (`StandardObserver`)."""
+        the observation is the tuner node's on standard inputs (`StandardObserver`), in the
+        layout of a callable's ``observation_layout`` (`tv_rl_tuner.tuners.schedule`) or else
+        the loop's."""
         self._setup(scenario, duration)
         sc = self.scenario
         mu = float(validate_mu(sc.mu if mu is None else mu))
         v0 = sc.v0 if v0 is None else v0
         if v0 is None:
             raise ValueError("v0 is required for this scenario")
-        if getattr(w_df, "observation_layout", "pose") != "pose" \
-                or self.observation_layout != "pose":
-            raise ValueError("the standard-input observation has the pose layout only: a "
-                             "policy that reads the driver's inputs ('tv train --observation "
-                             "driver') does not run on standard inputs yet")
+        layout = getattr(w_df, "observation_layout", None) if callable(w_df) else None
         delta_seq, tff_seq = sample_driver_inputs(sc.manoeuvre, self.n_steps, self.dt_control)
         schedule = self._schedule(w_df)
         ctrl = StandardInputController(self.controller_vehicle, self.controller_params,
                                        self.dt_control, self.yaw_acceleration, self.wheel_model,
                                        self.tv_enabled)
-        observer = StandardObserver(self.c)
+        observer = StandardObserver(self.c, layout or self.observation_layout, self.dt_control)
         unwrap = Unwrapper()
         x = initial_state(float(v0))
         fx, fy = np.empty(4), np.empty(4)

@@ -34,6 +34,7 @@ from tv_common.diagnostics import Diagnostics
 from tv_common.ros_params import Param, declare, run_node
 from tv_controller.allocation import cg_forces
 from tv_controller.cim import CommandInterpreter
+from tv_controller.observation import driver_features, with_layout
 from tv_controller.params import (
     RECOMMENDED_PRESET,
     controller_array,
@@ -113,14 +114,8 @@ def make_tuner(mode: str, manual: np.ndarray, ga_path: Path | None, policy_path:
         return load_ga_result(ga_path)
     if mode == "policy":
         # numpy forward pass from the checkpoint's weights: no torch in this process
-        path = policy_path or shipped_policy(preset)
-        tuner = DeployedPolicyTuner.from_checkpoint(path, bounds)
-        if tuner.observation_layout != "pose":
-            raise ValueError(f"policy {path} reads the driver's inputs in place of the pose "
-                             f"('tv train --observation driver', beyond the paper), an "
-                             f"observation this node does not build yet: deploy a no_pose or "
-                             f"paper policy")
-        return tuner
+        return DeployedPolicyTuner.from_checkpoint(policy_path or shipped_policy(preset),
+                                                   bounds)
     if mode == "random":
         return RandomTuner(seed, bounds)
     return ConstantTuner(manual)  # unreachable: the parameter's choices are checked
@@ -145,6 +140,7 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         self.cim = CommandInterpreter(self.c)
         self.tracked: tuple[int, np.ndarray] | None = None  # (step, observation) last followed
         self.unpaired: dict[int, VehicleState] = {}  # states waiting for their DriverInput
+        self.inputs = topics.DriverInputs()
         self.manual, _ = validate_w_df(np.array(cfg["manual_w_df"], dtype=np.float64),
                                        cparams.w_df_min, cparams.w_df_max)
         self.tuner = make_tuner(cfg["mode"], manual=self.manual,
@@ -175,7 +171,6 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
             self.tuner(obs)  # and the actor (a random tuner must not draw here: determinism)
         self.state: VehicleState | None = None
         self.state_received = -math.inf
-        self.inputs = topics.DriverInputs()
         self.pending: VehicleState | None = None
         self.agent_step = 0
         self.published = 0
@@ -291,7 +286,9 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
     def observation(self, st: VehicleState, di: DriverInput | None,
                     update: bool = False) -> np.ndarray:
         """s = [e_x, e_y, e_Mz, vx, vy, ψ, r, X, Y] (SI) from a state and its driver input
-        (``update``: this pair is the next control step, the CIM's estimate follows it)."""
+        (``update``: this pair is the next control step, the CIM's estimate follows it); with a
+        policy that reads the ``driver`` layout, δ, T̄_ff and its rate since the input of the
+        step before in place of ψ, X, Y (`tv_controller.observation`)."""
         if not update and self.tracked is not None and self.tracked[0] == st.step:
             return self.tracked[1]
         delta = st.steering_angle if di is None else di.steering_angle
@@ -301,7 +298,13 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         desired, _ = cim(delta, tff, st.vx, st.vy, st.yaw_rate, actual,
                          np.asarray(st.wheel_torque, dtype=np.float64))
         err = desired - actual
-        return np.array([*err, st.vx, st.vy, st.yaw, st.yaw_rate, st.x, st.y])
+        obs = np.array([*err, st.vx, st.vy, st.yaw, st.yaw_rate, st.x, st.y])
+        if self.tuner.observation_layout == "pose":
+            return obs
+        prev = self.inputs.get(st.step - 1)  # the rate over the last control step (0 at step 0)
+        return with_layout(obs, self.tuner.observation_layout, driver_features(
+            delta, tff, None if prev is None else np.asarray(prev.drive_torque, dtype=float),
+            self.cfg["control_period"]))
 
     def _publish_for(self, st: VehicleState, di: DriverInput | None,
                      agent_step: int | None = None) -> None:

@@ -30,7 +30,8 @@ class StandardTunerMixin:
         cfg = self.cfg
         # deep histories, as for the state: the observer must see every step in order
         self.std_in = StandardInputs(self, cfg, self._on_odom, self._drain_odom, depth=1000)
-        self.observer = StandardObserver(self.c, method=cfg["yaw_acceleration"])
+        self.observer = StandardObserver(self.c, self.tuner.observation_layout,
+                                         cfg["control_period"], method=cfg["yaw_acceleration"])
         self.odom_waiting: dict[int, object] = {}  # stamp ns -> odometry waiting for partners
 
     def _on_odom(self, msg: object, ns: int) -> None:

@@ -167,8 +167,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what the networks see: paper (all nine entries), no_pose (ψ, X, "
                         "Y masked: a policy independent of the odometry frame; beyond the "
                         "paper, docs/design.md) or driver (the driver's δ, mean T_ff and its "
-                        "rate in the pose's place; beyond the paper, not yet deployable on "
-                        "the tuner node) (default: no_pose with the envelope preset and "
+                        "rate in the pose's place; beyond the paper, online training only) "
+                        "(default: no_pose with the envelope preset and "
                         "an objective beyond the paper's, chosen by the seed study; else paper)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
