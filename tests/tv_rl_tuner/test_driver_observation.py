@@ -42,6 +42,20 @@ def test_driver_features_by_hand():
         with_layout(np.zeros(9), "driver")
 
 
+def test_the_loops_table_equals_the_step_by_step_features():
+    """The loops read the episode's `driver_table`; the nodes compute `driver_features` step by
+    step: the same numbers, bit for bit (the lockstep graph's equality rests on it)."""
+    from tv_controller.observation import driver_table
+
+    cl = ClosedLoop()
+    cl.reset(0.45, 30.0, "paper")
+    table = driver_table(cl.delta_seq, cl.tff_seq, cl.dt_control)
+    for k in range(cl.n_steps + 1):
+        prev = None if k == 0 else cl.tff_seq[k - 1]
+        assert tuple(table[k]) == driver_features(cl.delta_seq[k], cl.tff_seq[k], prev,
+                                                  cl.dt_control)
+
+
 def test_loop_observation_in_the_driver_layout():
     """Same run, same trace; the observation differs from the pose layout's in entries 5, 7, 8
     only, and those equal the paper manoeuvre's inputs at the observation's time."""

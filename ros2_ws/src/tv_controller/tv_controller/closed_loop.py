@@ -44,6 +44,7 @@ from tv_controller.observation import (  # noqa: F401 - N_OBS, OBS_NAMES re-expo
     N_OBS,
     OBS_NAMES,
     check_layout,
+    driver_table,
 )
 from tv_controller.observation_box import ObservationBox
 from tv_controller.params import (
@@ -123,21 +124,15 @@ class _Base:
         """From the next observation on, entries 5, 7, 8 in ``layout`` (`OBSERVATION_LAYOUTS`)."""
         self.observation_layout = check_layout(layout)
 
+    _driver: np.ndarray | None = None  # the episode's `observation.driver_table`, when needed
+
     def _driver_entries(self, k: Any) -> np.ndarray:
         """(…, 3) driver entries at control step(s) ``k`` (`observation.driver_features`)."""
-        k = np.asarray(k)
-        n = self.delta_seq.shape[-1]
-        kk = np.minimum(k, n - 1)
+        if self._driver is None:
+            self._driver = driver_table(self.delta_seq, self.tff_seq, self.dt_control)
         if self.delta_seq.ndim == 1:
-            delta, tff = self.delta_seq[kk], self.tff_seq[kk]
-            prev = self.tff_seq[np.maximum(kk - 1, 0)]
-        else:
-            rows = np.arange(len(kk))
-            delta, tff = self.delta_seq[rows, kk], self.tff_seq[rows, kk]
-            prev = self.tff_seq[rows, np.maximum(kk - 1, 0)]
-        t = np.mean(tff, axis=-1)
-        rate = np.where(kk == 0, 0.0, np.mean(tff - prev, axis=-1) / self.dt_control)
-        return np.stack([delta, t, rate], axis=-1)
+            return self._driver[min(int(k), self.delta_seq.shape[-1] - 1)]
+        return self._driver[np.arange(len(k)), np.minimum(k, self.delta_seq.shape[-1] - 1)]
 
     in_period_guard: tuple[ObservationBox, np.ndarray] | None = None  # box, fallback W_df
     guard_steps = 0  # control steps of this episode the in-period guard ran on the fallback
@@ -228,6 +223,7 @@ class ClosedLoop(_Base):
         self.est = initial_estimate(self.c)
         self.delta_seq, self.tff_seq = sample_driver_inputs(sc.manoeuvre, self.n_steps,
                                                             self.dt_control)
+        self._driver = None
         self.buf = np.empty((self.n_steps, N_TRACE))
         self.k = 0
         self.agent_step = 0
@@ -380,6 +376,7 @@ class BatchClosedLoop(_Base):
         d, t = sample_driver_inputs(self.scenario.manoeuvre, self.n_steps, self.dt_control)
         self.delta_seq = np.ascontiguousarray(np.broadcast_to(d, (n, d.size)))
         self.tff_seq = np.ascontiguousarray(np.broadcast_to(t, (n, *t.shape)))
+        self._driver = None
         self.buf = np.empty((n, self.n_steps, N_TRACE))
         self.k_next = np.zeros(n, dtype=np.int64)
         self.terminated = np.zeros(n, dtype=np.bool_)

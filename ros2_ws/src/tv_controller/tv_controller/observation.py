@@ -58,6 +58,20 @@ def driver_features(delta: float, tff: ArrayLike, tff_prev: ArrayLike | None,
     return float(delta), float(np.mean(tff)), rate
 
 
+def driver_table(delta_seq: ArrayLike, tff_seq: ArrayLike, dt_control: float
+                 ) -> NDArray[np.float64]:
+    """`driver_features` of every control step of sampled inputs: ``delta_seq`` (…, n) rad and
+    ``tff_seq`` (…, n, 4) N m → (…, n, 3), the same numbers as step by step."""
+    delta = np.asarray(delta_seq, dtype=np.float64)
+    tff = np.asarray(tff_seq, dtype=np.float64)
+    out = np.empty((*delta.shape, 3))
+    out[..., 0] = delta
+    out[..., 1] = np.mean(tff, axis=-1)
+    out[..., 0:1, 2] = 0.0
+    out[..., 1:, 2] = np.mean(tff[..., 1:, :] - tff[..., :-1, :], axis=-1) / dt_control
+    return out
+
+
 def with_layout(obs: ArrayLike, layout: str, driver: Sequence[float] | None = None
                 ) -> NDArray[np.float64]:
     """The pose-layout observation ``obs`` (9,) in ``layout``: a copy, with `driver_features`
