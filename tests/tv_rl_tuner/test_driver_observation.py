@@ -217,3 +217,13 @@ def test_tv_train_refuses_what_does_not_carry_the_driver_layout(tmp_path):
                           "--episodes", "1"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "environment gives the driver layout" in res.stderr, \
         res.stderr
+    # without --observation a resumed run keeps its actor's variant (the default is driver)
+    out = tmp_path / "resumed"
+    res = subprocess.run([*tv[:-1], str(out), "--init", str(ckpt), "--episodes", "1",
+                          "--duration", "1", "--select-every", "0"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    import json
+
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["env"]["observation_layout"] == "pose"

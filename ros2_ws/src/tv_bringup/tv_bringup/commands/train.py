@@ -2,7 +2,7 @@
 
 Examples::
 
-    tv train --out runs/env/          # recommended: envelope preset, relative objective, no_pose
+    tv train --out runs/env/          # recommended: envelope preset, relative objective, driver
     tv train --controller-params paper --objective paper --episodes 650 --seed 0 \
              --out runs/ddpg-0/                                   # the paper's training
     tv train --controller-params paper --out runs/paper/   # the paper preset, relative objective
@@ -60,7 +60,12 @@ from tv_bringup.arguments import (
 )
 from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
-from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_layout, observation_scale
+from tv_rl_tuner.env.spaces import (
+    OBSERVATIONS,
+    observation_layout,
+    observation_name,
+    observation_scale,
+)
 from tv_rl_tuner.rl.ddpg import DDPGConfig
 
 if TYPE_CHECKING:
@@ -95,10 +100,17 @@ RANDOM_INIT = "random"
 
 def observation(args: argparse.Namespace) -> str:
     """``--observation``, or the seed study's choice for the run's objective and preset
-    (`tv_rl_tuner.training.online.default_observation`)."""
+    (`tv_rl_tuner.training.online.default_observation`); with ``--offline`` a variant of the
+    pose layout (``no_pose`` for ``driver``: a transition dataset holds ψ, X, Y). An ``--init``
+    actor's own variant replaces the default in `_online`."""
     from tv_rl_tuner.training.online import default_observation
 
-    return args.observation or default_observation(args.objective, args.controller_params)
+    if args.observation:
+        return args.observation
+    name = default_observation(args.objective, args.controller_params)
+    if getattr(args, "offline", None) is not None and observation_layout(name) != "pose":
+        return "no_pose"
+    return name
 
 
 def mu_range(args: argparse.Namespace) -> tuple[float, float]:
@@ -168,7 +180,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "Y masked: a policy independent of the odometry frame; beyond the "
                         "paper, docs/design.md) or driver (the driver's δ, mean T_ff and its "
                         "rate in the pose's place; beyond the paper, online training only) "
-                        "(default: no_pose with the envelope preset and "
+                        "(default: driver with the envelope preset and "
                         "an objective beyond the paper's, chosen by the seed study; else paper)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
@@ -241,6 +253,7 @@ def main(args: argparse.Namespace) -> int:
               "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
     cp = controller_params(args.controller_params)
+    args.observation_given = args.observation is not None
     args.observation = observation(args)  # as config.json records it
     if args.offline is not None and observation_layout(args.observation) != "pose":
         print(f"tv train: --observation {args.observation} reads the driver's inputs, which a "
@@ -278,6 +291,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     if args.init is not None:
         agent = load_agent(args.init)
         agent = _reseeded(agent, args.seed)
+        if not getattr(args, "observation_given", True):  # resume in the actor's own variant
+            args.observation = observation_name(agent.config.obs_scale) or "paper"
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["controller_params"] = cp
     env_kwargs["prefetch_reference"] = args.reference_prefetch
@@ -352,7 +367,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         print("note: with the paper preset this objective trains unreliable policies (seed "
               "study: median 13 of 20 validation conditions won with the checkpoint selection, "
               "1 without; docs/results.md); the recommended set-up is tv train's default "
-              "(--controller-params envelope, --observation no_pose)", file=sys.stderr)
+              "(--controller-params envelope, --observation driver)", file=sys.stderr)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)

@@ -69,10 +69,13 @@ STUDY_ACTION_COST = 0.1
 
 
 #: The observation of ``tv train`` per controller preset for the objectives beyond the paper's,
-#: from the same seed study (docs/results.md): with ``envelope`` the pose-free policies won a
-#: median 19 [4 … 20] validation conditions against 14 [0 … 20] with the pose; with ``paper``
-#: 0 [0 … 0] against 0 [0 … 5], so that preset keeps the paper's nine entries.
-STUDY_OBSERVATION: dict[str, str] = {"envelope": "no_pose"}
+#: from the seed studies (docs/results.md): with ``envelope`` the pose-free policies won a
+#: median 19 [4 … 20] validation conditions against 14 [0 … 20] with the pose (session 7), and
+#: since session 12 ``driver`` (the driver's inputs in the pose's entries): over 20 seeds 75
+#: [63 … 80] of the four validation sets' 80 wins behind the shield against 72 [46 … 80] with
+#: ``no_pose``; with ``paper`` 0 [0 … 0] against 0 [0 … 5], so that preset keeps the paper's
+#: nine entries (``driver`` not studied there).
+STUDY_OBSERVATION: dict[str, str] = {"envelope": "driver"}
 
 
 def default_observation(objective: str, preset: str) -> str:
