@@ -19,15 +19,17 @@ from tv_rl_tuner.env.objective import OBJECTIVES
 from tv_rl_tuner.rl.checkpoint import load_actor
 from tv_rl_tuner.training.online import make_env
 from tv_rl_tuner.training.returns import evaluate_returns, evaluation_conditions
-from tv_rl_tuner.tuners import MANUAL_W_DF
+from tv_rl_tuner.tuners import MANUAL_W_DF, layout_of
 
 
 def policy_meta(run: Path, objective: str = "paper") -> dict:
     """The description of the policy in ``run`` (a ``tv train --out`` folder)."""
     cfg = json.loads((run / "config.json").read_text())
     conds = evaluation_conditions()
-    env = make_env({"objective": objective})
-    ev = evaluate_returns(load_actor(run / "policy.pt"), conds, env)
+    actor = load_actor(run / "policy.pt")
+    env = make_env({"objective": objective,
+                    "observation_layout": layout_of(actor.config.obs_scale)})
+    ev = evaluate_returns(actor, conds, env)
     manual = evaluate_returns(lambda _o: np.asarray(MANUAL_W_DF), conds, env)
     chosen = (cfg.get("selection") or {}).get("chosen_episode")
     selected = {} if chosen is None else {  # tv train's checkpoint selection chose policy.pt

@@ -227,3 +227,32 @@ def test_tv_train_refuses_what_does_not_carry_the_driver_layout(tmp_path):
 
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["env"]["observation_layout"] == "pose"
+
+
+def test_sweep_evaluates_a_driver_run_in_its_layout(tmp_path):
+    """`tv sweep`'s eval returns of a run come from an environment in the run's own layout."""
+    import subprocess
+    import sys
+
+    from tv_controller.params import load_controller_params
+    from tv_rl_tuner.training.offline import load_agent
+    from tv_rl_tuner.training.online import make_env
+    from tv_rl_tuner.training.returns import evaluate_returns, evaluation_conditions, greedy
+    from tv_rl_tuner.training.sweep import evaluate_run
+
+    run = tmp_path / "run"
+    res = subprocess.run([sys.executable, "-m", "tv_bringup.cli", "train", "--episodes", "2",
+                          "--select-every", "0", "--quiet", "--out", str(run)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    got = evaluate_run(run)["eval_returns"]
+    agent = load_agent(run / "checkpoint.pt")
+    conds = evaluation_conditions()
+
+    def returns(layout):
+        return evaluate_returns(greedy(agent), conds, make_env({
+            "controller_params": load_controller_params("envelope"),
+            "observation_layout": layout}))
+
+    assert got == returns("driver")
+    assert got != returns("pose")

@@ -304,7 +304,7 @@ def evaluate_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     from tv_rl_tuner.training.offline import load_agent
     from tv_rl_tuner.training.online import make_env
     from tv_rl_tuner.training.returns import evaluate_returns, evaluation_conditions, greedy
-    from tv_rl_tuner.tuners import PolicyTuner
+    from tv_rl_tuner.tuners import PolicyTuner, layout_of
 
     run_dir = Path(run_dir)
     try:
@@ -316,8 +316,9 @@ def evaluate_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     cp = load_controller_params(cp_name)
     agent = load_agent(run_dir / "checkpoint.pt")
     conditions = evaluation_conditions()
-    returns = evaluate_returns(greedy(agent), conditions,
-                               env=make_env({"controller_params": cp, "objective": objective}))
+    returns = evaluate_returns(greedy(agent), conditions, env=make_env({
+        "controller_params": cp, "objective": objective,
+        "observation_layout": layout_of(agent.config.obs_scale)}))
     policy = PolicyTuner.from_checkpoint(run_dir / "policy.pt")
     ev = evaluate([policy], "paper", loop=ClosedLoop(controller_params=cp), objective=objective)
     max_abs_ex = {condition_key(r.condition.mu, r.condition.v0_kmh, r.condition.scenario):
