@@ -213,6 +213,11 @@ def test_tv_train_refuses_what_does_not_carry_the_driver_layout(tmp_path):
     assert res.returncode == 2 and "online training only" in res.stderr, res.stderr
     ckpt = save_checkpoint(tmp_path / "c.pt", DDPGAgent(DDPGConfig(
         obs_scale=observation_scale("no_pose"))))
+    driver_ckpt = save_checkpoint(tmp_path / "d.pt", DDPGAgent(DDPGConfig(
+        obs_scale=observation_scale("driver"))))
+    res = subprocess.run([*tv, "--offline", str(data), "--init", str(driver_ckpt)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "online training only" in res.stderr, res.stderr
     res = subprocess.run([*tv, "--init", str(ckpt), "--observation", "driver",
                           "--episodes", "1"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "environment gives the driver layout" in res.stderr, \

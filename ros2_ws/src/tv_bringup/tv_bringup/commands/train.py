@@ -401,14 +401,19 @@ def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.rl.checkpoint import save_actor, save_checkpoint
     from tv_rl_tuner.training.artefacts import git_revision, write_json
     from tv_rl_tuner.training.offline import load_agent, load_dataset, train_offline
+    from tv_rl_tuner.tuners import layout_of
 
+    agent = load_agent(args.init) if args.init is not None else None
+    if agent is not None and layout_of(agent.config.obs_scale) != "pose":
+        print(f"tv train: --init {args.init} reads the driver's inputs, which a transition "
+              f"dataset does not hold: online training only", file=sys.stderr)
+        return 2
     try:
         with reading(args.offline, "--offline"):
             data = load_dataset(args.offline)
     except ValueError as exc:  # numpy's "contains pickled data": not an .npz at all
         raise CliError(f"--offline {args.offline}: not a transition dataset (the .npz of "
                        f"'tv bag dataset'): {exc}") from exc
-    agent = load_agent(args.init) if args.init is not None else None
     res = train_offline(data, args.updates, _config(args), args.seed, agent=agent)
     meta = {
         "git_revision": git_revision(), "seed": args.seed, "mode": "offline",
