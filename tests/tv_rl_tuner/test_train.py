@@ -273,12 +273,13 @@ def test_learner_defaults_follow_the_objective():
     cfg = config("--initial-action", "random", "--noise-decay", "0.002")
     assert cfg.initial_action is None and cfg.noise_sigma_decay == 0.002
     assert config("--initial-action", "250").initial_action == 250
-    # the observation follows the preset: driver with the default (envelope; no_pose offline),
-    # the paper's nine entries with the paper preset and with the paper's objective
-    assert config() == dataclasses.replace(relative, obs_scale=observation_scale("driver"))
+    # the observation follows the seed studies: driver with the presets (no_pose offline), the
+    # paper's nine entries with the paper's objective
+    driver = dataclasses.replace(relative, obs_scale=observation_scale("driver"))
+    assert config() == driver
+    assert config("--controller-params", "paper") == driver
     assert config("--offline", __file__) == dataclasses.replace(
         relative, obs_scale=observation_scale("no_pose"))
-    assert config("--controller-params", "paper") == relative
     assert config("--objective", "paper") == paper
     assert config("--observation", "paper") == relative
     with pytest.raises(SystemExit):
@@ -286,12 +287,12 @@ def test_learner_defaults_follow_the_objective():
 
 
 def test_default_observation_follows_the_seed_study_per_preset():
-    """driver for the envelope preset with an objective beyond the paper's; the paper's nine
-    entries for the paper preset, a YAML preset and the paper's objective."""
+    """driver for the envelope and paper presets with an objective beyond the paper's; the
+    paper's nine entries for a YAML preset and the paper's objective."""
     from tv_rl_tuner.training.online import default_observation
 
     assert default_observation("relative", "envelope") == "driver"
-    assert default_observation("relative", "paper") == "paper"
+    assert default_observation("relative", "paper") == "driver"
     assert default_observation("relative", "my_params.yaml") == "paper"
     assert default_observation("paper", "envelope") == "paper"
 

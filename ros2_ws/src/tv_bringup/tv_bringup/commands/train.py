@@ -180,8 +180,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "Y masked: a policy independent of the odometry frame; beyond the "
                         "paper, docs/design.md) or driver (the driver's δ, mean T_ff and its "
                         "rate in the pose's place; beyond the paper, online training only) "
-                        "(default: driver with the envelope preset and "
-                        "an objective beyond the paper's, chosen by the seed study; else paper)")
+                        "(default: driver with the envelope and paper presets and an objective "
+                        "beyond the paper's, chosen by the seed studies; else paper)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
@@ -365,9 +365,9 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         print(f"  {name}: {path}", file=sys.stderr)
     if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
         print("note: with the paper preset this objective trains unreliable policies (seed "
-              "study: median 13 of 20 validation conditions won with the checkpoint selection, "
-              "1 without; docs/results.md); the recommended set-up is tv train's default "
-              "(--controller-params envelope, --observation driver)", file=sys.stderr)
+              "study: median 17.5 of 20 validation conditions won, the worst seed 1; "
+              "docs/results.md); the recommended set-up is tv train's default "
+              "(--controller-params envelope)", file=sys.stderr)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)

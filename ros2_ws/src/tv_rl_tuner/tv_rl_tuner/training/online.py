@@ -73,9 +73,10 @@ STUDY_ACTION_COST = 0.1
 #: median 19 [4 … 20] validation conditions against 14 [0 … 20] with the pose (session 7), and
 #: since session 12 ``driver`` (the driver's inputs in the pose's entries): over 20 seeds 75
 #: [63 … 80] of the four validation sets' 80 wins behind the shield against 72 [46 … 80] with
-#: ``no_pose``; with ``paper`` 0 [0 … 0] against 0 [0 … 5], so that preset keeps the paper's
-#: nine entries (``driver`` not studied there).
-STUDY_OBSERVATION: dict[str, str] = {"envelope": "driver"}
+#: ``no_pose``; with ``paper`` no_pose did worse than the paper's nine entries (0 [0 … 0]
+#: against 0 [0 … 5] wins), ``driver`` better: over 10 seeds 55 [1 … 78] of 80 wins against
+#: 44 [3 … 76], standard-set mean max |e_x| ratio 0.930 against 1.053.
+STUDY_OBSERVATION: dict[str, str] = {"envelope": "driver", "paper": "driver"}
 
 
 def default_observation(objective: str, preset: str) -> str:
