@@ -59,18 +59,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 # ----------------------------------------------------------------------------- ours
+def training_observation(objective: str) -> str:
+    """``tv train``'s observation for ``objective`` with the paper preset (the benchmark's)."""
+    from tv_rl_tuner.training.online import default_observation
+
+    return default_observation(objective, "paper")
+
+
+def training_config(objective: str):
+    """``tv train``'s learner settings for ``objective`` with the paper preset."""
+    from tv_rl_tuner.env.spaces import observation_scale
+    from tv_rl_tuner.training.online import default_config
+
+    return default_config(objective,
+                          obs_scale=observation_scale(training_observation(objective)))
+
+
+def eval_env(objective: str):
+    """The evaluation environment: the objective's returns, the observation the actors read."""
+    from tv_rl_tuner.env.spaces import observation_layout
+    from tv_rl_tuner.training.online import make_env
+
+    return make_env({"objective": objective,
+                     "observation_layout": observation_layout(training_observation(objective))})
+
+
 def training_env(objective: str, prefetch: bool = True) -> dict[str, Any]:
     """``tv train``'s environment settings for ``objective`` (both learners train on it);
     ``prefetch``: the reference runs in a worker thread (`TorqueVectoringEnv`)."""
+    from tv_rl_tuner.env.spaces import observation_layout
     from tv_rl_tuner.training.online import default_action_cost
 
     return {"objective": objective, "action_cost": default_action_cost(objective),
-            "prefetch_reference": prefetch}
+            "prefetch_reference": prefetch,
+            "observation_layout": observation_layout(training_observation(objective))}
 
 
 def bench_ours(episodes: int, seed: int, conditions: list, objective: str,
                prefetch: bool = True) -> dict[str, Any]:
-    from tv_rl_tuner.training.online import default_config, make_env, train
+    from tv_rl_tuner.training.online import make_env, train
     from tv_rl_tuner.training.returns import evaluate_returns, greedy
     from tv_rl_tuner.training.selection import default_select_every, make_selector
 
@@ -78,12 +105,12 @@ def bench_ours(episodes: int, seed: int, conditions: list, objective: str,
     env = make_env(training_env(objective, prefetch))
     # as tv train does (this env is the paper preset's: --select-shield auto scores it alone)
     selector = make_selector(env, default_select_every(objective, "paper"))
-    res = train(default_config(objective), episodes, seed, env=env, selector=selector)
+    res = train(training_config(objective), episodes, seed, env=env, selector=selector)
     wall = time.perf_counter() - t0
     env.close()
     if selector is not None and selector.best_actor_state is not None:
         res.agent.actor.load_state_dict(selector.best_actor_state)  # the policy.pt of tv train
-    ev = evaluate_returns(greedy(res.agent), conditions, make_env({"objective": objective}))
+    ev = evaluate_returns(greedy(res.agent), conditions, eval_env(objective))
     t = res.timing
     return {
         "wall_s": wall,
@@ -152,10 +179,9 @@ def bench_sb3(episodes: int, seed: int, conditions: list, objective: str,
     from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 
     from tv_rl_tuner.env.spaces import scale_observation
-    from tv_rl_tuner.training.online import default_config, make_env
     from tv_rl_tuner.training.returns import evaluate_returns
 
-    c = default_config(objective)
+    c = training_config(objective)
     counters = {"sim_s": 0.0, "learn_s": 0.0}
     env = make_sb3_env(c, counters, objective, prefetch)
     half = 0.5 * (c.action_high - c.action_low)
@@ -204,7 +230,7 @@ def bench_sb3(episodes: int, seed: int, conditions: list, objective: str,
                                   deterministic=True)
         return action
 
-    ev = evaluate_returns(policy, conditions, make_env({"objective": objective}))
+    ev = evaluate_returns(policy, conditions, eval_env(objective))
     return {
         "version": sb3_version(),
         "wall_s": wall,
@@ -238,12 +264,11 @@ def bench_sb3(episodes: int, seed: int, conditions: list, objective: str,
 
 
 def manual_reference(conditions: list, objective: str) -> dict[str, Any]:
-    from tv_rl_tuner.training.online import make_env
     from tv_rl_tuner.training.returns import evaluate_returns
     from tv_rl_tuner.tuners import MANUAL_W_DF
 
     w = np.asarray(MANUAL_W_DF)
-    ev = evaluate_returns(lambda _obs: w, conditions, make_env({"objective": objective}))
+    ev = evaluate_returns(lambda _obs: w, conditions, eval_env(objective))
     return {"w_df": list(MANUAL_W_DF), "eval_returns": ev, "eval_mean": float(np.mean(ev))}
 
 
@@ -285,6 +310,7 @@ def main(args: argparse.Namespace) -> int:
                     "platform": platform.platform()},
         "git_revision": git_revision(),
         "objective": objective,
+        "observation": training_observation(objective),
         "reward_scale": default_config(objective).reward_scale,
         "reference_prefetch": args.prefetch and make_objective(objective).needs_reference,
         "ours": ours,
