@@ -209,6 +209,32 @@ def test_dataset_equals_in_process_transitions(recorded, tmp_path: Path) -> None
     assert cl.done and d["truncated"][-1]
 
 
+def test_driver_layout_dataset_equals_in_process_transitions(recorded, tmp_path: Path) -> None:
+    """``tv bag dataset --observation-layout driver``: s and s' with the driver's inputs of the
+    recorded DriverInputs, as the in-process loop in that layout gives them; ``tv train
+    --offline`` on it trains a driver policy by default."""
+    from tv_controller.closed_loop import ClosedLoop
+
+    out = tmp_path / "driver.npz"
+    _tv("bag", "dataset", str(recorded.bag), "--out", str(out), "--observation-layout",
+        "driver")
+    d = np.load(out)
+    assert str(d["observation_layout"]) == "driver"
+    cl = ClosedLoop()
+    cl.set_observation_layout("driver")
+    obs = cl.reset(0.4, kmh_to_mps(100), "paper", duration=3.0)
+    for j in range(d["obs"].shape[0]):
+        np.testing.assert_allclose(d["obs"][j], obs, rtol=1e-9, atol=1e-6)
+        obs = cl.run_agent_period(d["action"][j]).observation
+        np.testing.assert_allclose(d["next_obs"][j], obs, rtol=1e-9, atol=1e-6)
+    assert d["obs"][5, 8] == pytest.approx(150.0)  # the torque ramp's rate at 2.5 s
+    res = _tv("train", "--offline", str(out), "--updates", "50", "--out",
+              str(tmp_path / "off"), "--quiet")
+    assert "50 updates" in res.stdout
+    cfg = json.loads((tmp_path / "off" / "config.json").read_text())
+    assert cfg["observation_layout"] == "driver"
+
+
 def test_offline_training_from_a_recording_gives_an_evaluable_policy(recorded,
                                                                      tmp_path: Path) -> None:
     """recording → tv bag dataset → tv train --offline → tv eval: the whole offline path."""

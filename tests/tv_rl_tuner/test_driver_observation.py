@@ -196,8 +196,11 @@ def test_standard_input_observer_builds_the_driver_layout():
     assert rec.seen[5][8] == pytest.approx(150.0)  # in the ramp at 2.5 s
 
 
-def test_tv_train_refuses_what_does_not_carry_the_driver_layout(tmp_path):
-    """Offline datasets hold pose-layout observations; an --init actor of the other layout."""
+def test_tv_train_matches_the_actor_to_the_data_it_learns_from(tmp_path):
+    """Offline: the dataset's layout (`tv bag dataset --observation-layout`) must be the actor's
+    (--observation or --init); online: an --init actor of the other layout is refused, and
+    without --observation a resumed run keeps its actor's variant."""
+    import json
     import subprocess
     import sys
 
@@ -205,33 +208,43 @@ def test_tv_train_refuses_what_does_not_carry_the_driver_layout(tmp_path):
     from tv_rl_tuner.rl.checkpoint import save_checkpoint
     from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig
 
-    data = tmp_path / "d.npz"
-    np.savez(data, x=np.zeros(3))
-    tv = [sys.executable, "-m", "tv_bringup.cli", "train", "--out", str(tmp_path / "o")]
-    res = subprocess.run([*tv, "--offline", str(data), "--observation", "driver"],
-                         capture_output=True, text=True, timeout=120)
-    assert res.returncode == 2 and "online training only" in res.stderr, res.stderr
-    ckpt = save_checkpoint(tmp_path / "c.pt", DDPGAgent(DDPGConfig(
-        obs_scale=observation_scale("no_pose"))))
+    rng = np.random.default_rng(0)
+    n = 80
+    rows = {"obs": rng.normal(size=(n, 9)), "action": rng.uniform(40, 1000, (n, 4)),
+            "reward": rng.normal(size=n), "next_obs": rng.normal(size=(n, 9)),
+            "terminated": np.zeros(n, bool), "truncated": np.zeros(n, bool)}
+    pose, drv = tmp_path / "pose.npz", tmp_path / "driver.npz"
+    np.savez(pose, **rows)  # an older dataset: no layout, the pose's
+    np.savez(drv, **rows, observation_layout=np.array("driver"))
+    tv = [sys.executable, "-m", "tv_bringup.cli", "train"]
+
+    def run(*args):
+        return subprocess.run([*tv, *args], capture_output=True, text=True, timeout=300)
+
+    res = run("--offline", str(pose), "--observation", "driver", "--out", str(tmp_path / "a"))
+    assert res.returncode == 2 and "holds the pose layout" in res.stderr, res.stderr
     driver_ckpt = save_checkpoint(tmp_path / "d.pt", DDPGAgent(DDPGConfig(
         obs_scale=observation_scale("driver"))))
-    res = subprocess.run([*tv, "--offline", str(data), "--init", str(driver_ckpt)],
-                         capture_output=True, text=True, timeout=120)
-    assert res.returncode == 2 and "online training only" in res.stderr, res.stderr
-    res = subprocess.run([*tv, "--init", str(ckpt), "--observation", "driver",
-                          "--episodes", "1"], capture_output=True, text=True, timeout=120)
+    res = run("--offline", str(pose), "--init", str(driver_ckpt), "--out", str(tmp_path / "b"))
+    assert res.returncode == 2 and "reads the driver observation layout" in res.stderr
+    res = run("--offline", str(drv), "--updates", "5", "--out", str(tmp_path / "c"))
+    assert res.returncode == 0, res.stderr  # the default follows the dataset: driver
+    cfg = json.loads((tmp_path / "c" / "config.json").read_text())
+    assert cfg["observation_layout"] == "driver"
+    assert tuple(cfg["ddpg"]["obs_scale"]) == observation_scale("driver")
+    res = run("--offline", str(pose), "--updates", "5", "--out", str(tmp_path / "e"))
+    assert res.returncode == 0, res.stderr  # ... and for a pose dataset: no_pose
+    ckpt = save_checkpoint(tmp_path / "c.pt", DDPGAgent(DDPGConfig(
+        obs_scale=observation_scale("no_pose"))))
+    res = run("--init", str(ckpt), "--observation", "driver", "--episodes", "1",
+              "--out", str(tmp_path / "f"))
     assert res.returncode == 2 and "environment gives the driver layout" in res.stderr, \
         res.stderr
-    # without --observation a resumed run keeps its actor's variant (the default is driver)
     out = tmp_path / "resumed"
-    res = subprocess.run([*tv[:-1], str(out), "--init", str(ckpt), "--episodes", "1",
-                          "--duration", "1", "--select-every", "0"],
-                         capture_output=True, text=True, timeout=300)
+    res = run("--init", str(ckpt), "--episodes", "1", "--duration", "1", "--select-every", "0",
+              "--out", str(out))
     assert res.returncode == 0, res.stderr
-    import json
-
-    cfg = json.loads((out / "config.json").read_text())
-    assert cfg["env"]["observation_layout"] == "pose"
+    assert json.loads((out / "config.json").read_text())["env"]["observation_layout"] == "pose"
 
 
 def test_sweep_evaluates_a_driver_run_in_its_layout(tmp_path):

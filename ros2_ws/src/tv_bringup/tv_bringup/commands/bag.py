@@ -5,6 +5,7 @@
                 [--timing stamp|log_time] [--wait-subscribers N] [--answer-topic TOPIC]
     tv bag eval RUN.mcap … [--json PATH]
     tv bag dataset RUN.mcap … --out data.npz [--reward-weights WX,WY,WMZ]
+                   [--observation-layout pose|driver]
     tv bag recover RUN.mcap [-o OUT.mcap]
 """
 
@@ -26,6 +27,7 @@ from tv_bringup.arguments import (
     recording,
 )
 from tv_bringup.errors import CliError, reading
+from tv_controller.observation import OBSERVATION_LAYOUTS
 
 EXAMPLES = {
     "info": "tv bag info runs/main/run.mcap",
@@ -84,6 +86,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--reward-weights", type=error_weights_arg, default=None, metavar="WX,WY,WMZ",
                    help="error weights of the reward (default 10,5,5 = the paper's; beyond "
                         "the paper: docs/beyond_paper.md)")
+    p.add_argument("--observation-layout", choices=OBSERVATION_LAYOUTS, default="pose",
+                   help="what s and s' hold in place of ψ, X, Y: pose (default; for tv train "
+                        "--observation paper or no_pose) or driver (the driver's δ, mean T_ff "
+                        "and its rate; for --observation driver)")
 
     p = add("recover", "complete a recording left without summary/footer")
     p.add_argument("bag", type=mcap_file, metavar="RUN.mcap")
@@ -152,7 +158,8 @@ def _dataset(args: argparse.Namespace) -> int:
 
     from tv_rl_tuner.training.dataset import dataset_from_files
 
-    data, errors = dataset_from_files(args.bags, reward_weights=args.reward_weights)
+    data, errors = dataset_from_files(args.bags, reward_weights=args.reward_weights,
+                                      layout=args.observation_layout)
     if not data:  # no usable recording: bad input
         raise CliError(f"no transitions: {errors[0]}" if len(errors) == 1 else
                        f"no transitions in {len(args.bags)} recordings ({errors[0]}; …)")

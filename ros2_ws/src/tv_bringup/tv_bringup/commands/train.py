@@ -101,8 +101,9 @@ RANDOM_INIT = "random"
 def observation(args: argparse.Namespace) -> str:
     """``--observation``, or the seed study's choice for the run's objective and preset
     (`tv_rl_tuner.training.online.default_observation`); with ``--offline`` a variant of the
-    pose layout (``no_pose`` for ``driver``: a transition dataset holds ψ, X, Y). An ``--init``
-    actor's own variant replaces the default in `_online`."""
+    pose layout (``no_pose`` for ``driver``), which `_offline` replaces by ``driver`` for a
+    dataset of the driver layout. An ``--init`` actor's own variant replaces the default in
+    `_online`."""
     from tv_rl_tuner.training.online import default_observation
 
     if args.observation:
@@ -255,10 +256,6 @@ def main(args: argparse.Namespace) -> int:
     cp = controller_params(args.controller_params)
     args.observation_given = args.observation is not None
     args.observation = observation(args)  # as config.json records it
-    if args.offline is not None and observation_layout(args.observation) != "pose":
-        print(f"tv train: --observation {args.observation} reads the driver's inputs, which a "
-              "transition dataset does not hold: online training only", file=sys.stderr)
-        return 2
     configure_torch(args.threads)
     try:
         if args.offline is not None:
@@ -404,20 +401,29 @@ def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.tuners import layout_of
 
     agent = load_agent(args.init) if args.init is not None else None
-    if agent is not None and layout_of(agent.config.obs_scale) != "pose":
-        print(f"tv train: --init {args.init} reads the driver's inputs, which a transition "
-              f"dataset does not hold: online training only", file=sys.stderr)
-        return 2
     try:
         with reading(args.offline, "--offline"):
             data = load_dataset(args.offline)
     except ValueError as exc:  # numpy's "contains pickled data": not an .npz at all
         raise CliError(f"--offline {args.offline}: not a transition dataset (the .npz of "
                        f"'tv bag dataset'): {exc}") from exc
+    layout = str(data["observation_layout"])
+    if agent is None and layout == "driver" and not getattr(args, "observation_given", True):
+        args.observation = "driver"  # the default for a dataset of the driver layout
+    actor = layout_of(agent.config.obs_scale) if agent is not None else \
+        observation_layout(args.observation)
+    if actor != layout:
+        what = f"--init {args.init}" if agent is not None else \
+            f"--observation {args.observation}"
+        print(f"tv train: {what} reads the {actor} observation layout, the dataset "
+              f"{args.offline} holds the {layout} layout (tv bag dataset --observation-layout)",
+              file=sys.stderr)
+        return 2
     res = train_offline(data, args.updates, _config(args), args.seed, agent=agent)
     meta = {
         "git_revision": git_revision(), "seed": args.seed, "mode": "offline",
-        "dataset": str(args.offline), "transitions": res.transitions, "updates": res.updates,
+        "dataset": str(args.offline), "observation_layout": layout,
+        "transitions": res.transitions, "updates": res.updates,
         "init": str(args.init) if args.init is not None else None,
         "td_loss_before": res.td_loss_before, "td_loss_after": res.td_loss_after,
         "threads": args.threads, "wall_s": res.wall_s, "interrupted": res.interrupted,

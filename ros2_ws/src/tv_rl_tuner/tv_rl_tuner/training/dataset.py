@@ -18,6 +18,11 @@ For agent period j of a run (control steps k0 = j·n … k1 − 1, n = agent_per
 - terminated = the final state is terminated (|β| > 8°) and k1 is the final step;
   truncated = the run ended at k1 without termination (the 15 s episode, or a shorter run).
 
+``layout`` ``driver`` (``tv bag dataset --observation-layout driver``, for ``tv train --offline``
+of a ``driver`` policy): s and s' carry the driver's δ, T̄_ff and its rate since the step
+before (``/tv/driver_input`` of steps k and k − 1, `tv_controller.observation`) in place of
+ψ, X, Y; the dataset records its ``observation_layout``.
+
 For a lockstep recording these equal, to rounding, the transitions of the in-process
 ``ClosedLoop.run_agent_period`` with the same weights (the test shows it).
 """
@@ -65,10 +70,15 @@ def final_observation(run: RunCollector, step: int, c: np.ndarray) -> np.ndarray
 
 
 def transitions(run: RunCollector, steps_per_agent: int = 50, c: np.ndarray | None = None,
-                episode: int = 0, reward_weights=None) -> dict[str, np.ndarray]:
+                episode: int = 0, reward_weights=None, layout: str = "pose",
+                dt_control: float = 0.01) -> dict[str, np.ndarray]:
     """The transitions of one collected run (``full=True``); raises :class:`IncompleteRun`.
-    ``reward_weights``: error weights of the reward (None: the paper's (10, 5, 5))."""
+    ``reward_weights``: error weights of the reward (None: the paper's (10, 5, 5));
+    ``layout``: the observation layout (module docstring), ``dt_control`` its rate's step, s."""
+    from tv_controller.observation import check_layout, driver_features, with_layout
     from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights, reward
+
+    check_layout(layout)
 
     weights = check_error_weights(ERROR_WEIGHTS if reward_weights is None else reward_weights)
     c = controller_array_for() if c is None else c
@@ -82,11 +92,20 @@ def transitions(run: RunCollector, steps_per_agent: int = 50, c: np.ndarray | No
                             f"C.G. force messages (first: {(missing_states + missing_forces)[0]})")
     terminated_run = bool(run.states[final][2])
 
+    def driver(k: int) -> tuple[float, float, float]:
+        di, prev = run.inputs.get(k), run.inputs.get(k - 1) if k > 0 else None
+        if di is None or (k > 0 and prev is None):
+            raise IncompleteRun(f"lost the DriverInput of step {k if di is None else k - 1}, "
+                                f"which the driver observation needs")
+        return driver_features(di[0], di[1], None if prev is None else prev[1], dt_control)
+
     def obs(k: int) -> np.ndarray:
         if k == final:
-            return final_observation(run, k, c)
-        return np.concatenate([np.asarray(run.forces[k][0], dtype=np.float64),
-                               np.asarray(run.states[k][3], dtype=np.float64)])
+            s = final_observation(run, k, c)
+        else:
+            s = np.concatenate([np.asarray(run.forces[k][0], dtype=np.float64),
+                                np.asarray(run.states[k][3], dtype=np.float64)])
+        return s if layout == "pose" else with_layout(s, layout, driver(k))
 
     rows: dict[str, list] = {k: [] for k in KEYS}
     for j, k0 in enumerate(range(0, final, steps_per_agent)):
@@ -129,11 +148,19 @@ def steps_per_agent_of(params: dict[str, dict]) -> int:
         return 50
 
 
-def dataset_from_files(paths: list[str | Path], reward_weights=None
+def control_period_of(params: dict[str, dict]) -> float:
+    """The recorded controller's control period, s (default 0.01)."""
+    try:
+        return float(params.get("tv_controller", {})["control_period"])
+    except (KeyError, TypeError, ValueError):
+        return 0.01
+
+
+def dataset_from_files(paths: list[str | Path], reward_weights=None, layout: str = "pose"
                        ) -> tuple[dict[str, np.ndarray], list[str]]:
-    """Transitions of every readable recording, concatenated (plus ``files`` and the
-    ``reward_weights`` used, None → the paper's); plus one error line per recording that could
-    not be used."""
+    """Transitions of every readable recording, concatenated (plus ``files``, the
+    ``reward_weights`` used, None → the paper's, and the ``observation_layout``); plus one error
+    line per recording that could not be used."""
     from tv_bag import reader
     from tv_rl_tuner.env.reward import ERROR_WEIGHTS, check_error_weights
 
@@ -148,7 +175,8 @@ def dataset_from_files(paths: list[str | Path], reward_weights=None
                                      str(ctrl.get("preset", "paper")))
             run = reader.read_run(path, full=True)
             parts.append(transitions(run, steps_per_agent_of(params), c, episode=i,
-                                     reward_weights=weights))
+                                     reward_weights=weights, layout=layout,
+                                     dt_control=control_period_of(params)))
         except Exception as exc:  # noqa: BLE001 - report and go on with the other files
             errors.append(f"{path}: {type(exc).__name__}: {exc}")
     if not parts:
@@ -156,4 +184,5 @@ def dataset_from_files(paths: list[str | Path], reward_weights=None
     data = {k: np.concatenate([p[k] for p in parts]) for k in KEYS}
     data["files"] = np.array([str(p) for p in paths])
     data["reward_weights"] = np.array(weights, dtype=np.float64)
+    data["observation_layout"] = np.array(layout)
     return data, errors

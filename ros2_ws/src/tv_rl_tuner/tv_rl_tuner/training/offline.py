@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from tv_controller.observation import OBSERVATION_LAYOUTS
 from tv_rl_tuner.rl.checkpoint import load_checkpoint
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig, Losses, Transition, bootstrapped_target
 from tv_rl_tuner.rl.replay import ReplayBuffer
@@ -41,18 +42,24 @@ class OfflineResult:
 
 
 def load_dataset(path: str | os.PathLike[str]) -> dict[str, NDArray]:
-    """Arrays of a transition dataset (.npz) with `DATASET_KEYS`; raises ValueError if not."""
+    """Arrays of a transition dataset (.npz) with `DATASET_KEYS` and its ``observation_layout``
+    (0-d; ``pose`` for files without one); raises ValueError if not."""
     with np.load(path, allow_pickle=False) as data:
         missing = [k for k in DATASET_KEYS if k not in data]
         if missing:
             raise ValueError(f"{path}: dataset lacks {missing} (needs {list(DATASET_KEYS)})")
         out = {k: np.asarray(data[k]) for k in DATASET_KEYS}
+        # the layout of s and s' (`tv bag dataset --observation-layout`; older files: pose)
+        layout = str(data["observation_layout"]) if "observation_layout" in data else "pose"
+    if layout not in OBSERVATION_LAYOUTS:
+        raise ValueError(f"{path}: unknown observation_layout {layout!r}")
     n = out["obs"].shape[0]
     if n == 0:
         raise ValueError(f"{path}: dataset is empty")
     for k, v in out.items():
         if v.shape[0] != n:
             raise ValueError(f"{path}: {k} has {v.shape[0]} rows, obs has {n}")
+    out["observation_layout"] = np.array(layout)
     return out
 
 
