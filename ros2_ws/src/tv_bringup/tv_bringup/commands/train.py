@@ -180,7 +180,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what the networks see: paper (all nine entries), no_pose (ψ, X, "
                         "Y masked: a policy independent of the odometry frame; beyond the "
                         "paper, docs/design.md) or driver (the driver's δ, mean T_ff and its "
-                        "rate in the pose's place; beyond the paper, online training only) "
+                        "rate in the pose's place; beyond the paper; offline from 'tv bag dataset "
+                        "--observation-layout driver') "
                         "(default: driver with the envelope and paper presets and an objective "
                         "beyond the paper's, chosen by the seed studies; else paper)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
