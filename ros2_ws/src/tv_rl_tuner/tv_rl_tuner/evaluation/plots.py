@@ -83,15 +83,25 @@ def plot_reward_curve(csv_path: str | os.PathLike[str], png: str | os.PathLike[s
 
 
 def plot_wdf(trace: Trace, png: str | os.PathLike[str], title: str) -> Path:
-    fig, ax = plt.subplots(figsize=(7, 4))
+    """The applied W_df over time (top) against the driver's inputs (bottom: the mean driver
+    torque T̄_ff, N m, and the road-wheel angle δ, °): what the tuner does at the torque ramps
+    and in the steering."""
+    fig, (ax, drv) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True,
+                                  gridspec_kw={"height_ratios": [2.2, 1]})
     for i, w in enumerate(WHEELS):
         ax.step(trace.t, trace.w_df[:, i], where="post", label=w)
-    ax.set_xlabel("t (s)")
     ax.set_ylabel("W_df diagonal entry (-)")
     ax.set_ylim(0, 1050)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(ncol=4)
+    drv.plot(trace.t, np.mean(trace.tff, axis=1), color="k", label="mean T_ff (N m)")
+    drv.set_ylabel("mean T_ff (N m)")
+    drv.set_xlabel("t (s)")
+    drv.grid(True, alpha=0.3)
+    steer = drv.twinx()
+    steer.plot(trace.t, np.degrees(trace.delta), color="tab:red", ls="--", label="δ (°)")
+    steer.set_ylabel("δ (°)", color="tab:red")
     return _save(fig, png)
 
 
