@@ -124,6 +124,12 @@ class _Base:
         """From the next observation on, entries 5, 7, 8 in ``layout`` (`OBSERVATION_LAYOUTS`)."""
         self.observation_layout = check_layout(layout)
 
+    def _run_layout(self, w_df: Any) -> str:
+        """The layout a `run` with ``w_df`` observes in: a callable's ``observation_layout``
+        (`tv_rl_tuner.tuners.schedule`) if it has one, else the loop's."""
+        layout = getattr(w_df, "observation_layout", None) if callable(w_df) else None
+        return self.observation_layout if layout is None else check_layout(layout)
+
     _driver: np.ndarray | None = None  # the episode's `observation.driver_table`, when needed
 
     def _driver_entries(self, k: Any) -> np.ndarray:
@@ -318,8 +324,8 @@ class ClosedLoop(_Base):
         ``policy(agent_step, observation (9,)) -> w_df (4,)``; a callable with an
         ``observation_layout`` attribute (`tv_rl_tuner.tuners.schedule`) gets its observations
         in that layout (the loop's own is restored afterwards)."""
-        layout = getattr(w_df, "observation_layout", None) if callable(w_df) else None
-        if layout is not None and layout != self.observation_layout:
+        layout = self._run_layout(w_df)
+        if layout != self.observation_layout:
             own = self.observation_layout
             self.set_observation_layout(layout)
             try:

@@ -100,13 +100,12 @@ class StandardInputLoop(_Base):
         v0 = sc.v0 if v0 is None else v0
         if v0 is None:
             raise ValueError("v0 is required for this scenario")
-        layout = getattr(w_df, "observation_layout", None) if callable(w_df) else None
         delta_seq, tff_seq = sample_driver_inputs(sc.manoeuvre, self.n_steps, self.dt_control)
         schedule = self._schedule(w_df)
         ctrl = StandardInputController(self.controller_vehicle, self.controller_params,
                                        self.dt_control, self.yaw_acceleration, self.wheel_model,
                                        self.tv_enabled)
-        observer = StandardObserver(self.c, layout or self.observation_layout, self.dt_control)
+        observer = StandardObserver(self.c, self._run_layout(w_df), self.dt_control)
         unwrap = Unwrapper()
         x = initial_state(float(v0))
         fx, fy = np.empty(4), np.empty(4)
