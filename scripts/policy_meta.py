@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from tv_rl_tuner.env.objective import OBJECTIVES
+from tv_rl_tuner.env.spaces import layout_of
 from tv_rl_tuner.rl.checkpoint import load_actor
 from tv_rl_tuner.training.online import make_env
 from tv_rl_tuner.training.returns import evaluate_returns, evaluation_conditions
-from tv_rl_tuner.tuners import MANUAL_W_DF, layout_of
+from tv_rl_tuner.tuners import MANUAL_W_DF
 
 
 def policy_meta(run: Path, objective: str = "paper") -> dict:

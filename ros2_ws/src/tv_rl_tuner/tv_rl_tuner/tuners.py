@@ -32,7 +32,7 @@ from tv_rl_tuner.env.spaces import (
     W_MAX,
     W_MIN,
     action_to_weights,
-    observation_layout,
+    layout_of,
     observation_name,
     observation_scale,
     scale_observation,
@@ -175,13 +175,6 @@ class DeployedPolicyTuner(Tuner):
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "policy": self.source}
-
-
-def layout_of(obs_scale: ArrayLike) -> str:
-    """The observation layout an actor with input scaling ``obs_scale`` reads (``pose`` for a
-    scaling that is none of `env.spaces.OBSERVATIONS`: refused elsewhere)."""
-    name = observation_name(obs_scale)
-    return "pose" if name is None else observation_layout(name)
 
 
 def schedule(tuner: Tuner) -> Any:

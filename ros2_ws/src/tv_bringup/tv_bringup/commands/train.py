@@ -62,6 +62,7 @@ from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
 from tv_rl_tuner.env.spaces import (
     OBSERVATIONS,
+    layout_of,
     observation_layout,
     observation_name,
     observation_scale,
@@ -399,7 +400,6 @@ def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.rl.checkpoint import save_actor, save_checkpoint
     from tv_rl_tuner.training.artefacts import git_revision, write_json
     from tv_rl_tuner.training.offline import load_agent, load_dataset, train_offline
-    from tv_rl_tuner.tuners import layout_of
 
     agent = load_agent(args.init) if args.init is not None else None
     try:

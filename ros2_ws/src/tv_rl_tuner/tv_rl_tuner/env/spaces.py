@@ -69,6 +69,13 @@ def observation_layout(name: str | None) -> str:
     return OBSERVATION_LAYOUT[name or "paper"]
 
 
+def layout_of(obs_scale: ArrayLike) -> str:
+    """The observation layout an actor with input scaling ``obs_scale`` reads (``pose`` for a
+    scaling that is none of `OBSERVATIONS`: refused elsewhere)."""
+    name = observation_name(obs_scale)
+    return "pose" if name is None else OBSERVATION_LAYOUT[name]
+
+
 def observation_name(scale: ArrayLike) -> str | None:
     """The variant whose scale ``scale`` is (to float rounding), or None."""
     s = np.asarray(scale, dtype=np.float64)

@@ -38,7 +38,7 @@ import numpy as np
 
 from tv_rl_tuner.env.environment import MU_RANGE, TorqueVectoringEnv
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, make_objective
-from tv_rl_tuner.env.spaces import observation_layout, observation_name
+from tv_rl_tuner.env.spaces import layout_of, observation_name
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig, Losses, Transition
 
 if TYPE_CHECKING:
@@ -210,11 +210,10 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
 def check_observation_match(obs_scale: Any, layout: str) -> None:
     """ValueError unless an actor with input scaling ``obs_scale`` reads the loop's observation
     ``layout`` (a ``driver`` policy on ψ, X, Y or the reverse would act on the wrong inputs)."""
-    name = observation_name(obs_scale)
-    wanted = observation_layout(name) if name is not None else "pose"
+    wanted = layout_of(obs_scale)
     if wanted != layout:
-        raise ValueError(f"the actor reads the {name!r} observation ({wanted} layout), the "
-                         f"environment gives the {layout} layout")
+        raise ValueError(f"the actor reads the {observation_name(obs_scale)!r} observation "
+                         f"({wanted} layout), the environment gives the {layout} layout")
 
 
 def train(

@@ -300,11 +300,12 @@ def evaluate_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
 
     from tv_controller.closed_loop import ClosedLoop
     from tv_controller.params import load_controller_params
+    from tv_rl_tuner.env.spaces import layout_of
     from tv_rl_tuner.evaluation.evaluate import evaluate
     from tv_rl_tuner.training.offline import load_agent
     from tv_rl_tuner.training.online import make_env
     from tv_rl_tuner.training.returns import evaluate_returns, evaluation_conditions, greedy
-    from tv_rl_tuner.tuners import PolicyTuner, layout_of
+    from tv_rl_tuner.tuners import PolicyTuner
 
     run_dir = Path(run_dir)
     try:
