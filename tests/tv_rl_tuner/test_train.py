@@ -284,6 +284,12 @@ def test_learner_defaults_follow_the_objective():
     assert config("--observation", "paper") == relative
     with pytest.raises(SystemExit):
         config("--initial-action", "lots")
+    # the discount: the paper's 0.99 unless given, in [0, 1]
+    assert config().gamma == plain.gamma == 0.99
+    assert config("--gamma", "0.9").gamma == 0.9
+    for bad in ("1.5", "-0.1", "nan"):
+        with pytest.raises(SystemExit):
+            config("--gamma", bad)
 
 
 def test_default_observation_follows_the_seed_study_per_preset():

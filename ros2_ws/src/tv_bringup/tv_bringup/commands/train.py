@@ -56,6 +56,7 @@ from tv_bringup.arguments import (
     output_dir,
     positive_float,
     positive_int,
+    probability,
     range_arg,
 )
 from tv_bringup.errors import CliError, reading
@@ -89,6 +90,7 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
                                    ("noise_sigma_decay", args.noise_decay),
+                                   ("gamma", args.gamma),
                                    ("initial_action", args.initial_action)) if v is not None}
     if overrides.get("initial_action") == RANDOM_INIT:
         overrides["initial_action"] = None  # torch's default initialisation
@@ -190,6 +192,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
                         help="σ decay per agent step (default 1e-4, chosen by the seed study; "
                         "with --objective paper: 1e-3, the paper's)")
+    parser.add_argument("--gamma", type=probability, default=None, metavar="G",
+                        help="the critic's discount per agent period, in [0, 1] "
+                        "(default 0.99, the paper's)")
     parser.add_argument("--mu-range", type=range_arg, default=None, metavar="LO,HI",
                         help="training distribution of the road friction μ (default 0.4,0.7 with "
                         "--controller-params envelope and an objective beyond the paper's, "
