@@ -128,6 +128,7 @@ def main() -> int:
                    "reward_scale": cfg["ddpg"]["reward_scale"],
                    "noise_sigma": cfg["ddpg"]["noise_sigma"],
                    "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"],
+                   "gamma": cfg["ddpg"].get("gamma", 0.99),  # DDPGConfig's (the paper's)
                    "initial_action": cfg["ddpg"].get("initial_action"),
                    "observation": observation_name(cfg["ddpg"]["obs_scale"]) or "custom",
                    "mu_range": (cfg.get("env") or {}).get("mu_range", list(MU_RANGE)),

@@ -275,18 +275,22 @@ def test_learner_defaults_follow_the_objective():
     assert config("--initial-action", "250").initial_action == 250
     # the observation follows the seed studies: driver with the presets (no_pose offline), the
     # paper's nine entries with the paper's objective
+    # and the discount: 0.7 with envelope (the default preset), the paper's 0.99 otherwise
     driver = dataclasses.replace(relative, obs_scale=observation_scale("driver"))
-    assert config() == driver
+    assert config() == dataclasses.replace(driver, gamma=0.7)
     assert config("--controller-params", "paper") == driver
     assert config("--offline", __file__) == dataclasses.replace(
-        relative, obs_scale=observation_scale("no_pose"))
+        relative, obs_scale=observation_scale("no_pose"), gamma=0.7)
     assert config("--objective", "paper") == paper
-    assert config("--observation", "paper") == relative
+    assert config("--observation", "paper", "--controller-params", "paper") == relative
     with pytest.raises(SystemExit):
         config("--initial-action", "lots")
-    # the discount: the paper's 0.99 unless given, in [0, 1]
-    assert config().gamma == plain.gamma == 0.99
+    # the discount: the paper's 0.99 for the paper's objective and presets not studied
+    assert paper.gamma == relative.gamma == plain.gamma == 0.99
+    assert config("--objective", "paper").gamma == 0.99
+    assert config("--controller-params", "my_params.yaml").gamma == 0.99
     assert config("--gamma", "0.9").gamma == 0.9
+    assert config("--gamma", "0.99").gamma == 0.99
     for bad in ("1.5", "-0.1", "nan"):
         with pytest.raises(SystemExit):
             config("--gamma", bad)

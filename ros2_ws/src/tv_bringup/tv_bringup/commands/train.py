@@ -85,13 +85,14 @@ SELECT_SHIELD = "auto"
 
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
-    from tv_rl_tuner.training.online import default_config
+    from tv_rl_tuner.training.online import default_config, default_gamma
 
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
                                    ("noise_sigma_decay", args.noise_decay),
-                                   ("gamma", args.gamma),
                                    ("initial_action", args.initial_action)) if v is not None}
+    overrides["gamma"] = default_gamma(args.objective, args.controller_params) \
+        if args.gamma is None else args.gamma
     if overrides.get("initial_action") == RANDOM_INIT:
         overrides["initial_action"] = None  # torch's default initialisation
     overrides["obs_scale"] = observation_scale(observation(args))
@@ -193,8 +194,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="σ decay per agent step (default 1e-4, chosen by the seed study; "
                         "with --objective paper: 1e-3, the paper's)")
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
-                        help="the critic's discount per agent period, in [0, 1] "
-                        "(default 0.99, the paper's)")
+                        help="the critic's discount per agent period, in [0, 1] (default 0.7 "
+                        "with --controller-params envelope and an objective beyond the paper's, "
+                        "chosen by the seed study; else 0.99, the paper's)")
     parser.add_argument("--mu-range", type=range_arg, default=None, metavar="LO,HI",
                         help="training distribution of the road friction μ (default 0.4,0.7 with "
                         "--controller-params envelope and an objective beyond the paper's, "

@@ -104,6 +104,22 @@ def default_mu_range(objective: str, preset: str) -> tuple[float, float]:
     return tuple(STUDY_MU_RANGE.get(str(preset), MU_RANGE))
 
 
+#: The critic's discount per controller preset for the objectives beyond the paper's, from the
+#: session-13 seed study (docs/results.md, "Adopted (session 13): a shorter discount"; rule
+#: docs/study/discount_rule.txt): with ``envelope`` γ 0.7 against the paper's 0.99 over 20
+#: seeds, 78 [44 … 80] of the four validation sets' 80 wins behind the shield against 75 [63 …
+#: 80] (γ 0.9: 77 [59 … 80]). Other presets keep the paper's `DDPGConfig.gamma`.
+STUDY_GAMMA: dict[str, float] = {"envelope": 0.7}
+
+
+def default_gamma(objective: str, preset: str) -> float:
+    """``tv train``'s discount for ``objective`` and controller ``preset`` (a name or a YAML
+    path): the paper's 0.99 for the paper's objective and any preset the seed study did not
+    choose otherwise for, else `STUDY_GAMMA`'s."""
+    paper = DDPGConfig.gamma
+    return paper if objective == "paper" else STUDY_GAMMA.get(str(preset), paper)
+
+
 def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
     """``tv train``'s action cost for ``objective``: 0 for ``paper``, else `STUDY_ACTION_COST`."""
     return 0.0 if objective == "paper" else STUDY_ACTION_COST
