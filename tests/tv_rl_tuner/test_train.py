@@ -135,6 +135,12 @@ def test_tv_train_init_warm_start(tmp_path):
     assert run_tv_train(tmp_path / "b", "--init", str(tmp_path / "a" / "checkpoint.pt")) == 0
     ck = load_checkpoint(tmp_path / "b" / "checkpoint.pt")
     assert ck.agent.agent_steps == 18  # continued from the first run's 9 steps
+    # the discount: the checkpoint's own (the envelope default 0.7) unless --gamma is given
+    first = load_checkpoint(tmp_path / "a" / "checkpoint.pt").agent.config
+    assert ck.agent.config.gamma == first.gamma == 0.7
+    assert run_tv_train(tmp_path / "g", "--init", str(tmp_path / "a" / "checkpoint.pt"),
+                        "--gamma", "0.5") == 0
+    assert load_checkpoint(tmp_path / "g" / "checkpoint.pt").agent.config.gamma == 0.5
     assert run_tv_train(tmp_path / "c", "--init", str(tmp_path / "missing.pt")) == 2
 
 

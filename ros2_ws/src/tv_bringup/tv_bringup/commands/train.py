@@ -196,7 +196,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
                         help="the critic's discount per agent period, in [0, 1] (default 0.7 "
                         "with --controller-params envelope and an objective beyond the paper's, "
-                        "chosen by the seed study; else 0.99, the paper's)")
+                        "chosen by the seed study; else 0.99, the paper's; with --init the "
+                        "checkpoint's unless given)")
     parser.add_argument("--mu-range", type=range_arg, default=None, metavar="LO,HI",
                         help="training distribution of the road friction μ (default 0.4,0.7 with "
                         "--controller-params envelope and an objective beyond the paper's, "
@@ -295,8 +296,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
 
     agent = None
     if args.init is not None:
-        agent = load_agent(args.init)
-        agent = _reseeded(agent, args.seed)
+        agent = _with_gamma(_reseeded(load_agent(args.init), args.seed), args.gamma)
         if not getattr(args, "observation_given", True):  # resume in the actor's own variant
             args.observation = observation_name(agent.config.obs_scale) or "paper"
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
@@ -403,12 +403,20 @@ def _reseeded(agent, seed: int):
     return fresh
 
 
+def _with_gamma(agent, gamma: float | None):
+    """``agent`` learning with discount ``gamma`` from now on (``--gamma`` with ``--init``; the
+    checkpoint's own discount when None)."""
+    if gamma is not None:
+        agent.config = dataclasses.replace(agent.config, gamma=gamma)
+    return agent
+
+
 def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.rl.checkpoint import save_actor, save_checkpoint
     from tv_rl_tuner.training.artefacts import git_revision, write_json
     from tv_rl_tuner.training.offline import load_agent, load_dataset, train_offline
 
-    agent = load_agent(args.init) if args.init is not None else None
+    agent = _with_gamma(load_agent(args.init), args.gamma) if args.init is not None else None
     try:
         with reading(args.offline, "--offline"):
             data = load_dataset(args.offline)
