@@ -22,6 +22,7 @@ from tv_rl_tuner.env.spaces import W_MAX, W_MIN
 from tv_rl_tuner.node import RandomTuner
 from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_rl_tuner.tuners import schedule as tuner_schedule
 
 from .graph_helpers import assert_graph_equals_trace
 
@@ -58,10 +59,9 @@ def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> 
     else:  # the shipped DDPG actor on the observation the tuner node builds from the topics,
         # run as the node runs it (numpy, no torch; equal to the torch actor to ~1e-7:
         # tests/tv_rl_tuner/test_numpy_actor.py)
-        policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("paper"))  # the node's
-
-        def schedule(_j: int, obs: np.ndarray) -> np.ndarray:
-            return policy(obs)
+        # in the policy's own observation layout (the shipped paper-preset policy reads the
+        # driver's inputs since session 13)
+        schedule = tuner_schedule(DeployedPolicyTuner.from_checkpoint(shipped_policy("paper")))
     metrics = _assert_same(graph, schedule)
     assert summary["completed"] and summary["lost_states"] == 0
     for key in ("max_abs_ex", "rms_ex", "rms_ey", "rms_emz", "max_abs_beta_deg", "mean_P"):
@@ -74,7 +74,7 @@ def test_composed_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     the same nodes: the same trajectory, bit for bit, with weights that change every period."""
     graph, summary = _launch(tmp_path, "--weights", "policy", "--composed")
     policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("paper"))
-    metrics = _assert_same(graph, lambda _j, obs: policy(obs))
+    metrics = _assert_same(graph, tuner_schedule(policy))
     assert summary["completed"] and summary["lost_states"] == 0
     assert summary["rms_ey"] == pytest.approx(metrics.rms_ey, rel=1e-9)
     assert set(summary["exit_codes"]) == {"sim", "controller", "tuner"}
