@@ -3,9 +3,9 @@
 ``tv_rl_tuner/policies/ddpg_<preset>.pt`` (and a GA result to ``ga_<preset>.json``) and write
 ``ddpg_<preset>.json``: where it came from (run folder, seed, training settings, git revision)
 and why it was chosen (its validation line of ``scripts/tuner_study.py``); and, for the presets
-that deploy the domain guard (`GUARDED_PRESETS`: ``envelope``; on ``paper`` it cost a validation
-win and was not adopted, docs/results.md), the policy's domain-guard boxes,
-``ddpg_<preset>.guard.json`` (as ``tv guard`` makes them, on the run's training distribution).
+whose shipped policy keeps its validation wins behind the domain guard (`GUARDED_PRESETS`,
+docs/results.md), the policy's domain-guard boxes, ``ddpg_<preset>.guard.json`` (as ``tv
+guard`` makes them, on the run's training distribution).
 
 Usage: ``python scripts/ship_tuner.py --preset envelope --run RUN --ga GA.json --study S.json``
 """
@@ -22,8 +22,10 @@ from tv_rl_tuner.domain_guard import calibrate_boxes, guard_path
 from tv_rl_tuner.shipped import POLICY_DIR, ga_path
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
-#: The presets whose shipped policy carries its domain-guard boxes (docs/results.md)
-GUARDED_PRESETS = ("envelope",)
+#: The presets whose shipped policy carries its domain-guard boxes: the guard costs their
+#: policies no validation win (``paper`` since session 13: the policy shipped before lost one
+#: behind it; docs/results.md, "The domain guard for this preset's policy")
+GUARDED_PRESETS = ("envelope", "paper")
 
 
 def main() -> int:

@@ -17,6 +17,7 @@ import pytest
 
 from tv_bringup.cli import COMMANDS
 from tv_bringup.cli import main as tv
+from tv_rl_tuner.shipped import shipped_policy
 
 TIMEOUT = 60  # s per subprocess (each fails at start-up, in about a second)
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,6 +66,8 @@ class Files:
         self.missing_yaml = root / "missing.yaml"
         self.wrong_shape, self.wrong_bounds = root / "small.pt", root / "bounds.pt"
         self._checkpoints()
+        self.unguarded = root / "unguarded.pt"  # a shipped policy without its guard file
+        shutil.copyfile(shipped_policy("paper"), self.unguarded)
 
     def _checkpoints(self) -> None:
         """A checkpoint of the wrong shape (5 observations, 3 actions) and one trained for
@@ -126,8 +129,9 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["launch", "--timeout", "0"], "--timeout"),
         (["launch", "--domain-guard"], "--domain-guard applies to --weights policy"),
         (["launch", "--controller-params", "nosuch"], CP_NOSUCH),
-        (["launch", "--weights", "policy", "--domain-guard", "--controller-params", "paper"],
-         "ddpg_paper.guard.json beside the policy: make it with 'tv guard"),
+        (["launch", "--weights", "policy", "--policy", str(f.unguarded), "--domain-guard",
+          "--controller-params", "paper"],
+         "unguarded.guard.json beside the policy: make it with 'tv guard"),
         (["launch", "--mode", "fast"], "invalid choice: 'fast'"),
         (["launch", "--scenario", ""], "--scenario: must not be empty"),
         (["launch", "--scenario", "nosuch"], "nosuch"),

@@ -22,7 +22,10 @@ decided in the step steer, where the wheel torques ring at ~25 Hz, beyond what 1
 samples resolve) and with the policy (−7.3 %: the shield keeps the policy's W_df in one period
 more on standard inputs, 19 vetoes against 20 — its decision compares two predicted peaks, and
 the two inputs start the model from slightly different states), strict xfails too: 26 of 28 with
-it. The ``paper`` preset (no shield) with its shipped (``relative``-objective) policy: 28 of 28.
+it. The ``paper`` preset (no shield) with its shipped (``relative``-objective) policy: 28 of 28
+with the policy shipped until session 13; 26 of 28 with today's (it reads the driver's inputs):
+at μ 0.4, 120 and 130 km/h, where its weights trade e_x for sideslip (docs/results.md) and flip
+with small changes of the observation as the reproduction policy's do, strict xfails.
 """
 
 from __future__ import annotations
@@ -37,10 +40,12 @@ from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.evaluation.evaluate import make_grid
 from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY, shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_rl_tuner.tuners import schedule as tuner_schedule
 
 KNOWN_MISSES = {("paper", 0.4, 120.0, "policy"), ("paper", 0.4, 130.0, "policy"),
                 ("ood", 0.3, 80.0, "policy")}
 KNOWN_MISSES_RECOMMENDED = {("ood", 0.3, 80.0, "manual"), ("ood", 0.3, 80.0, "policy")}
+KNOWN_MISSES_PAPER_PRESET = {("paper", 0.4, 120.0, "policy"), ("paper", 0.4, 130.0, "policy")}
 
 
 def _cases(known: set[tuple], reason: str) -> list[object]:
@@ -78,9 +83,11 @@ def shipped_policies() -> dict[str, DeployedPolicyTuner]:
 
 def _preset_cases() -> list[object]:
     out = []
-    for preset, known in (("envelope", KNOWN_MISSES_RECOMMENDED), ("paper", set())):
-        for case in _cases(known, "the step steer's torque ringing / a shield decision: "
-                                  "docs/design.md"):
+    for preset, known, reason in (
+            ("envelope", KNOWN_MISSES_RECOMMENDED,
+             "the step steer's torque ringing / a shield decision: docs/design.md"),
+            ("paper", KNOWN_MISSES_PAPER_PRESET, "policy flips: docs/design.md")):
+        for case in _cases(known, reason):
             out.append(pytest.param(preset, *case.values, marks=case.marks,
                                     id=f"{preset}-{case.id}"))
     return out
@@ -94,8 +101,8 @@ def test_shipped_presets_within_5_percent(preset: str, scenario: str, mu: float,
     """Each preset with its shipped policy as ``tv launch --weights policy`` runs it: envelope
     (pose-free, behind the sideslip shield) and paper (its ``relative``-objective policy)."""
     cp = load_controller_params(preset)
-    policy = shipped_policies[preset]
-    schedule = None if weights == "manual" else (lambda _j, obs: policy(obs))
+    # in the policy's own observation layout (the paper preset's reads the driver's inputs)
+    schedule = None if weights == "manual" else tuner_schedule(shipped_policies[preset])
     ref_loop, std_loop = ClosedLoop(controller_params=cp), StandardInputLoop(controller_params=cp)
     for loop in (ref_loop, std_loop):
         loop.set_sideslip_shield(shield_by_default(preset))
