@@ -32,18 +32,24 @@ def targets(rows: list[dict]) -> dict:
     ey = [by[k]["DDPG"]["rms_ey"] <= by[k]["manual"]["rms_ey"] for k in conds]
     win = [e <= 1 and b and y for e, b, y in zip(ex, beta, ey, strict=True)]
     spins = sum(by[k]["DDPG"]["terminated"] and not by[k]["manual"]["terminated"] for k in by)
-    return {"n": len(conds), "ex_le_manual": sum(e <= 1 for e in ex),
-            "mean_ex_ratio": sum(ex) / len(ex), "beta_le_manual": sum(beta),
-            "ey_le_manual": sum(ey), "wins": sum(win), "spins_where_manual_completes": spins}
+    out = {"n": len(conds), "ex_le_manual": sum(e <= 1 for e in ex),
+           "mean_ex_ratio": sum(ex) / len(ex), "beta_le_manual": sum(beta),
+           "ey_le_manual": sum(ey), "wins": sum(win), "spins_where_manual_completes": spins}
+    if all("GA" in by[k] for k in conds):  # the objective target: DDPG's episode cost ≤ GA's
+        obj = [by[k]["DDPG"]["objective"] <= by[k]["GA"]["objective"] for k in conds]
+        out["objective_le_ga"] = sum(obj)
+        out["wins_and_objective"] = sum(w and o for w, o in zip(win, obj, strict=True))
+    return out
 
 
 def policy_targets(tuner, loop: ClosedLoop, shielded: bool = False,
-                   shield_horizon: int = 1) -> dict:
+                   shield_horizon: int = 1, ga=None) -> dict:
     """`targets` of ``tuner`` against the manual W_df of ``loop``'s controller preset on the test
     table (`evaluate` on ``loop``; the tuner behind the sideslip shield with ``shield_horizon``
-    if ``shielded``)."""
-    ev = evaluate([tuner, ManualTuner(loop.controller_params.w_df_manual)], "paper", loop=loop,
-                  shielded=[tuner.name] if shielded else [], shield_horizon=shield_horizon)
+    if ``shielded``); with ``ga`` (a GA tuner) also the objective ≤ GA counts."""
+    tuners = [tuner, ManualTuner(loop.controller_params.w_df_manual)] + ([ga] if ga else [])
+    ev = evaluate(tuners, "paper", loop=loop, shielded=[tuner.name] if shielded else [],
+                  shield_horizon=shield_horizon)
     return targets(ev.rows())
 
 
