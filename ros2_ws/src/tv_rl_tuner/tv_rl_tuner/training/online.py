@@ -108,7 +108,8 @@ def default_mu_range(objective: str, preset: str) -> tuple[float, float]:
 #: session-13 seed study (docs/results.md, "Adopted (session 13): a shorter discount"; rule
 #: docs/study/discount_rule.txt): with ``envelope`` γ 0.7 against the paper's 0.99 over 20
 #: seeds, 78 [44 … 80] of the four validation sets' 80 wins behind the shield against 75 [63 …
-#: 80] (γ 0.9: 77 [59 … 80]). Other presets keep the paper's `DDPGConfig.gamma`.
+#: 80] (γ 0.9: 77 [59 … 80]; γ 0.5, a second rule: 74 [55 … 80]). Other presets keep the
+#: paper's `DDPGConfig.gamma`.
 STUDY_GAMMA: dict[str, float] = {"envelope": 0.7}
 
 
