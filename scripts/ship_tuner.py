@@ -2,10 +2,9 @@
 """Ship a trained tuner for a controller preset: copy ``RUN/policy.pt`` to
 ``tv_rl_tuner/policies/ddpg_<preset>.pt`` (and a GA result to ``ga_<preset>.json``) and write
 ``ddpg_<preset>.json``: where it came from (run folder, seed, training settings, git revision)
-and why it was chosen (its validation line of ``scripts/tuner_study.py``); and, for the presets
-whose shipped policy keeps its validation wins behind the domain guard (`GUARDED_PRESETS`,
-docs/results.md), the policy's domain-guard boxes, ``ddpg_<preset>.guard.json`` (as ``tv
-guard`` makes them, on the run's training distribution).
+and why it was chosen (its validation line of ``scripts/tuner_study.py``); and the policy's
+domain-guard boxes, ``ddpg_<preset>.guard.json`` (as ``tv guard`` makes them, on the run's
+training distribution; shipped for both presets since session 13, docs/results.md).
 
 Usage: ``python scripts/ship_tuner.py --preset envelope --run RUN --ga GA.json --study S.json``
 """
@@ -21,11 +20,6 @@ from tv_controller.params import load_controller_params
 from tv_rl_tuner.domain_guard import calibrate_boxes, guard_path
 from tv_rl_tuner.shipped import POLICY_DIR, ga_path
 from tv_rl_tuner.tuners import DeployedPolicyTuner
-
-#: The presets whose shipped policy carries its domain-guard boxes: the guard costs their
-#: policies no validation win (``paper`` since session 13: the policy shipped before lost one
-#: behind it; docs/results.md, "The domain guard for this preset's policy")
-GUARDED_PRESETS = ("envelope", "paper")
 
 
 def main() -> int:
@@ -58,10 +52,6 @@ def main() -> int:
     if args.ga is not None:
         shutil.copyfile(args.ga, ga_path(args.preset))
     shipped = POLICY_DIR / f"ddpg_{args.preset}.pt"
-    if args.preset not in GUARDED_PRESETS:
-        guard_path(shipped).unlink(missing_ok=True)  # a stale file would be used by the nodes
-        print(f"shipped {args.run} as {shipped} (no domain guard for preset {args.preset})")
-        return 0
     env = cfg.get("env") or {}
     calibrate_boxes(DeployedPolicyTuner.from_checkpoint(shipped),
                     load_controller_params(args.preset), mu_range=env.get("mu_range"),

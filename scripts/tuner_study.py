@@ -45,6 +45,7 @@ from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
 from tv_rl_tuner.env.objective import RELATIVE_TERMS
 from tv_rl_tuner.env.spaces import OBSERVATIONS, observation_name
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, validation_conditions, versus_manual
+from tv_rl_tuner.rl.ddpg import DDPGConfig
 from tv_rl_tuner.tuners import PolicyTuner, Tuner
 
 
@@ -128,7 +129,7 @@ def main() -> int:
                    "reward_scale": cfg["ddpg"]["reward_scale"],
                    "noise_sigma": cfg["ddpg"]["noise_sigma"],
                    "noise_sigma_decay": cfg["ddpg"]["noise_sigma_decay"],
-                   "gamma": cfg["ddpg"].get("gamma", 0.99),  # DDPGConfig's (the paper's)
+                   "gamma": cfg["ddpg"].get("gamma", DDPGConfig.gamma),
                    "initial_action": cfg["ddpg"].get("initial_action"),
                    "observation": observation_name(cfg["ddpg"]["obs_scale"]) or "custom",
                    "mu_range": (cfg.get("env") or {}).get("mu_range", list(MU_RANGE)),
