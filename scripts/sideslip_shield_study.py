@@ -46,15 +46,15 @@ def condition_sets() -> dict[str, list[EvalCondition]]:
 
 def counts(policy: Path, preset: str, conds: list[EvalCondition],
            loop: ClosedLoop | None) -> dict:
-    """Wins, max |e_x| / max |β| / RMS e_y ≤ manual and the mean max |e_x| ratio on ``conds``
-    (`tuner_study.validate`; the policy on ``loop``, None: without the shield)."""
+    """Wins, max |e_x| / max |β| / RMS e_y ≤ manual and the mean and worst max |e_x| ratio on
+    ``conds`` (`tuner_study.validate`; the policy on ``loop``, None: without the shield)."""
     v = validate(policy, preset, conds, loop)
     rows = v["rows"]
     return {"wins": v["wins"], "ex_le_manual": sum(r["ex_le_manual"] for r in rows),
             "beta_le_manual": sum(r["dbeta_deg"] <= 0 for r in rows),
             "ey_le_manual": sum(r["drms_ey"] <= 0 for r in rows),
             "shield_periods": sum(r["shield_periods"] for r in rows),
-            "mean_ex_ratio": v["mean_ex_ratio"]}
+            "mean_ex_ratio": v["mean_ex_ratio"], "worst_ex_ratio": v["worst_ex_ratio"]}
 
 
 def policy_file(path: Path) -> Path:

@@ -76,6 +76,7 @@ def validate_tuner(tuner: Tuner, preset: str, conditions: list[EvalCondition],
                          [manual_metrics(preset, cond) for cond in conditions])
     return {"wins": sum(r["win"] for r in rows), "n": len(rows),
             "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in rows])),
+            "worst_ex_ratio": float(max(r["ex_ratio"] for r in rows)),
             "worst_dbeta_deg": float(max(r["dbeta_deg"] for r in rows)),
             "worst_drms_ey": float(max(r["drms_ey"] for r in rows)),
             "spins": sum(r["terminated"] for r in rows), "rows": rows}

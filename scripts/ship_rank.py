@@ -1,0 +1,101 @@
+#!/usr/bin/env python3
+"""Shipping rule v2 (docs/study/shipping_worst_ratio_rule.txt): rank candidate policies of one
+preset on the two validation sets drawn from the training distribution, never the test table.
+
+Each candidate's policy alone (no shield, no guard) runs the standard validation set (μ U[0.4,
+0.6] × v0 U[80, 130] km/h) and the low-μ set (μ U[0.40, 0.45]), 40 conditions with fixed seeds,
+next to the manual weights (`sideslip_shield_study.counts`). Ranked by (1) wins of the 40 (max
+|e_x|, max |β| and RMS e_y each ≤ manual, no spin), most first; (2) the worst max |e_x| ratio to
+manual over the 40, lowest first: one large loss now counts against a run, where the rule before
+(standard set: wins, then the mean ratio) saw one lost win; (3) the standard set's mean max
+|e_x| ratio. For the first ranked, the domain guard as shipped (`calibrate_boxes`' default
+margin, both halves): it is adopted iff behind it the policy keeps every one of its wins.
+
+Usage: ``python scripts/ship_rank.py SWEEP_OR_POLICY… --controller-params paper
+[--json docs/study/shipping_paper.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from edge_validation import runs_below
+from sideslip_shield_study import condition_sets, counts
+from tqdm import tqdm
+from tuner_study import validate_tuner
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_boxes
+from tv_rl_tuner.tuners import DeployedPolicyTuner
+
+
+def rank_key(row: dict) -> tuple[float, float, float]:
+    """Most wins of the 40, then the lowest worst ratio, then the lowest standard mean ratio."""
+    return (-row["wins"], row["worst_ex_ratio"], row["validation"]["mean_ex_ratio"])
+
+
+def score(policy: Path, preset: str, sets: dict) -> dict:
+    """The policy alone on every set, and the rule's three keys."""
+    row: dict = {"policy": str(policy)}
+    for name, conds in sets.items():
+        row[name] = counts(policy, preset, conds, None)
+    row["wins"] = sum(row[name]["wins"] for name in sets)
+    row["worst_ex_ratio"] = max(row[name]["worst_ex_ratio"] for name in sets)
+    return row
+
+
+def guard_keeps_wins(policy: Path, preset: str, sets: dict, wins: int) -> dict:
+    """Wins behind the shipped-style domain guard (both halves), against ``wins`` without it."""
+    cp = load_controller_params(preset)
+    tuner = DeployedPolicyTuner.from_checkpoint(policy)
+    boxes = calibrate_boxes(tuner, cp, preset_name=preset)
+    loop = ClosedLoop(controller_params=cp)
+    loop.set_in_period_guard(boxes.step)
+    guarded = GuardedTuner(tuner, boxes.period)
+    per_set = {name: validate_tuner(guarded, preset, conds, loop) for name, conds in sets.items()}
+    guarded_wins = sum(v["wins"] for v in per_set.values())
+    return {"wins": guarded_wins, "adopted": guarded_wins >= wins,
+            "periods_replaced": guarded.replaced, "periods": guarded.periods,
+            **{name: {k: v[k] for k in ("wins", "mean_ex_ratio", "worst_ex_ratio")}
+               for name, v in per_set.items()}}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("candidates", type=Path, nargs="+", help="tv sweep folders or policy files")
+    ap.add_argument("--controller-params", default="paper", help="the candidates' preset")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    found = {c: runs_below(c) for c in args.candidates}
+    for c, policies in found.items():
+        if not policies:
+            ap.error(f"no policy file at or below {c}")
+    sets = condition_sets()
+    policies = [p for ps in found.values() for p in ps]
+    rows = sorted((score(p, args.controller_params, sets)
+                   for p in tqdm(policies, desc="candidates", unit="policy")), key=rank_key)
+    n = sum(len(c) for c in sets.values())
+    for i, r in enumerate(rows, 1):
+        print(f"{i:2d}. {r['wins']:2d}/{n} wins, worst ratio {r['worst_ex_ratio']:.3f}, "
+              f"standard mean {r['validation']['mean_ex_ratio']:.3f}  {r['policy']}")
+    best = rows[0]
+    guard = guard_keeps_wins(Path(best["policy"]), args.controller_params, sets, best["wins"])
+    print(f"first: {best['policy']}; behind the domain guard {guard['wins']}/{n} wins "
+          f"({guard['periods_replaced']} of {guard['periods']} periods manual): guard "
+          f"{'adopted' if guard['adopted'] else 'not adopted'}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(
+            {"rule": "docs/study/shipping_worst_ratio_rule.txt",
+             "controller_params": args.controller_params, "sets": list(sets), "ranked": rows,
+             "first": best["policy"], "guard": guard}, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
