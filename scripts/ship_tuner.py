@@ -7,6 +7,7 @@ domain-guard boxes, ``ddpg_<preset>.guard.json`` (as ``tv guard`` makes them, on
 training distribution; shipped for both presets since session 13, docs/results.md).
 
 Usage: ``python scripts/ship_tuner.py --preset envelope --run RUN --ga GA.json --study S.json``
+(``--rank R.json`` instead of ``--study``: chosen by `ship_rank.py`'s rule, recorded as such)
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ def main() -> int:
     ap.add_argument("--run", type=Path, required=True, help="tv train / tv sweep run folder")
     ap.add_argument("--ga", type=Path, default=None, help="tv ga result JSON")
     ap.add_argument("--study", type=Path, default=None, help="scripts/tuner_study.py --json")
+    ap.add_argument("--rank", type=Path, default=None,
+                    help="scripts/ship_rank.py --json: chosen by that rule (its row is recorded)")
     args = ap.parse_args()
     cfg = json.loads((args.run / "config.json").read_text())
     if str(cfg.get("controller_params") or "paper") != args.preset:
@@ -48,6 +51,18 @@ def main() -> int:
             "chosen_by": "scripts/tuner_study.py: most validation wins, then the lowest mean "
                          "max|e_x| ratio (validation conditions only, never the test table)",
             "validation": validation}
+    if args.rank is not None:
+        rank = json.loads(args.rank.read_text())
+        row = next((r for r in rank["ranked"] if Path(r["policy"]) == args.run / "policy.pt"),
+                   None)
+        if row is None:
+            ap.error(f"{args.run} is not among the candidates of {args.rank}")
+        meta["chosen_by"] = (f"scripts/ship_rank.py ({rank['rule']}): most wins on the "
+                             f"validation sets {', '.join(rank['sets'])}, then the lowest worst "
+                             "max|e_x| ratio, then the lowest standard mean ratio (validation "
+                             "conditions only, never the test table)")
+        meta["rank"] = {"place": rank["ranked"].index(row) + 1, "of": len(rank["ranked"]),
+                        **{k: v for k, v in row.items() if k != "policy"}}
     (POLICY_DIR / f"ddpg_{args.preset}.json").write_text(json.dumps(meta, indent=1) + "\n")
     if args.ga is not None:
         shutil.copyfile(args.ga, ga_path(args.preset))
