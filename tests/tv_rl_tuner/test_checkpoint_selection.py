@@ -1,6 +1,7 @@
 """Checkpoint selection of ``tv train`` (`tv_rl_tuner.training.selection`)."""
 
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -100,6 +101,27 @@ def test_offer_keeps_the_best_and_leaves_the_agent_alone():
     sel.offer(3, chosen)
     assert sel.best.episode == 3
     assert [s.episode for s in sel.scores] == [1, 2, 3]
+
+
+def test_background_scoring_is_offer_on_the_actor_of_that_moment():
+    sync = CheckpointSelector(ClosedLoop(), CONDS, every=1, start=1, keep_all=True)
+    background = CheckpointSelector(ClosedLoop(), CONDS, every=1, start=1, keep_all=True)
+    agent = constant_agent(45.0)
+    expected = [sync.offer(1, agent)]
+    background.offer_in_background(1, agent)
+    with torch.no_grad():  # the training goes on: the scoring must not see this
+        agent.actor.net[-1].bias.add_(0.3)
+    expected.append(sync.offer(2, agent))
+    background.offer_in_background(2, agent)
+    background.wait()
+    assert expected[0].mean_ex_ratio != expected[1].mean_ex_ratio
+    assert background.scores == expected
+    assert background.best == sync.best
+    for episode in (1, 2):
+        assert all(torch.equal(a, b) for a, b in zip(
+            background.candidate_states[episode].values(),
+            sync.candidate_states[episode].values(), strict=True))
+    assert not [t for t in threading.enumerate() if t.name.startswith("tv-selection")]
 
 
 def test_training_is_the_same_with_selection_and_policy_is_the_chosen_actor(tmp_path):

@@ -244,6 +244,35 @@ def test_adam_kernel_equals_fused_adam_step():
         assert all(torch.equal(v, fast_state["state"][i][k]) for k, v in state.items())
 
 
+def test_adam_kernel_steps_the_state_a_load_state_dict_brings():
+    torch.manual_seed(1)
+    ref, fast = Critic(3, 2, hidden=8), Critic(3, 2, hidden=8)
+    fast.load_state_dict(ref.state_dict())
+    ref_optim, fast_optim = make_adam(ref, 1e-2, 0.1), make_adam(fast, 1e-2, 0.1)
+    kernel = AdamKernel(fast_optim, list(fast.parameters()))
+    other = Critic(3, 2, hidden=8)
+    other_optim = make_adam(other, 1e-2, 0.1)
+    for p in other.parameters():
+        p.grad = torch.randn_like(p)
+    other_optim.step()
+    for step in range(6):
+        if step == 3:  # mid-run, both optimisers take another run's state (a resumed run)
+            # (copies: load_state_dict keeps the given tensors, so the two would share them)
+            ref_optim.load_state_dict(copy.deepcopy(other_optim.state_dict()))
+            fast_optim.load_state_dict(copy.deepcopy(other_optim.state_dict()))
+        grads = [torch.randn_like(p) for p in ref.parameters()]
+        for p, g in zip(ref.parameters(), grads, strict=True):
+            p.grad = g.clone()
+        ref_optim.step()
+        kernel.step(grads)
+    for a, b in zip(ref.parameters(), fast.parameters(), strict=True):
+        assert torch.equal(a, b)
+    ref_state, fast_state = ref_optim.state_dict()["state"], fast_optim.state_dict()["state"]
+    assert ref_state[0]["step"] == 4  # the loaded run's 1 + 3 since
+    for i, state in ref_state.items():
+        assert all(torch.equal(v, fast_state[i][k]) for k, v in state.items())
+
+
 def test_adam_kernel_refuses_unsupported_variants():
     critic = Critic(3, 2, hidden=8)
     optim = torch.optim.Adam(critic.parameters(), amsgrad=True, fused=True)

@@ -207,26 +207,25 @@ class AdamKernel:
         position = {id(p): i for i, p in enumerate(params)}
         # Param groups are replaced by load_state_dict, their params lists (and order) are not.
         self._index = [[position[id(p)] for p in g["params"]] for g in optim.param_groups]
+        self._lists: tuple[Any, ...] | None = None  # the state tensors' lists, see _state_lists
 
     def step(self, grads: Sequence[torch.Tensor]) -> None:
         """One Adam step with ``grads[i]`` the gradient of ``params[i]``."""
         groups = self.optim.param_groups
-        states = [[self._state(p) for p in group["params"]] for group in groups]
-        steps = [[s["step"] for s in group_states] for group_states in states]
-        all_steps = [step for group_steps in steps for step in group_steps]
-        torch._foreach_add_(all_steps, [self._one] * len(all_steps))
-        for group, index, group_states, group_steps in zip(
-            groups, self._index, states, steps, strict=True
+        all_steps, ones, per_group = self._state_lists()
+        torch._foreach_add_(all_steps, ones)
+        for group, index, (steps, exp_avgs, exp_avg_sqs) in zip(
+            groups, self._index, per_group, strict=True
         ):
             _check_plain_fused_adam(group)
             beta1, beta2 = group["betas"]
             torch._fused_adam_(
                 group["params"],
                 [grads[i] for i in index],
-                [s["exp_avg"] for s in group_states],
-                [s["exp_avg_sq"] for s in group_states],
+                exp_avgs,
+                exp_avg_sqs,
                 [],
-                group_steps,
+                steps,
                 amsgrad=False,
                 lr=group["lr"],
                 beta1=beta1,
@@ -235,6 +234,21 @@ class AdamKernel:
                 eps=group["eps"],
                 maximize=False,
             )
+
+    def _state_lists(self) -> tuple[Any, ...]:
+        """(every step counter, as many ones, per group (steps, exp_avgs, exp_avg_sqs)): the
+        lists of ``optim.state``'s tensors, built once per state object (``load_state_dict``
+        replaces it; the fused kernel updates the tensors in place)."""
+        state = self.optim.state
+        if self._lists is None or self._lists[0] is not state:
+            per_group = []
+            for group in self.optim.param_groups:
+                states = [self._state(p) for p in group["params"]]
+                per_group.append(tuple([s[k] for s in states]
+                                       for k in ("step", "exp_avg", "exp_avg_sq")))
+            all_steps = [step for steps, _, _ in per_group for step in steps]
+            self._lists = (state, all_steps, [self._one] * len(all_steps), per_group)
+        return self._lists[1:]
 
     def _state(self, p: torch.Tensor) -> dict[str, torch.Tensor]:
         """Adam's state of ``p``, initialised as ``Adam._init_group`` does for fused Adam."""
@@ -364,7 +378,9 @@ class DDPGAgent:
         if explore:
             if weights.shape != self.noise.shape:
                 raise ValueError(f"act: expected {self.noise.shape[0]} observations for noise")
-            weights = clip_weights(weights + self.noise.sample(), c.action_low, c.action_high)
+            # = clip_weights (np.clip), without its Python overhead
+            weights = np.minimum(np.maximum(weights + self.noise.sample(), c.action_low),
+                                 c.action_high)
         return weights[0] if obs.ndim == 1 else weights
 
     def reset_noise(self, mask: ArrayLike | None = None) -> None:

@@ -7,7 +7,8 @@ Besides the ``nn.Module`` forward (autograd), :func:`mlp_forward`, :func:`mlp_pa
 :func:`mlp_input_grad` are a hand-written forward/backward of :func:`mlp` on its live parameters
 (see :func:`linear_layers`). The DDPG update uses them: with ~30 tiny ops per pass, autograd's
 per-op bookkeeping cost more than the arithmetic. The forward is the same ATen ops as
-``nn.Linear``/``nn.ReLU`` (``addmm``, ``relu``), so it gives bit-identical outputs; the backward
+``nn.Linear``/``nn.ReLU`` (``F.linear`` is ``addmm(b, x, W.t())`` for a 2-D input, in C++:
+one Python call fewer per layer), so it gives bit-identical outputs; the backward
 computes the same products autograd would, possibly in a different floating-point order.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -83,7 +85,7 @@ def mlp_forward(layers: Layers, x: torch.Tensor) -> list[torch.Tensor]:
     activations = [x]
     last = len(layers) - 1
     for i, layer in enumerate(layers):
-        z = torch.addmm(layer.bias, activations[-1], layer.weight.t())  # = nn.Linear
+        z = F.linear(activations[-1], layer.weight, layer.bias)  # = nn.Linear
         activations.append(z if i == last else z.relu_())
     return activations
 

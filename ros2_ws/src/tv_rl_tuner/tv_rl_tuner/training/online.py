@@ -164,8 +164,9 @@ class EpisodeRecord:
 @dataclass
 class Timing:
     """Wall-clock split of a training run, s: simulation (env reset + step), agent act (actor
-    forward + noise), learning (store + gradient steps), checkpoint selection and the rest
-    (loop, callbacks)."""
+    forward + noise), learning (store + gradient steps), checkpoint selection (what the
+    training loop waits for it: copying the candidates, and the scoring still running at the
+    end; the scoring itself runs in a worker thread) and the rest (loop, callbacks)."""
 
     total_s: float = 0.0
     sim_s: float = 0.0
@@ -270,13 +271,20 @@ def train(
             result.records.append(record)
             if selector is not None and selector.wants(episode, episodes):
                 t0 = time.perf_counter()
-                selector.offer(episode, agent)
+                selector.offer_in_background(episode, agent)
                 result.timing.select_s += time.perf_counter() - t0
             result.timing.total_s = time.perf_counter() - t_start
             if on_episode is not None:
                 on_episode(record, result)
     except KeyboardInterrupt:
         result.interrupted = True
+    if selector is not None:
+        t0 = time.perf_counter()
+        try:
+            selector.wait()
+        except KeyboardInterrupt:
+            result.interrupted = True
+        result.timing.select_s += time.perf_counter() - t0
     result.timing.total_s = time.perf_counter() - t_start
     return result
 

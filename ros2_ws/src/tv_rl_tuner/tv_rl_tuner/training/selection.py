@@ -17,13 +17,16 @@ as it is deployed with the envelope preset — `tv train --select-shield`).
 Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per candidate alone
 (2.9 s for the five of ``tv bench train``, the paper preset), ~1.3 s behind the shield: ~12 s for
 the nine candidates of the envelope preset's default (``tv train``: 52.6 s in all); nothing is
-evaluated before ``start``. An interrupted run keeps the best candidate scored so far (the final
-actor if there is none).
+evaluated before ``start``. `train` scores each candidate in a worker thread
+(`CheckpointSelector.offer_in_background`) while the training goes on, so a run waits only for
+the last one. An interrupted run keeps the best candidate scored so far (the final actor if there
+is none).
 """
 
 from __future__ import annotations
 
 import copy
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,6 +42,15 @@ from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
 SELECTION_SEED = 2468
 #: number of selection conditions
 SELECTION_N = 20
+
+
+def _same_flush_denormal(flush: bool) -> None:
+    """Worker-thread initialiser: flush-to-zero as the learner set it (the MXCSR is per thread;
+    a new thread inherits its creator's, this makes it explicit)."""
+    if flush:
+        import torch
+
+        torch.set_flush_denormal(True)
 
 
 def selection_conditions(mu_range: tuple[float, float] = MU_RANGE,
@@ -99,6 +111,8 @@ class CheckpointSelector:
     best_actor_state: dict[str, Any] | None = field(default=None, repr=False)
     candidate_states: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
     _manual: list[Any] | None = field(default=None, repr=False)
+    _worker: ThreadPoolExecutor | None = field(default=None, repr=False)
+    _pending: list[Future[Score]] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
         candidates(1, self.every, self.start)  # an invalid schedule fails before training
@@ -124,8 +138,41 @@ class CheckpointSelector:
 
     def offer(self, episode: int, agent: Any) -> Score:
         """Score the agent's greedy actor at ``episode``; keep a copy of it if it is the best."""
-        c = agent.config
         actor = copy.deepcopy(agent.actor)  # the agent's own actor is left as it is
+        return self._score_and_keep(episode, actor, agent.config)
+
+    def offer_in_background(self, episode: int, agent: Any) -> Future[Score]:
+        """`offer`, scored in a worker thread while the caller trains on: the actor is copied
+        now, the candidates are scored one at a time in the order offered, with the caller's
+        flush-to-zero setting, so the scores and the kept actors are `offer`'s. The kernels
+        release the GIL, so the scoring takes the second core. Call `wait` before reading
+        `scores`, `best` or the kept actors."""
+        actor = copy.deepcopy(agent.actor)
+        if self._worker is None:
+            self._worker = ThreadPoolExecutor(
+                1, thread_name_prefix="tv-selection", initializer=_same_flush_denormal,
+                initargs=(bool(agent.config.flush_denormal),))
+        future = self._worker.submit(self._score_and_keep, episode, actor, agent.config)
+        self._pending.append(future)
+        return future
+
+    def wait(self) -> None:
+        """Finish the background scorings (a scoring's error is raised here) and stop the
+        worker thread; interrupted (Ctrl-C), the candidates not yet started are dropped."""
+        pending, self._pending = self._pending, []
+        worker, self._worker = self._worker, None
+        try:
+            for future in pending:
+                future.result()
+        except BaseException:
+            if worker is not None:
+                worker.shutdown(wait=False, cancel_futures=True)
+            raise
+        if worker is not None:
+            worker.shutdown(wait=True)
+
+    def _score_and_keep(self, episode: int, actor: Any, c: Any) -> Score:
+        """Score ``actor`` (a private copy) with ``c``'s scalings; keep it if it is the best."""
         s = self.score(actor, (c.obs_scale, c.obs_offset), (c.action_low, c.action_high),
                        episode)
         best = self.best
