@@ -10,6 +10,10 @@ manual over the 40, lowest first: one large loss now counts against a run, where
 (standard set: wins, then the mean ratio) saw one lost win; (3) the standard set's mean max
 |e_x| ratio. For the first ranked, the domain guard as shipped (`calibrate_boxes`' default
 margin, both halves): it is adopted iff behind it the policy keeps every one of its wins.
+``--standard-inputs`` (rule v3, docs/study/shipping_standard_inputs_rule.txt): each candidate also
+runs on `StandardInputLoop` (what the nodes get from a stack's IMU and odometry) against the manual
+weights there, and a condition counts as won only if it is won on both inputs; the worst ratio is
+then over both.
 
 Usage: ``python scripts/ship_rank.py SWEEP_OR_POLICY… --controller-params paper
 [--json docs/study/shipping_paper.json]``
@@ -21,15 +25,19 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 from edge_validation import runs_below
 from sideslip_shield_study import condition_sets, counts
 from tqdm import tqdm
-from tuner_study import validate_tuner
+from tuner_study import validate, validate_tuner
 
+from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
+from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_boxes
-from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_rl_tuner.evaluation.evaluate import versus_manual
+from tv_rl_tuner.tuners import DeployedPolicyTuner, PolicyTuner
 
 
 def rank_key(row: dict) -> tuple[float, float, float]:
@@ -37,18 +45,44 @@ def rank_key(row: dict) -> tuple[float, float, float]:
     return (-row["wins"], row["worst_ex_ratio"], row["validation"]["mean_ex_ratio"])
 
 
-def score(policy: Path, preset: str, sets: dict) -> dict:
-    """The policy alone on every set, and the rule's three keys."""
+def standard_references(preset: str, sets: dict) -> dict:
+    """Per set: a `StandardInputLoop` of ``preset`` (node defaults) and the manual runs on it."""
+    out = {}
+    for name, conds in sets.items():
+        loop = StandardInputLoop(controller_params=load_controller_params(preset))
+        out[name] = (loop, [loop.run(c.mu, kmh_to_mps(c.v0_kmh), c.scenario)[1] for c in conds])
+    return out
+
+
+def score(policy: Path, preset: str, sets: dict, standard: dict | None = None) -> dict:
+    """The policy alone on every set, and the rule's three keys; with ``standard``
+    (`standard_references`) also on standard inputs, a condition then won iff won on both (v3)."""
     row: dict = {"policy": str(policy)}
     for name, conds in sets.items():
         row[name] = counts(policy, preset, conds, None)
-    row["wins"] = sum(row[name]["wins"] for name in sets)
+    row["wins"] = row["tyre_force_wins"] = sum(row[name]["wins"] for name in sets)
     row["worst_ex_ratio"] = max(row[name]["worst_ex_ratio"] for name in sets)
+    if standard is not None:
+        tuner = PolicyTuner.from_checkpoint(policy)
+        row["wins"], worst = 0, [row["worst_ex_ratio"]]
+        for name, conds in sets.items():
+            tyre = validate(policy, preset, conds)["rows"]
+            loop, manual = standard[name]
+            std = versus_manual(loop, tuner, conds, manual)
+            both = sum(a["win"] and b["win"] for a, b in zip(tyre, std, strict=True))
+            worst.append(max(r["ex_ratio"] for r in std))
+            row[name]["standard_inputs"] = {
+                "wins": sum(r["win"] for r in std), "wins_on_both": both,
+                "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in std])),
+                "worst_ex_ratio": worst[-1]}
+            row["wins"] += both
+        row["worst_ex_ratio"] = max(worst)
     return row
 
 
 def guard_keeps_wins(policy: Path, preset: str, sets: dict, wins: int) -> dict:
-    """Wins behind the shipped-style domain guard (both halves), against ``wins`` without it."""
+    """Wins (tyre forces) behind the shipped-style domain guard (both halves), against ``wins``
+    without it."""
     cp = load_controller_params(preset)
     tuner = DeployedPolicyTuner.from_checkpoint(policy)
     boxes = calibrate_boxes(tuner, cp, preset_name=preset)
@@ -68,6 +102,9 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("candidates", type=Path, nargs="+", help="tv sweep folders or policy files")
     ap.add_argument("--controller-params", default="paper", help="the candidates' preset")
+    ap.add_argument("--standard-inputs", action="store_true",
+                    help="rule v3 (docs/study/shipping_standard_inputs_rule.txt): a condition "
+                         "counts as won iff won on tyre forces and on standard inputs")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     found = {c: runs_below(c) for c in args.candidates}
@@ -76,21 +113,27 @@ def main() -> int:
             ap.error(f"no policy file at or below {c}")
     sets = condition_sets()
     policies = [p for ps in found.values() for p in ps]
-    rows = sorted((score(p, args.controller_params, sets)
+    standard = (standard_references(args.controller_params, sets) if args.standard_inputs
+                else None)
+    rows = sorted((score(p, args.controller_params, sets, standard)
                    for p in tqdm(policies, desc="candidates", unit="policy")), key=rank_key)
     n = sum(len(c) for c in sets.values())
     for i, r in enumerate(rows, 1):
         print(f"{i:2d}. {r['wins']:2d}/{n} wins, worst ratio {r['worst_ex_ratio']:.3f}, "
               f"standard mean {r['validation']['mean_ex_ratio']:.3f}  {r['policy']}")
     best = rows[0]
-    guard = guard_keeps_wins(Path(best["policy"]), args.controller_params, sets, best["wins"])
-    print(f"first: {best['policy']}; behind the domain guard {guard['wins']}/{n} wins "
+    guard = guard_keeps_wins(Path(best["policy"]), args.controller_params, sets,
+                             best["tyre_force_wins"])
+    print(f"first: {best['policy']}; behind the domain guard {guard['wins']}/{n} wins (of "
+          f"{best['tyre_force_wins']} on tyre forces alone) "
           f"({guard['periods_replaced']} of {guard['periods']} periods manual): guard "
           f"{'adopted' if guard['adopted'] else 'not adopted'}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(
-            {"rule": "docs/study/shipping_worst_ratio_rule.txt",
+            {"rule": ("docs/study/shipping_standard_inputs_rule.txt" if args.standard_inputs
+                      else "docs/study/shipping_worst_ratio_rule.txt"),
+             "standard_inputs": args.standard_inputs,
              "controller_params": args.controller_params, "sets": list(sets), "ranked": rows,
              "first": best["policy"], "guard": guard}, indent=1) + "\n")
         print(f"wrote {args.json}")
