@@ -14,8 +14,11 @@ max |e_x| ratio. The three edge sets of `edge_validation.py` are reported beside
 on. ``--ship`` copies the chosen result to ``tv_rl_tuner/policies/ga_<preset>.json`` with the
 validation line that chose it.
 
+``--rule v2`` ranks as the DDPG policy's shipping rule v2 does (docs/study/ga_worst_ratio_rule.txt):
+wins on the 40 conditions of the standard and low-μ sets, then the worst max |e_x| ratio.
+
 Usage: ``python scripts/ga_study.py --controller-params envelope --seeds 0-4 --out runs/ga-envelope
-[--json docs/study/ga_envelope.json] [--ship]``
+[--json docs/study/ga_envelope.json] [--rule v1|v2] [--ship]``
 """
 
 from __future__ import annotations
@@ -40,6 +43,21 @@ from tv_rl_tuner.tuners import load_ga_result
 RULE = ("scripts/ga_study.py: most validation wins without a trade, then the lowest mean "
         "max|e_x| ratio, over the seeds of tv ga (validation conditions only, never the test "
         "table)")
+#: ``--rule v2`` (docs/study/ga_worst_ratio_rule.txt): the DDPG policy's shipping rule v2
+RULE_V2 = ("scripts/ga_study.py --rule v2 (docs/study/ga_worst_ratio_rule.txt): most wins "
+           "without a trade on the standard and low-mu validation sets (40 conditions), then the "
+           "lowest worst max|e_x| ratio over them, then the lowest standard mean ratio, over the "
+           "seeds of tv ga (validation conditions only, never the test table)")
+INSIDE = ("validation", "validation_low_mu")  # the sets drawn from the training distribution
+
+
+def rank_key(run: dict, rule: str) -> tuple[float, ...]:
+    """Larger is better: v1 the standard set's wins, then the lower mean ratio; v2 the wins of
+    the 40 in-distribution conditions, then the lower worst ratio, then the lower mean ratio."""
+    if rule == "v1":
+        return (run["validation"]["wins"], -run["validation"]["mean_ex_ratio"])
+    return (sum(run[n]["wins"] for n in INSIDE), -max(run[n]["worst_ex_ratio"] for n in INSIDE),
+            -run["validation"]["mean_ex_ratio"])
 
 
 def score(result: Path, preset: str, conds: list[EvalCondition]) -> dict:
@@ -59,6 +77,9 @@ def main() -> int:
     ap.add_argument("--seeds", default="0-4", help="GA seeds: 0-4, 0,3,7 (default 0-4)")
     ap.add_argument("--out", type=Path, required=True, help="folder of the tv ga results")
     ap.add_argument("--json", type=Path, default=None, help="write the study here")
+    ap.add_argument("--rule", choices=("v1", "v2"), default="v1",
+                    help="v1: the standard set's wins, then the mean ratio (session 10); v2: "
+                         "the 40 in-distribution conditions' wins, then the worst ratio")
     ap.add_argument("--ship", action="store_true",
                     help="copy the chosen result to tv_rl_tuner/policies/ga_<preset>.json")
     args = ap.parse_args()
@@ -86,15 +107,16 @@ def main() -> int:
         data = json.loads(path.read_text())
         runs.append({"seed": seed, "result": str(path), "w_df": data["best_w_df"],
                      **{name: score(path, preset, conds) for name, conds in sets.items()}})
-    best = max(runs, key=lambda r: (r["validation"]["wins"], -r["validation"]["mean_ex_ratio"]))
+    best = max(runs, key=lambda r: rank_key(r, args.rule))
+    rule = RULE if args.rule == "v1" else RULE_V2
     for r in runs:
         mark = "*" if r is best else " "
         print(f"{mark} seed {r['seed']}: W_df [{', '.join(f'{w:.0f}' for w in r['w_df'])}]  "
               + ", ".join(f"{name} {r[name]['wins']} wins, ratio {r[name]['mean_ex_ratio']:.3f}"
-                          for name in sets))
+                          f" (worst {r[name]['worst_ex_ratio']:.3f})" for name in sets))
     median = {name: {k: statistics.median(r[name][k] for r in runs)
                      for k in ("wins", "ex_le_manual", "mean_ex_ratio")} for name in sets}
-    study = {"controller_params": preset, "rule": RULE, "seeds": seeds, "chosen": best["seed"],
+    study = {"controller_params": preset, "rule": rule, "seeds": seeds, "chosen": best["seed"],
              "median": median, "runs": runs}
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -102,7 +124,7 @@ def main() -> int:
         print(f"wrote {args.json}")
     if args.ship:
         data = json.loads(Path(best["result"]).read_text())
-        data["chosen_by"] = RULE
+        data["chosen_by"] = rule
         data["validation"] = {k: best[k] for k in ("seed", *sets)}
         target = ga_path(preset)
         target.write_text(json.dumps(data, indent=2) + "\n")
