@@ -1,0 +1,77 @@
+#!/usr/bin/env python3
+"""A shipped policy on standard inputs, alone and behind its domain guard (both halves), against
+the manual weights on the same inputs: the paper's 13 distinct test conditions, in-process
+(`StandardInputLoop`, which the standard-input graph equals bit for bit). Reported, not chosen on.
+
+The guard is the policy's shipped ``.guard.json`` (boxes calibrated on tyre-force runs): the
+tuner's half (`GuardedTuner`) replaces agent periods, the controller's half
+(`set_in_period_guard`) control steps — what ``tv launch --inputs standard --weights policy
+--domain-guard`` deploys.
+
+Usage: ``python scripts/standard_inputs_guard_check.py --controller-params paper
+[--policy P.pt] [--json docs/study/standard_inputs_guard_paper.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from tv_common.units import kmh_to_mps
+from tv_controller.params import load_controller_params
+from tv_controller.standard_loop import StandardInputLoop
+from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
+from tv_rl_tuner.evaluation.evaluate import make_grid
+from tv_rl_tuner.shipped import shipped_policy
+from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--controller-params", default="paper")
+    ap.add_argument("--policy", type=Path, default=None, help="default: the preset's shipped one")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    path = args.policy or shipped_policy(args.controller_params)
+    if not guard_path(path).is_file():
+        ap.error(f"no guard file next to {path} ({guard_path(path)}): run tv guard first")
+    policy = DeployedPolicyTuner.from_checkpoint(path)
+    boxes = GuardBoxes.load(guard_path(path))
+    cp = load_controller_params(args.controller_params)
+    plain = StandardInputLoop(controller_params=cp)
+    guarded = StandardInputLoop(controller_params=cp)
+    guarded.set_in_period_guard(boxes.step)
+    rows = []
+    for cond in make_grid("paper").conditions():
+        if cond.scenario != "paper" or any(r["key"] == cond.key for r in rows):
+            continue
+        v0 = kmh_to_mps(cond.v0_kmh)
+        _, manual = plain.run(cond.mu, v0, "paper")
+        _, alone = plain.run(cond.mu, v0, "paper", w_df=schedule(policy))
+        tuner = GuardedTuner(policy, boxes.period)
+        _, behind = guarded.run(cond.mu, v0, "paper", w_df=schedule(tuner))
+        rows.append({"key": cond.key, "mu": cond.mu, "v0_kmh": cond.v0_kmh,
+                     "manual_max_abs_ex": manual.max_abs_ex, "policy_max_abs_ex": alone.max_abs_ex,
+                     "guarded_max_abs_ex": behind.max_abs_ex,
+                     "guarded_dbeta_deg": behind.max_abs_beta_deg - manual.max_abs_beta_deg,
+                     "periods_replaced": tuner.replaced, "steps_replaced": guarded.guard_steps})
+        r = rows[-1]
+        print(f"μ {cond.mu:<4} {cond.v0_kmh:5.0f} km/h  max|e_x| manual {manual.max_abs_ex:7.1f}"
+              f"  policy {alone.max_abs_ex:7.1f}  guarded {behind.max_abs_ex:7.1f} N "
+              f"({r['periods_replaced']} periods, {r['steps_replaced']} steps manual)")
+    alone_worse = sum(r["policy_max_abs_ex"] > r["manual_max_abs_ex"] for r in rows)
+    guarded_worse = sum(r["guarded_max_abs_ex"] > r["manual_max_abs_ex"] for r in rows)
+    print(f"above manual's max|e_x| on standard inputs: policy alone {alone_worse} of {len(rows)},"
+          f" behind the guard {guarded_worse} of {len(rows)}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(
+            {"policy": str(path), "controller_params": args.controller_params, "rows": rows,
+             "policy_worse": alone_worse, "guarded_worse": guarded_worse}, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
