@@ -224,32 +224,42 @@ def test_hand_written_mlp_gradients_match_autograd():
     torch.testing.assert_close(grad_x, x.grad)
 
 
-def test_adam_kernel_equals_fused_adam_step():
-    torch.manual_seed(0)
+def _twin_critics_and_adams(seed: int):
+    """Two equal critics: one stepped by torch's fused Adam, one by `AdamKernel` on its own."""
+    torch.manual_seed(seed)
     ref, fast = Critic(3, 2, hidden=8), Critic(3, 2, hidden=8)
     fast.load_state_dict(ref.state_dict())
     ref_optim, fast_optim = make_adam(ref, 1e-2, 0.1), make_adam(fast, 1e-2, 0.1)
-    kernel = AdamKernel(fast_optim, list(fast.parameters()))
-    for _ in range(5):
-        grads = [torch.randn_like(p) for p in ref.parameters()]
-        for p, g in zip(ref.parameters(), grads, strict=True):
-            p.grad = g.clone()
-        ref_optim.step()
-        kernel.step(grads)
+    return ref, fast, ref_optim, fast_optim, AdamKernel(fast_optim, list(fast.parameters()))
+
+
+def _step_both(ref, ref_optim, kernel) -> None:
+    grads = [torch.randn_like(p) for p in ref.parameters()]
+    for p, g in zip(ref.parameters(), grads, strict=True):
+        p.grad = g.clone()
+    ref_optim.step()
+    kernel.step(grads)
+
+
+def _assert_same(ref, fast, ref_optim, fast_optim) -> dict:
     for a, b in zip(ref.parameters(), fast.parameters(), strict=True):
         assert torch.equal(a, b)
     ref_state, fast_state = ref_optim.state_dict(), fast_optim.state_dict()
     assert ref_state["param_groups"] == fast_state["param_groups"]
     for i, state in ref_state["state"].items():
         assert all(torch.equal(v, fast_state["state"][i][k]) for k, v in state.items())
+    return ref_state["state"]
+
+
+def test_adam_kernel_equals_fused_adam_step():
+    ref, fast, ref_optim, fast_optim, kernel = _twin_critics_and_adams(0)
+    for _ in range(5):
+        _step_both(ref, ref_optim, kernel)
+    _assert_same(ref, fast, ref_optim, fast_optim)
 
 
 def test_adam_kernel_steps_the_state_a_load_state_dict_brings():
-    torch.manual_seed(1)
-    ref, fast = Critic(3, 2, hidden=8), Critic(3, 2, hidden=8)
-    fast.load_state_dict(ref.state_dict())
-    ref_optim, fast_optim = make_adam(ref, 1e-2, 0.1), make_adam(fast, 1e-2, 0.1)
-    kernel = AdamKernel(fast_optim, list(fast.parameters()))
+    ref, fast, ref_optim, fast_optim, kernel = _twin_critics_and_adams(1)
     other = Critic(3, 2, hidden=8)
     other_optim = make_adam(other, 1e-2, 0.1)
     for p in other.parameters():
@@ -260,17 +270,9 @@ def test_adam_kernel_steps_the_state_a_load_state_dict_brings():
             # (copies: load_state_dict keeps the given tensors, so the two would share them)
             ref_optim.load_state_dict(copy.deepcopy(other_optim.state_dict()))
             fast_optim.load_state_dict(copy.deepcopy(other_optim.state_dict()))
-        grads = [torch.randn_like(p) for p in ref.parameters()]
-        for p, g in zip(ref.parameters(), grads, strict=True):
-            p.grad = g.clone()
-        ref_optim.step()
-        kernel.step(grads)
-    for a, b in zip(ref.parameters(), fast.parameters(), strict=True):
-        assert torch.equal(a, b)
-    ref_state, fast_state = ref_optim.state_dict()["state"], fast_optim.state_dict()["state"]
-    assert ref_state[0]["step"] == 4  # the loaded run's 1 + 3 since
-    for i, state in ref_state.items():
-        assert all(torch.equal(v, fast_state[i][k]) for k, v in state.items())
+        _step_both(ref, ref_optim, kernel)
+    state = _assert_same(ref, fast, ref_optim, fast_optim)
+    assert state[0]["step"] == 4  # the loaded run's 1 + 3 since
 
 
 def test_adam_kernel_refuses_unsupported_variants():
