@@ -36,6 +36,13 @@ def main() -> int:
     cfg = json.loads((args.run / "config.json").read_text())
     if str(cfg.get("controller_params") or "paper") != args.preset:
         ap.error(f"{args.run} was trained with preset {cfg.get('controller_params')!r}")
+    rank = row = None
+    if args.rank is not None:  # checked before anything is copied
+        rank = json.loads(args.rank.read_text())
+        row = next((r for r in rank["ranked"] if Path(r["policy"]) == args.run / "policy.pt"),
+                   None)
+        if row is None:
+            ap.error(f"{args.run} is not among the candidates of {args.rank}")
     shutil.copyfile(args.run / "policy.pt", POLICY_DIR / f"ddpg_{args.preset}.pt")
     validation = None
     if args.study is not None:
@@ -51,12 +58,7 @@ def main() -> int:
             "chosen_by": "scripts/tuner_study.py: most validation wins, then the lowest mean "
                          "max|e_x| ratio (validation conditions only, never the test table)",
             "validation": validation}
-    if args.rank is not None:
-        rank = json.loads(args.rank.read_text())
-        row = next((r for r in rank["ranked"] if Path(r["policy"]) == args.run / "policy.pt"),
-                   None)
-        if row is None:
-            ap.error(f"{args.run} is not among the candidates of {args.rank}")
+    if rank is not None:
         meta["chosen_by"] = (f"scripts/ship_rank.py ({rank['rule']}): most wins on the "
                              f"validation sets {', '.join(rank['sets'])}, then the lowest worst "
                              "max|e_x| ratio, then the lowest standard mean ratio (validation "
