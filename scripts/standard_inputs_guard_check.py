@@ -3,10 +3,13 @@
 the manual weights on the same inputs: the paper's 13 distinct test conditions, in-process
 (`StandardInputLoop`, which the standard-input graph equals bit for bit). Reported, not chosen on.
 
-The guard is the policy's shipped ``.guard.json`` (boxes calibrated on tyre-force runs): the
+The guard is the policy's shipped ``.guard.json`` (boxes calibrated on tyre-force runs; with
+``--standard-boxes`` calibrated the same way on standard-input runs instead): the
 tuner's half (`GuardedTuner`) replaces agent periods, the controller's half
 (`set_in_period_guard`) control steps — what ``tv launch --inputs standard --weights policy
---domain-guard`` deploys.
+--domain-guard`` deploys. Then the guard rule on these inputs: the wins (max |e_x|, max |β|, RMS
+e_y each ≤ manual's on the same inputs, no spin) on the 40 in-distribution validation conditions
+(the standard and the low-μ set), alone and behind the guard.
 
 Usage: ``python scripts/standard_inputs_guard_check.py --controller-params paper
 [--policy P.pt] [--json docs/study/standard_inputs_guard_paper.json]``
@@ -18,11 +21,19 @@ import argparse
 import json
 from pathlib import Path
 
+from sideslip_shield_study import condition_sets
+
 from tv_common.units import kmh_to_mps
 from tv_controller.params import load_controller_params
 from tv_controller.standard_loop import StandardInputLoop
-from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
-from tv_rl_tuner.evaluation.evaluate import make_grid
+from tv_rl_tuner.domain_guard import (
+    GuardBoxes,
+    GuardedTuner,
+    calibrate_boxes,
+    guard_path,
+    training_distribution,
+)
+from tv_rl_tuner.evaluation.evaluate import make_grid, versus_manual
 from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
 
@@ -32,14 +43,24 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--controller-params", default="paper")
     ap.add_argument("--policy", type=Path, default=None, help="default: the preset's shipped one")
+    ap.add_argument("--standard-boxes", action="store_true",
+                    help="calibrate the boxes on standard-input runs of the training distribution "
+                         "(as tv guard does on tyre forces) instead of the shipped file")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     path = args.policy or shipped_policy(args.controller_params)
-    if not guard_path(path).is_file():
+    if not args.standard_boxes and not guard_path(path).is_file():
         ap.error(f"no guard file next to {path} ({guard_path(path)}): run tv guard first")
     policy = DeployedPolicyTuner.from_checkpoint(path)
-    boxes = GuardBoxes.load(guard_path(path))
     cp = load_controller_params(args.controller_params)
+    if args.standard_boxes:
+        dist = training_distribution(path)
+        boxes = calibrate_boxes(policy, cp, mu_range=dist.get("mu_range"),
+                                v0_kmh_range=dist.get("v0_kmh_range"),
+                                preset_name=args.controller_params,
+                                loop=StandardInputLoop(controller_params=cp))
+    else:
+        boxes = GuardBoxes.load(guard_path(path))
     plain = StandardInputLoop(controller_params=cp)
     guarded = StandardInputLoop(controller_params=cp)
     guarded.set_in_period_guard(boxes.step)
@@ -65,9 +86,26 @@ def main() -> int:
     guarded_worse = sum(r["guarded_max_abs_ex"] > r["manual_max_abs_ex"] for r in rows)
     print(f"above manual's max|e_x| on standard inputs: policy alone {alone_worse} of {len(rows)},"
           f" behind the guard {guarded_worse} of {len(rows)}")
+    # the guard rule, on these inputs: does the guard cost a win on the 40 in-distribution
+    # validation conditions (the standard and the low-μ set)?
+    validation = {}
+    for name, conds in condition_sets().items():
+        manual = [plain.run(c.mu, kmh_to_mps(c.v0_kmh), c.scenario)[1] for c in conds]
+        tuner = GuardedTuner(policy, boxes.period)
+        validation[name] = {
+            "wins_alone": sum(r["win"] for r in versus_manual(plain, policy, conds, manual)),
+            "wins_guarded": sum(r["win"] for r in versus_manual(guarded, tuner, conds, manual)),
+            "periods_replaced": tuner.replaced, "periods": tuner.periods}
+    alone = sum(v["wins_alone"] for v in validation.values())
+    behind = sum(v["wins_guarded"] for v in validation.values())
+    print(f"validation (40 conditions, standard inputs): {alone} wins alone, {behind} behind the "
+          f"guard ({sum(v['periods_replaced'] for v in validation.values())} periods manual)")
     if args.json is not None:
         args.json.write_text(json.dumps(
-            {"policy": str(path), "controller_params": args.controller_params, "rows": rows,
+            {"policy": str(path), "controller_params": args.controller_params,
+             "validation": validation,
+             "boxes": "standard-input runs" if args.standard_boxes else str(guard_path(path)),
+             "rows": rows,
              "policy_worse": alone_worse, "guarded_worse": guarded_worse}, indent=1) + "\n")
         print(f"wrote {args.json}")
     return 0

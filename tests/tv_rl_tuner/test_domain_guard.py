@@ -186,6 +186,30 @@ def test_calibrated_box_holds_the_training_distribution(envelope_policy):
     assert box.low[vx] < 80 / 3.6 and box.high[vx] > 125 / 3.6 and box.high[vx] < 45.0
 
 
+def test_boxes_calibrated_on_standard_inputs_hold_those_runs():
+    """``calibrate_boxes(loop=StandardInputLoop)``: the boxes of what the policy meets on standard
+    inputs hold every agent period of those same runs (margin 0), and differ from the boxes of
+    the same runs on tyre forces (the observation of the standard inputs is not the same)."""
+    from tv_common.units import kmh_to_mps
+    from tv_controller.standard_loop import StandardInputLoop
+    from tv_rl_tuner.domain_guard import CALIBRATION_SEED
+    from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
+    from tv_rl_tuner.training.returns import evaluation_conditions
+    from tv_rl_tuner.tuners import schedule
+
+    cp = load_controller_params("paper")
+    policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("paper"))
+    standard = calibrate_boxes(policy, cp, margin=0.0, runs=3,
+                               loop=StandardInputLoop(controller_params=cp))
+    tyre = calibrate_boxes(policy, cp, margin=0.0, runs=3)
+    assert not np.array_equal(standard.period.low, tyre.period.low)
+    guard = GuardedTuner(policy, standard.period)
+    loop = StandardInputLoop(controller_params=cp)
+    for mu, v0 in evaluation_conditions(3, CALIBRATION_SEED, MU_RANGE, V0_KMH_RANGE):
+        loop.run(mu, kmh_to_mps(v0), "paper", w_df=schedule(guard))
+    assert guard.periods > 0 and guard.replaced == 0
+
+
 def test_guard_brings_unseen_manoeuvres_back_to_manual(envelope_policy):
     """Sine with dwell at μ 1 and a step steer at μ 0.5 (the policy saw only the paper manoeuvre
     at μ 0.4–0.6): unguarded their max |e_x| is well above manual's. The tuner's half alone

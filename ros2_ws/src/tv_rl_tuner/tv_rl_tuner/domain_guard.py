@@ -142,18 +142,20 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
                     runs: int = CALIBRATION_RUNS, seed: int = CALIBRATION_SEED,
                     mu_range: Sequence[float] | None = None,
                     v0_kmh_range: Sequence[float] | None = None,
-                    vehicle_params: Any = None, preset_name: str = "") -> GuardBoxes:
+                    vehicle_params: Any = None, preset_name: str = "",
+                    loop: Any = None) -> GuardBoxes:
     """The boxes of what ``tuner`` meets, greedy, on ``runs`` draws (``seed``) of its training
     distribution (default the paper's; the paper manoeuvre) with ``controller_params`` and
     ``vehicle_params`` (None: the defaults): the observations at its agent periods and the
     error, state and friction estimate of every control step. Deterministic; 4–7 s for 200 runs
-    on this machine."""
+    on this machine. ``loop``: the loop to run on instead of a `ClosedLoop` of these parameters
+    (e.g. a `StandardInputLoop`: the boxes of what the policy meets on standard inputs)."""
     from tv_common.units import kmh_to_mps
     from tv_controller.closed_loop import ClosedLoop
     from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
     from tv_rl_tuner.training.returns import evaluation_conditions
 
-    loop = ClosedLoop(vehicle_params, controller_params)
+    loop = loop if loop is not None else ClosedLoop(vehicle_params, controller_params)
     loop.set_observation_layout(getattr(tuner, "observation_layout", "pose"))
     seen: list[NDArray[np.float64]] = []
     steps: list[NDArray[np.float64]] = []
