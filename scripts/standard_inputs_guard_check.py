@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """A shipped policy on standard inputs, alone and behind its domain guard (both halves), against
 the manual weights on the same inputs: the paper's 13 distinct test conditions, in-process
-(`StandardInputLoop`, which the standard-input graph equals bit for bit). Reported, not chosen on.
+(`StandardInputLoop`, which the standard-input graph equals bit for bit), the policy behind the
+sideslip shield where the preset deploys it so (envelope). Reported, not chosen on.
 
 The guard is the policy's shipped ``.guard.json`` (boxes calibrated on tyre-force runs; with
 ``--standard-boxes`` calibrated the same way on standard-input runs instead): the
@@ -25,6 +26,7 @@ from sideslip_shield_study import condition_sets
 
 from tv_common.units import kmh_to_mps
 from tv_controller.params import load_controller_params
+from tv_controller.sideslip_shield import shield_flag
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.domain_guard import (
     GuardBoxes,
@@ -61,8 +63,12 @@ def main() -> int:
                                 loop=StandardInputLoop(controller_params=cp))
     else:
         boxes = GuardBoxes.load(guard_path(path))
-    plain = StandardInputLoop(controller_params=cp)
+    plain = StandardInputLoop(controller_params=cp)  # the manual weights
+    shield = shield_flag(None, args.controller_params)  # the policy as deployed (envelope: on)
+    alone_loop = StandardInputLoop(controller_params=cp)
+    alone_loop.set_sideslip_shield(shield)
     guarded = StandardInputLoop(controller_params=cp)
+    guarded.set_sideslip_shield(shield)
     guarded.set_in_period_guard(boxes.step)
     rows = []
     for cond in make_grid("paper").conditions():
@@ -70,7 +76,7 @@ def main() -> int:
             continue
         v0 = kmh_to_mps(cond.v0_kmh)
         _, manual = plain.run(cond.mu, v0, "paper")
-        _, alone = plain.run(cond.mu, v0, "paper", w_df=schedule(policy))
+        _, alone = alone_loop.run(cond.mu, v0, "paper", w_df=schedule(policy))
         tuner = GuardedTuner(policy, boxes.period)
         _, behind = guarded.run(cond.mu, v0, "paper", w_df=schedule(tuner))
         rows.append({"key": cond.key, "mu": cond.mu, "v0_kmh": cond.v0_kmh,
@@ -93,7 +99,7 @@ def main() -> int:
         manual = [plain.run(c.mu, kmh_to_mps(c.v0_kmh), c.scenario)[1] for c in conds]
         tuner = GuardedTuner(policy, boxes.period)
         validation[name] = {
-            "wins_alone": sum(r["win"] for r in versus_manual(plain, policy, conds, manual)),
+            "wins_alone": sum(r["win"] for r in versus_manual(alone_loop, policy, conds, manual)),
             "wins_guarded": sum(r["win"] for r in versus_manual(guarded, tuner, conds, manual)),
             "periods_replaced": tuner.replaced, "periods": tuner.periods}
     alone = sum(v["wins_alone"] for v in validation.values())
@@ -103,7 +109,7 @@ def main() -> int:
     if args.json is not None:
         args.json.write_text(json.dumps(
             {"policy": str(path), "controller_params": args.controller_params,
-             "validation": validation,
+             "sideslip_shield": shield, "validation": validation,
              "boxes": "standard-input runs" if args.standard_boxes else str(guard_path(path)),
              "rows": rows,
              "policy_worse": alone_worse, "guarded_worse": guarded_worse}, indent=1) + "\n")
