@@ -16,11 +16,11 @@ as it is deployed with the envelope preset — `tv train --select-shield`).
 
 Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per candidate alone
 (2.9 s for the five of ``tv bench train``, the paper preset), ~1.3 s behind the shield: ~12 s for
-the nine candidates of the envelope preset's default (``tv train``: 52.6 s in all); nothing is
-evaluated before ``start``. `train` scores each candidate in a worker thread
-(`CheckpointSelector.offer_in_background`) while the training goes on, so a run waits only for
-the last one. An interrupted run keeps the best candidate scored so far (the final actor if there
-is none).
+the nine candidates of the envelope preset's default; nothing is evaluated before ``start``.
+`train` scores each candidate in a worker thread (`CheckpointSelector.offer_in_background`)
+while the training goes on, so a run waits only for the last one (``tv train``'s envelope
+default: 45–46 s in all instead of 55–57 s, docs/design.md). An interrupted run keeps the best
+candidate scored so far (the final actor if there is none).
 """
 
 from __future__ import annotations
