@@ -38,7 +38,10 @@ def main() -> int:
         ap.error(f"{args.run} was trained with preset {cfg.get('controller_params')!r}")
     rank = row = None
     if args.rank is not None:  # checked before anything is copied
-        rank = json.loads(args.rank.read_text())
+        try:
+            rank = json.loads(args.rank.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            ap.error(f"--rank: {exc}")
         row = next((r for r in rank["ranked"] if Path(r["policy"]) == args.run / "policy.pt"),
                    None)
         if row is None:
