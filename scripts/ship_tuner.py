@@ -7,7 +7,8 @@ domain-guard boxes, ``ddpg_<preset>.guard.json`` (as ``tv guard`` makes them, on
 training distribution; shipped for both presets since session 13, docs/results.md).
 
 Usage: ``python scripts/ship_tuner.py --preset envelope --run RUN --ga GA.json --study S.json``
-(``--rank R.json`` instead of ``--study``: chosen by `ship_rank.py`'s rule, recorded as such)
+(``--rank R.json`` instead of ``--study``: chosen by `ship_rank.py`'s rule, recorded as such;
+``--standard-guard``: also the boxes calibrated on standard inputs, ``.standard.guard.json``)
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ def main() -> int:
     ap.add_argument("--run", type=Path, required=True, help="tv train / tv sweep run folder")
     ap.add_argument("--ga", type=Path, default=None, help="tv ga result JSON")
     ap.add_argument("--study", type=Path, default=None, help="scripts/tuner_study.py --json")
+    ap.add_argument("--standard-guard", action="store_true",
+                    help="also write the guard boxes calibrated on standard inputs "
+                         "(ddpg_<preset>.standard.guard.json; adopted where they cost no "
+                         "validation win there: scripts/standard_inputs_guard_check.py)")
     ap.add_argument("--rank", type=Path, default=None,
                     help="scripts/ship_rank.py --json: chosen by that rule (its row is recorded)")
     args = ap.parse_args()
@@ -73,10 +78,11 @@ def main() -> int:
         shutil.copyfile(args.ga, ga_path(args.preset))
     shipped = POLICY_DIR / f"ddpg_{args.preset}.pt"
     env = cfg.get("env") or {}
-    calibrate_boxes(DeployedPolicyTuner.from_checkpoint(shipped),
-                    load_controller_params(args.preset), mu_range=env.get("mu_range"),
-                    v0_kmh_range=env.get("v0_kmh_range"),
-                    preset_name=args.preset).save(guard_path(shipped))
+    for inputs in ("vehicle_state", "standard") if args.standard_guard else ("vehicle_state",):
+        calibrate_boxes(DeployedPolicyTuner.from_checkpoint(shipped),
+                        load_controller_params(args.preset), mu_range=env.get("mu_range"),
+                        v0_kmh_range=env.get("v0_kmh_range"), preset_name=args.preset,
+                        inputs=inputs).save(guard_path(shipped, inputs))
     print(f"shipped {args.run} as {POLICY_DIR / f'ddpg_{args.preset}.pt'}")
     return 0
 

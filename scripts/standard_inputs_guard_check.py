@@ -5,12 +5,12 @@ the manual weights on the same inputs: the paper's 13 distinct test conditions, 
 sideslip shield where the preset deploys it so (envelope). Reported, not chosen on.
 
 The guard is the policy's shipped ``.guard.json`` (boxes calibrated on tyre-force runs; with
-``--standard-boxes`` calibrated the same way on standard-input runs instead): the
-tuner's half (`GuardedTuner`) replaces agent periods, the controller's half
-(`set_in_period_guard`) control steps — what ``tv launch --inputs standard --weights policy
---domain-guard`` deploys. Then the guard rule on these inputs: the wins (max |e_x|, max |β|, RMS
-e_y each ≤ manual's on the same inputs, no spin) on the 40 in-distribution validation conditions
-(the standard and the low-μ set), alone and behind the guard.
+``--standard-boxes`` calibrated the same way on standard-input runs instead, what ``tv guard
+--inputs standard`` writes). Its tuner half (`GuardedTuner`) replaces agent periods, its
+controller half (`set_in_period_guard`) control steps: what ``tv launch --inputs standard
+--weights policy --domain-guard`` deploys. Then the guard rule on these inputs: the wins (max
+|e_x|, max |β|, RMS e_y each ≤ manual's on the same inputs, no spin) on the 40 in-distribution
+validation conditions (the standard and the low-μ set), alone and behind the guard.
 
 Usage: ``python scripts/standard_inputs_guard_check.py --controller-params paper
 [--policy P.pt] [--json docs/study/standard_inputs_guard_paper.json]``
@@ -59,8 +59,7 @@ def main() -> int:
         dist = training_distribution(path)
         boxes = calibrate_boxes(policy, cp, mu_range=dist.get("mu_range"),
                                 v0_kmh_range=dist.get("v0_kmh_range"),
-                                preset_name=args.controller_params,
-                                loop=StandardInputLoop(controller_params=cp))
+                                preset_name=args.controller_params, inputs="standard")
     else:
         boxes = GuardBoxes.load(guard_path(path))
     plain = StandardInputLoop(controller_params=cp)  # the manual weights

@@ -186,10 +186,11 @@ def test_calibrated_box_holds_the_training_distribution(envelope_policy):
     assert box.low[vx] < 80 / 3.6 and box.high[vx] > 125 / 3.6 and box.high[vx] < 45.0
 
 
-def test_boxes_calibrated_on_standard_inputs_hold_those_runs():
-    """``calibrate_boxes(loop=StandardInputLoop)``: the boxes of what the policy meets on standard
-    inputs hold every agent period of those same runs (margin 0), and differ from the boxes of
-    the same runs on tyre forces (the observation of the standard inputs is not the same)."""
+def test_boxes_calibrated_on_standard_inputs_hold_those_runs(tmp_path):
+    """``calibrate_boxes(inputs="standard")``: the boxes of what the policy meets on standard
+    inputs hold every agent period of those same runs (margin 0), differ from the boxes of the
+    same runs on tyre forces (the observation of the standard inputs is not the same), say so,
+    and round-trip through their own file name."""
     from tv_common.units import kmh_to_mps
     from tv_controller.standard_loop import StandardInputLoop
     from tv_rl_tuner.domain_guard import CALIBRATION_SEED
@@ -199,10 +200,16 @@ def test_boxes_calibrated_on_standard_inputs_hold_those_runs():
 
     cp = load_controller_params("paper")
     policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("paper"))
-    standard = calibrate_boxes(policy, cp, margin=0.0, runs=3,
-                               loop=StandardInputLoop(controller_params=cp))
+    standard = calibrate_boxes(policy, cp, margin=0.0, runs=3, inputs="standard")
     tyre = calibrate_boxes(policy, cp, margin=0.0, runs=3)
     assert not np.array_equal(standard.period.low, tyre.period.low)
+    assert (standard.inputs, tyre.inputs) == ("standard", "vehicle_state")
+    path = guard_path(tmp_path / "p.pt", "standard")
+    assert path.name == "p.standard.guard.json" and guard_path(path).name != path.name
+    standard.save(path)
+    assert GuardBoxes.load(path) == standard
+    with pytest.raises(ValueError, match="inputs must be one of"):
+        guard_path(path, "imu")
     guard = GuardedTuner(policy, standard.period)
     loop = StandardInputLoop(controller_params=cp)
     for mu, v0 in evaluation_conditions(3, CALIBRATION_SEED, MU_RANGE, V0_KMH_RANGE):
@@ -283,6 +290,37 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
     vx, mu_hat = GUARDED_INDEX.index(3), -1
     assert narrow.period.low[vx] > 25.0 > boxes.period.low[vx]  # m/s: starts at 120-130 km/h
     assert narrow.step.low[mu_hat] > 0.5 > boxes.step.low[mu_hat]
+
+
+def test_standard_input_guard_file_is_made_by_tv_guard_and_preferred_on_standard_inputs(
+        tmp_path, capsys):
+    """``tv guard --inputs standard`` writes ``POLICY.standard.guard.json``; ``tv launch
+    --inputs standard --domain-guard`` gives the nodes that file when there is one and the
+    tyre-force file otherwise (saying so), ``--inputs vehicle_state`` always the tyre-force one."""
+    from argparse import Namespace
+
+    from tv_bringup.commands.launch import _check_guard_file
+    from tv_bringup.supervisor import domain_guard_file
+
+    policy = tmp_path / "p.pt"
+    policy.write_bytes(shipped_policy("paper").read_bytes())
+    args = Namespace(policy=policy, controller_params="paper", inputs="standard")
+    tyre_args = Namespace(policy=policy, controller_params="paper", inputs="vehicle_state")
+    assert tv_main(["guard", str(policy), "--controller-params", "paper", "--runs", "3"]) == 0
+    assert domain_guard_file(args) == guard_path(policy)  # no standard file yet
+    capsys.readouterr()
+    assert _check_guard_file(args, policy) is None
+    assert "calibrated on vehicle_state" in capsys.readouterr().err
+    assert tv_main(["guard", str(policy), "--controller-params", "paper", "--runs", "3",
+                    "--inputs", "standard"]) == 0
+    standard = guard_path(policy, "standard")
+    assert standard.is_file() and GuardBoxes.load(standard).inputs == "standard"
+    assert GuardBoxes.load(guard_path(policy)).inputs == "vehicle_state"
+    assert domain_guard_file(args) == standard
+    assert domain_guard_file(tyre_args) == guard_path(policy)
+    capsys.readouterr()
+    assert _check_guard_file(args, policy) is None
+    assert "calibrated on" not in capsys.readouterr().err
 
 
 def test_tv_handling_guard_needs_a_policy(capsys):

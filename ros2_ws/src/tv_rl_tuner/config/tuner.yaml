@@ -13,7 +13,8 @@ tv_tuner:
     domain_guard: false                # mode policy: manual W_df where the observation leaves
                                        # the policy's training box (tv_rl_tuner/domain_guard.py)
     domain_guard_box: ""               # tv guard's file; "": POLICY.guard.json beside the
-                                       # policy, else calibrated at configure (4–7 s)
+                                       # policy (inputs standard: POLICY.standard.guard.json
+                                       # if there is one), else calibrated at configure (4–7 s)
     seed: 0                            # mode random
     trigger: timer                     # timer: every agent_period on the node clock;
                                        # state: on each /tv/vehicle_state whose step starts an

@@ -43,8 +43,8 @@ from tv_controller.observation_box import (
 )
 from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
 
-__all__ = ["GUARDED", "GUARDED_INDEX", "ObservationBox", "GuardBoxes", "GuardedTuner",
-           "calibrate_boxes", "guard_path", "step_values"]
+__all__ = ["GUARDED", "GUARDED_INDEX", "GUARD_INPUTS", "ObservationBox", "GuardBoxes",
+           "GuardedTuner", "calibrate_boxes", "guard_path", "step_values"]
 
 #: widening of the boxes on each side, as a share of the span; chosen on the held-out manoeuvres
 #: and validation conditions (scripts/domain_guard_check.py): 0.1 replaces no validation
@@ -52,12 +52,16 @@ __all__ = ["GUARDED", "GUARDED_INDEX", "ObservationBox", "GuardBoxes", "GuardedT
 DEFAULT_MARGIN = 0.1
 CALIBRATION_RUNS = 200
 CALIBRATION_SEED = 777
+#: what a guard's boxes were calibrated on: the sim's tyre forces (``tv launch``'s default
+#: ``--inputs vehicle_state``) or standard inputs (odometry + IMU, ``--inputs standard``)
+GUARD_INPUTS = ("vehicle_state", "standard")
 
 
 @dataclass(frozen=True)
 class GuardBoxes:
     """The tuner's box (``period``) and the controller's (``step``) of one policy, with how they
-    were made (``margin``, ``runs``, ``seed``, ``controller_params``: preset name or "")."""
+    were made (``margin``, ``runs``, ``seed``, ``controller_params``: preset name or "";
+    ``inputs``: one of `GUARD_INPUTS`, what the calibration runs read)."""
 
     period: ObservationBox
     step: ObservationBox
@@ -65,11 +69,13 @@ class GuardBoxes:
     runs: int = CALIBRATION_RUNS
     seed: int = CALIBRATION_SEED
     controller_params: str = ""
+    inputs: str = "vehicle_state"
 
     def widened(self, margin: float) -> GuardBoxes:
         """Both boxes widened by ``margin`` × span (on top of this one's margin)."""
         return GuardBoxes(self.period.widened(margin), self.step.widened(margin),
-                          self.margin + margin, self.runs, self.seed, self.controller_params)
+                          self.margin + margin, self.runs, self.seed, self.controller_params,
+                          self.inputs)
 
     def made_for(self, preset: str) -> bool:
         """Whether these boxes were calibrated with controller preset ``preset`` (or with no
@@ -79,14 +85,16 @@ class GuardBoxes:
     def to_dict(self) -> dict[str, Any]:
         return {"format": GUARD_FILE_FORMAT, "margin": self.margin, "runs": self.runs,
                 "seed": self.seed, "controller_params": self.controller_params,
-                "period": self.period.to_dict(), "step": self.step.to_dict()}
+                "inputs": self.inputs, "period": self.period.to_dict(),
+                "step": self.step.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GuardBoxes:
         """The inverse of `to_dict` (the file's format is `read_guard_file`'s to check)."""
         return cls(ObservationBox.from_dict(data["period"]), ObservationBox.from_dict(data["step"]),
                    float(data["margin"]), int(data["runs"]), int(data["seed"]),
-                   str(data.get("controller_params", "")))
+                   str(data.get("controller_params", "")),
+                   _inputs(data.get("inputs", "vehicle_state")))
 
     def save(self, path: Path) -> None:
         """Write as JSON (atomically: a temporary file renamed)."""
@@ -105,10 +113,18 @@ class GuardBoxes:
             raise ValueError(f"{path}: not a valid domain-guard file ({exc})") from exc
 
 
-def guard_path(policy_path: Path) -> Path:
-    """Where a policy's `GuardBoxes` live: ``<policy>.guard.json`` beside it."""
+def _inputs(inputs: Any) -> str:
+    if inputs not in GUARD_INPUTS:
+        raise ValueError(f"inputs must be one of {', '.join(GUARD_INPUTS)}, got {inputs!r}")
+    return str(inputs)
+
+
+def guard_path(policy_path: Path, inputs: str = "vehicle_state") -> Path:
+    """Where a policy's `GuardBoxes` live: ``<policy>.guard.json`` beside it (calibrated on tyre
+    forces), ``<policy>.standard.guard.json`` for the boxes calibrated on standard inputs."""
     policy_path = Path(policy_path)
-    return policy_path.with_name(policy_path.stem + ".guard.json")
+    suffix = ".guard.json" if _inputs(inputs) == "vehicle_state" else ".standard.guard.json"
+    return policy_path.with_name(policy_path.stem + suffix)
 
 
 def training_distribution(policy_path: Path) -> dict[str, Any]:
@@ -143,19 +159,25 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
                     mu_range: Sequence[float] | None = None,
                     v0_kmh_range: Sequence[float] | None = None,
                     vehicle_params: Any = None, preset_name: str = "",
-                    loop: Any = None) -> GuardBoxes:
+                    inputs: str = "vehicle_state") -> GuardBoxes:
     """The boxes of what ``tuner`` meets, greedy, on ``runs`` draws (``seed``) of its training
     distribution (default the paper's; the paper manoeuvre) with ``controller_params`` and
     ``vehicle_params`` (None: the defaults): the observations at its agent periods and the
     error, state and friction estimate of every control step. Deterministic; 4–7 s for 200 runs
-    on this machine. ``loop``: the loop to run on instead of a `ClosedLoop` of these parameters
-    (e.g. a `StandardInputLoop`: the boxes of what the policy meets on standard inputs)."""
+    on this machine. ``inputs`` ``"standard"``: the runs read standard inputs
+    (`StandardInputLoop`, what ``tv launch --inputs standard`` gives the nodes; ~40 s for 200),
+    so the boxes are what the policy meets there."""
     from tv_common.units import kmh_to_mps
     from tv_controller.closed_loop import ClosedLoop
     from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
     from tv_rl_tuner.training.returns import evaluation_conditions
 
-    loop = loop if loop is not None else ClosedLoop(vehicle_params, controller_params)
+    if _inputs(inputs) == "standard":
+        from tv_controller.standard_loop import StandardInputLoop
+
+        loop: Any = StandardInputLoop(vehicle_params, controller_params)
+    else:
+        loop = ClosedLoop(vehicle_params, controller_params)
     loop.set_observation_layout(getattr(tuner, "observation_layout", "pose"))
     seen: list[NDArray[np.float64]] = []
     steps: list[NDArray[np.float64]] = []
@@ -169,7 +191,7 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
         steps.append(step_values(loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)[0]))
     return GuardBoxes(ObservationBox.of(seen, margin),
                       ObservationBox.of_values(np.concatenate(steps), STEP_ENTRIES, margin),
-                      margin, runs, seed, preset_name)
+                      margin, runs, seed, preset_name, inputs)
 
 
 class GuardedTuner(Tuner):

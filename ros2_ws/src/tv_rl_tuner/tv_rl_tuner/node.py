@@ -69,7 +69,8 @@ PARAMS = [
           "leaves the box the policy meets on its training distribution (beyond the paper, "
           "tv_rl_tuner/domain_guard.py; the controller's half: its domain_guard_box)"),
     Param("domain_guard_box", "", "domain guard boxes (tv guard); empty: POLICY.guard.json "
-          "beside the policy, else calibrated at configure (4–7 s)"),
+          "beside the policy (inputs:=standard: POLICY.standard.guard.json if there is one), "
+          "else calibrated at configure (4–7 s)"),
     Param("seed", 0, "seed of mode random", 0, 2**31 - 1),
     Param("trigger", "timer", "when to publish", choices=("timer", "state")),
     Param("agent_period", 0.5, "agent period [s]", 0.01, 60.0),
@@ -259,7 +260,8 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
     # ------------------------------------------------------------------ output
     def _guard_box(self, cfg: dict, cparams: object) -> object:
         """The tuner's domain-guard box: from ``domain_guard_box``, else the policy's
-        ``POLICY.guard.json``, else calibrated now on the policy's training distribution (its
+        ``POLICY.guard.json`` (with ``inputs:=standard`` ``POLICY.standard.guard.json`` if there
+        is one), else calibrated now on the policy's training distribution (its
         run's config.json, as ``tv guard`` does; 4–7 s, loads numba)."""
         from tv_rl_tuner.domain_guard import (
             GuardBoxes,
@@ -270,6 +272,9 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
 
         policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])
         path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] else guard_path(policy)
+        if not cfg["domain_guard_box"] and cfg["inputs"] == "standard" \
+                and guard_path(policy, "standard").is_file():  # calibrated on these inputs
+            path = guard_path(policy, "standard")
         if cfg["domain_guard_box"] or path.is_file():
             boxes = GuardBoxes.load(path)
             if not boxes.made_for(cfg["preset"]):

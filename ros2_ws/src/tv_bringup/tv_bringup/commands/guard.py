@@ -3,8 +3,11 @@
 The guard's two boxes (`tv_rl_tuner.domain_guard`) are what the policy meets, greedy, on 200
 seeded runs of its training distribution: its observations at the agent periods (the tuner's
 box) and the controller's error and state at every control step (the controller's). Stored as
-``POLICY.guard.json``, where ``tv launch --domain-guard``, the tuner node (``domain_guard``) and
-the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. A ``tv train``
+``POLICY.guard.json``, where ``tv launch --domain-guard``, the tuner node (``domain_guard``),
+the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. With ``--inputs
+standard`` the runs read standard inputs (odometry + IMU) and the boxes go to
+``POLICY.standard.guard.json``, which ``tv launch --inputs standard --domain-guard`` prefers.
+A ``tv train``
 run folder's ``config.json`` beside the policy gives the training distribution (``--mu-range``,
 ``--v0-range``) and the default controller preset.
 
@@ -41,8 +44,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="calibration runs (default 200)")
     parser.add_argument("--margin", type=float, default=None,
                         help="widening of each box, share of its span per side (default 0.1)")
+    parser.add_argument("--inputs", choices=("vehicle_state", "standard"), default="vehicle_state",
+                        help="calibrate on the sim's tyre forces (vehicle_state, the default) or "
+                        "on standard inputs (odometry + IMU, what tv launch --inputs standard "
+                        "reads; written as POLICY.standard.guard.json; ~40 s)")
     parser.add_argument("--out", type=output_file, default=None, metavar="PATH",
-                        help="where to write (default: POLICY.guard.json beside the policy)")
+                        help="where to write (default: POLICY.guard.json beside the policy, "
+                        "POLICY.standard.guard.json with --inputs standard)")
     parser.epilog = "example:\n  tv guard runs/ddpg-0/policy.pt --controller-params envelope"
 
 
@@ -57,9 +65,9 @@ def main(args: argparse.Namespace) -> int:
     preset = args.controller_params or env.get("controller_params") or RECOMMENDED_PRESET
     cp = controller_params(preset)
     tuner = load_policy(args.policy, cp)
-    boxes = write_guard(args.out or guard_path(args.policy), tuner, cp, preset, margin,
-                        args.runs or CALIBRATION_RUNS, env.get("mu_range"),
-                        env.get("v0_kmh_range"))
+    boxes = write_guard(args.out or guard_path(args.policy, args.inputs), tuner, cp, preset,
+                        margin, args.runs or CALIBRATION_RUNS, env.get("mu_range"),
+                        env.get("v0_kmh_range"), args.inputs)
     for name, box in (("tuner (agent periods)", boxes.period), ("controller (steps)", boxes.step)):
         cells = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]"
                           for n, lo, hi in zip(box.to_dict()["entries"], box.low, box.high,
@@ -69,16 +77,17 @@ def main(args: argparse.Namespace) -> int:
 
 
 def write_guard(out: Path, tuner: object, cp: object, preset: str, margin: float, runs: int,
-                mu_range: object = None, v0_kmh_range: object = None) -> object:
-    """Calibrate ``tuner``'s boxes on its training distribution and write them to ``out`` (said
-    on stderr); returns the `GuardBoxes`. `tv guard` and `tv train --guard`."""
+                mu_range: object = None, v0_kmh_range: object = None,
+                inputs: str = "vehicle_state") -> object:
+    """Calibrate ``tuner``'s boxes on its training distribution (on ``inputs``) and write them to
+    ``out`` (said on stderr); returns the `GuardBoxes`. `tv guard` and `tv train --guard`."""
     from tv_rl_tuner.domain_guard import calibrate_boxes
 
     t0 = time.perf_counter()
     boxes = calibrate_boxes(tuner, cp, margin, runs, mu_range=mu_range,
-                            v0_kmh_range=v0_kmh_range, preset_name=preset)
+                            v0_kmh_range=v0_kmh_range, preset_name=preset, inputs=inputs)
     out.parent.mkdir(parents=True, exist_ok=True)
     boxes.save(out)
-    print(f"wrote {out} ({boxes.runs} runs, controller preset {preset}, margin "
+    print(f"wrote {out} ({boxes.runs} runs on {inputs}, controller preset {preset}, margin "
           f"{boxes.margin:g}, {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
     return boxes

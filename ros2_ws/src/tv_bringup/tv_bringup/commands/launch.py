@@ -180,6 +180,10 @@ def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
         return (f"--domain-guard: {path} was made for controller preset "
                 f"{boxes.controller_params!r}, not {args.controller_params!r}: remake it with "
                 f"'{make}'")
+    if getattr(args, "inputs", "vehicle_state") != boxes.inputs:
+        print(f"tv launch: --domain-guard on {args.inputs} inputs with {path}, calibrated on "
+              f"{boxes.inputs} ('{make} --inputs {args.inputs}' makes the matching one; "
+              "docs/design.md, 'The domain guard on standard inputs')", file=sys.stderr)
     return None
 
 
