@@ -25,6 +25,7 @@ import pytest
 
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.shipped import PAPER_REPRODUCTION_POLICY
 from tv_rl_tuner.tuners import DeployedPolicyTuner
@@ -102,3 +103,37 @@ def test_nodes_on_standard_inputs_read_no_state_and_follow_remapping(tmp_path: P
         for proc in procs:
             assert stop(proc) == 0
         col.close()
+
+
+def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> None:
+    """``tv launch --controller-params paper --inputs standard --weights policy --domain-guard``
+    gives both nodes the shipped ``ddpg_paper.standard.guard.json`` (calibrated on standard
+    inputs): at μ 0.4 / 100 km/h the graph equals `StandardInputLoop` behind those boxes, which
+    replace no period there, while the tyre-force boxes trip on these inputs (3 periods: the
+    miss of docs/design.md, "The domain guard on standard inputs")."""
+    from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
+    from tv_rl_tuner.shipped import shipped_policy
+    from tv_rl_tuner.tuners import schedule
+
+    trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
+    cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", "--inputs",
+           "standard", "--controller-params", "paper", "--weights", "policy", "--domain-guard",
+           "--trace", str(trace), "--summary-json", str(summary),
+           "--log-dir", str(tmp_path / "logs")]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "calibrated on vehicle_state" not in res.stderr
+    path = shipped_policy("paper")
+    policy = DeployedPolicyTuner.from_checkpoint(path)
+    cp = load_controller_params("paper")
+    runs = {}
+    for inputs in ("standard", "vehicle_state"):
+        boxes = GuardBoxes.load(guard_path(path, inputs))
+        loop = StandardInputLoop(controller_params=cp)
+        loop.set_in_period_guard(boxes.step)
+        guard = GuardedTuner(policy, boxes.period)
+        runs[inputs] = (loop.run(0.4, kmh_to_mps(100.0), "paper", w_df=schedule(guard))[0],
+                        guard.replaced)
+    assert_graph_equals_trace(dict(np.load(trace)), runs["standard"][0], w_df_rtol=1e-9,
+                              w_df_atol=1e-9)
+    assert runs["standard"][1] == 0 < runs["vehicle_state"][1]
