@@ -7,9 +7,8 @@ box) and the controller's error and state at every control step (the controller'
 the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. With ``--inputs
 standard`` the runs read standard inputs (odometry + IMU) and the boxes go to
 ``POLICY.standard.guard.json``, which ``tv launch --inputs standard --domain-guard`` prefers.
-A ``tv train``
-run folder's ``config.json`` beside the policy gives the training distribution (``--mu-range``,
-``--v0-range``) and the default controller preset.
+A ``tv train`` run folder's ``config.json`` beside the policy gives the training distribution
+(``--mu-range``, ``--v0-range``) and the default controller preset.
 
 Example::
 
