@@ -124,6 +124,27 @@ def test_background_scoring_is_offer_on_the_actor_of_that_moment():
     assert not [t for t in threading.enumerate() if t.name.startswith("tv-selection")]
 
 
+def test_an_interrupted_wait_drops_the_queued_candidates_and_keeps_the_running_one():
+    sel = CheckpointSelector(ClosedLoop(), CONDS[:1], every=1, start=1)
+    started, release = threading.Event(), threading.Event()
+    score = sel.score
+
+    def slow_score(*args, **kwargs):
+        started.set()
+        assert release.wait(30)
+        return score(*args, **kwargs)
+
+    sel.score = slow_score
+    agent = constant_agent(45.0)
+    for episode in (1, 2, 3):
+        sel.offer_in_background(episode, agent)
+    assert started.wait(30)  # the worker is scoring episode 1; 2 and 3 are queued
+    threading.Timer(0.2, release.set).start()
+    sel.wait(drop_queued=True)
+    assert [s.episode for s in sel.scores] == [1]
+    assert sel.best_actor_state is not None
+
+
 def test_training_is_the_same_with_selection_and_policy_is_the_chosen_actor(tmp_path):
     cfg = default_config("relative", batch_size=8, learning_starts=4, buffer_size=1000)
     env_kwargs = {"duration": 1.5}

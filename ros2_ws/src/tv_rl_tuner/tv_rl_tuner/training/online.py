@@ -281,7 +281,7 @@ def train(
     if selector is not None:
         t0 = time.perf_counter()
         try:
-            selector.wait()
+            selector.wait(drop_queued=result.interrupted)
         except KeyboardInterrupt:
             result.interrupted = True
         result.timing.select_s += time.perf_counter() - t0

@@ -156,11 +156,15 @@ class CheckpointSelector:
         self._pending.append(future)
         return future
 
-    def wait(self) -> None:
+    def wait(self, drop_queued: bool = False) -> None:
         """Finish the background scorings (a scoring's error is raised here) and stop the
-        worker thread; interrupted (Ctrl-C), the candidates not yet started are dropped."""
+        worker thread. ``drop_queued`` (a run interrupted with Ctrl-C): the candidates not yet
+        started are dropped, the one being scored is finished; so is everything after a Ctrl-C
+        while waiting."""
         pending, self._pending = self._pending, []
         worker, self._worker = self._worker, None
+        if drop_queued:
+            pending = [future for future in pending if not future.cancel()]
         try:
             for future in pending:
                 future.result()
