@@ -67,7 +67,7 @@ def score(result: Path, preset: str, conds: list[EvalCondition]) -> dict:
     return {"wins": v["wins"], "n": v["n"],
             "ex_le_manual": sum(r["ex_le_manual"] for r in rows),
             "mean_ex_ratio": v["mean_ex_ratio"],
-            "worst_ex_ratio": float(max(r["ex_ratio"] for r in rows)), "spins": v["spins"]}
+            "worst_ex_ratio": v["worst_ex_ratio"], "spins": v["spins"]}
 
 
 def main() -> int:

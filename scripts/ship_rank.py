@@ -4,7 +4,7 @@ preset on the two validation sets drawn from the training distribution, never th
 
 Each candidate's policy alone (no shield, no guard) runs the standard validation set (μ U[0.4,
 0.6] × v0 U[80, 130] km/h) and the low-μ set (μ U[0.40, 0.45]), 40 conditions with fixed seeds,
-next to the manual weights (`sideslip_shield_study.counts`). Ranked by (1) wins of the 40 (max
+next to the manual weights (`sideslip_shield_study.row_counts`). Ranked by (1) wins of the 40 (max
 |e_x|, max |β| and RMS e_y each ≤ manual, no spin), most first; (2) the worst max |e_x| ratio to
 manual over the 40, lowest first: one large loss now counts against a run, where the rule before
 (standard set: wins, then the mean ratio) saw one lost win; (3) the standard set's mean max
@@ -25,11 +25,10 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
 from edge_validation import runs_below
-from sideslip_shield_study import condition_sets, counts
+from sideslip_shield_study import condition_sets, row_counts
 from tqdm import tqdm
-from tuner_study import validate, validate_tuner
+from tuner_study import validate_tuner
 
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
@@ -57,26 +56,23 @@ def standard_references(preset: str, sets: dict) -> dict:
 def score(policy: Path, preset: str, sets: dict, standard: dict | None = None) -> dict:
     """The policy alone on every set, and the rule's three keys; with ``standard``
     (`standard_references`) also on standard inputs, a condition then won iff won on both (v3)."""
+    tuner = PolicyTuner.from_checkpoint(policy)
     row: dict = {"policy": str(policy)}
+    both, worst = 0, []
     for name, conds in sets.items():
-        row[name] = counts(policy, preset, conds, None)
-    row["wins"] = row["tyre_force_wins"] = sum(row[name]["wins"] for name in sets)
-    row["worst_ex_ratio"] = max(row[name]["worst_ex_ratio"] for name in sets)
-    if standard is not None:
-        tuner = PolicyTuner.from_checkpoint(policy)
-        row["wins"], worst = 0, [row["worst_ex_ratio"]]
-        for name, conds in sets.items():
-            tyre = validate(policy, preset, conds)["rows"]
+        tyre = validate_tuner(tuner, preset, conds)["rows"]
+        row[name] = row_counts(tyre)
+        worst.append(row[name]["worst_ex_ratio"])
+        if standard is not None:
             loop, manual = standard[name]
             std = versus_manual(loop, tuner, conds, manual)
-            both = sum(a["win"] and b["win"] for a, b in zip(tyre, std, strict=True))
-            worst.append(max(r["ex_ratio"] for r in std))
-            row[name]["standard_inputs"] = {
-                "wins": sum(r["win"] for r in std), "wins_on_both": both,
-                "mean_ex_ratio": float(np.mean([r["ex_ratio"] for r in std])),
-                "worst_ex_ratio": worst[-1]}
-            row["wins"] += both
-        row["worst_ex_ratio"] = max(worst)
+            won = sum(a["win"] and b["win"] for a, b in zip(tyre, std, strict=True))
+            row[name]["standard_inputs"] = {**row_counts(std), "wins_on_both": won}
+            worst.append(row[name]["standard_inputs"]["worst_ex_ratio"])
+            both += won
+    row["tyre_force_wins"] = sum(row[name]["wins"] for name in sets)
+    row["wins"] = row["tyre_force_wins"] if standard is None else both
+    row["worst_ex_ratio"] = max(worst)
     return row
 
 

@@ -78,9 +78,9 @@ def main() -> int:
         shutil.copyfile(args.ga, ga_path(args.preset))
     shipped = POLICY_DIR / f"ddpg_{args.preset}.pt"
     env = cfg.get("env") or {}
+    tuner, cp = DeployedPolicyTuner.from_checkpoint(shipped), load_controller_params(args.preset)
     for inputs in ("vehicle_state", "standard") if args.standard_guard else ("vehicle_state",):
-        calibrate_boxes(DeployedPolicyTuner.from_checkpoint(shipped),
-                        load_controller_params(args.preset), mu_range=env.get("mu_range"),
+        calibrate_boxes(tuner, cp, mu_range=env.get("mu_range"),
                         v0_kmh_range=env.get("v0_kmh_range"), preset_name=args.preset,
                         inputs=inputs).save(guard_path(shipped, inputs))
     print(f"shipped {args.run} as {POLICY_DIR / f'ddpg_{args.preset}.pt'}")

@@ -21,6 +21,7 @@ import json
 import statistics
 from pathlib import Path
 
+import numpy as np
 from seed_table import policy_targets
 from tqdm import tqdm
 from tuner_study import validate
@@ -44,17 +45,23 @@ def condition_sets() -> dict[str, list[EvalCondition]]:
     return {"validation": validation_conditions(), "validation_low_mu": drawn_set(EDGE)}
 
 
-def counts(policy: Path, preset: str, conds: list[EvalCondition],
-           loop: ClosedLoop | None) -> dict:
-    """Wins, max |e_x| / max |β| / RMS e_y ≤ manual and the mean and worst max |e_x| ratio on
-    ``conds`` (`tuner_study.validate`; the policy on ``loop``, None: without the shield)."""
-    v = validate(policy, preset, conds, loop)
-    rows = v["rows"]
-    return {"wins": v["wins"], "ex_le_manual": sum(r["ex_le_manual"] for r in rows),
+def row_counts(rows: list[dict]) -> dict:
+    """Wins, max |e_x| / max |β| / RMS e_y ≤ manual, the shield's periods and the mean and worst
+    max |e_x| ratio of `evaluate.versus_manual` rows (one per condition)."""
+    ratios = [r["ex_ratio"] for r in rows]
+    return {"wins": sum(r["win"] for r in rows),
+            "ex_le_manual": sum(r["ex_le_manual"] for r in rows),
             "beta_le_manual": sum(r["dbeta_deg"] <= 0 for r in rows),
             "ey_le_manual": sum(r["drms_ey"] <= 0 for r in rows),
             "shield_periods": sum(r["shield_periods"] for r in rows),
-            "mean_ex_ratio": v["mean_ex_ratio"], "worst_ex_ratio": v["worst_ex_ratio"]}
+            "mean_ex_ratio": float(np.mean(ratios)), "worst_ex_ratio": float(max(ratios))}
+
+
+def counts(policy: Path, preset: str, conds: list[EvalCondition],
+           loop: ClosedLoop | None) -> dict:
+    """`row_counts` of the policy against manual on ``conds`` (`tuner_study.validate`; the
+    policy on ``loop``, None: without the shield)."""
+    return row_counts(validate(policy, preset, conds, loop)["rows"])
 
 
 def policy_file(path: Path) -> Path:
