@@ -292,6 +292,15 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
     assert narrow.step.low[mu_hat] > 0.5 > boxes.step.low[mu_hat]
 
 
+def test_input_names_are_the_nodes():
+    """The guard's inputs and the CLI's ``--inputs`` are the nodes' ``inputs`` parameter values."""
+    from tv_bringup.arguments import INPUTS
+    from tv_controller.standard_inputs import INPUTS as NODE_INPUTS
+    from tv_rl_tuner.domain_guard import GUARD_INPUTS
+
+    assert INPUTS == NODE_INPUTS == GUARD_INPUTS
+
+
 def test_standard_input_guard_file_is_made_by_tv_guard_and_preferred_on_standard_inputs(
         tmp_path, capsys):
     """``tv guard --inputs standard`` writes ``POLICY.standard.guard.json``; ``tv launch

@@ -12,6 +12,10 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from tv_rl_tuner.env.reward import ErrorWeights
 
+#: what the controller and the tuner read (``tv launch --inputs``, ``tv guard --inputs``): the
+#: nodes' `tv_controller.standard_inputs.INPUTS`, here without importing ROS messages
+INPUTS = ("vehicle_state", "standard")
+
 
 def error_weights_arg(text: str) -> ErrorWeights:
     """argparse ``type=`` for ``--reward-weights`` / ``--cost-weights``: ``"WX,WY,WMZ"`` →

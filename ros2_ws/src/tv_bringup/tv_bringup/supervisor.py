@@ -29,16 +29,12 @@ def domain_guard_file(args: argparse.Namespace) -> Path:
     ``--inputs standard`` the one calibrated on standard inputs if the policy has one
     (``POLICY.standard.guard.json``), else ``POLICY.guard.json``."""
     from tv_controller.params import RECOMMENDED_PRESET
-    from tv_rl_tuner.domain_guard import guard_path
+    from tv_rl_tuner.domain_guard import deployed_guard_path
     from tv_rl_tuner.shipped import shipped_policy
 
     preset = getattr(args, "controller_params", RECOMMENDED_PRESET)
-    policy = Path(args.policy or shipped_policy(preset))
-    if getattr(args, "inputs", "vehicle_state") == "standard":
-        standard = guard_path(policy, "standard")
-        if standard.is_file():
-            return standard
-    return guard_path(policy)
+    return deployed_guard_path(Path(args.policy or shipped_policy(preset)),
+                               getattr(args, "inputs", "vehicle_state"))
 
 
 def launch_shield(args: argparse.Namespace) -> bool:

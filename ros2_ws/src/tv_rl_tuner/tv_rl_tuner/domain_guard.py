@@ -44,7 +44,7 @@ from tv_controller.observation_box import (
 from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
 
 __all__ = ["GUARDED", "GUARDED_INDEX", "GUARD_INPUTS", "ObservationBox", "GuardBoxes",
-           "GuardedTuner", "calibrate_boxes", "guard_path", "step_values"]
+           "GuardedTuner", "calibrate_boxes", "deployed_guard_path", "guard_path", "step_values"]
 
 #: widening of the boxes on each side, as a share of the span; chosen on the held-out manoeuvres
 #: and validation conditions (scripts/domain_guard_check.py): 0.1 replaces no validation
@@ -125,6 +125,14 @@ def guard_path(policy_path: Path, inputs: str = "vehicle_state") -> Path:
     policy_path = Path(policy_path)
     suffix = ".guard.json" if _inputs(inputs) == "vehicle_state" else ".standard.guard.json"
     return policy_path.with_name(policy_path.stem + suffix)
+
+
+def deployed_guard_path(policy_path: Path, inputs: str = "vehicle_state") -> Path:
+    """The guard file a policy runs with on ``inputs``: the one calibrated on those inputs if
+    the policy has it, else ``<policy>.guard.json`` (`tv launch --domain-guard`, the tuner
+    node)."""
+    own = guard_path(policy_path, inputs)
+    return own if own.is_file() else guard_path(policy_path)
 
 
 def training_distribution(policy_path: Path) -> dict[str, Any]:

@@ -266,15 +266,13 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         from tv_rl_tuner.domain_guard import (
             GuardBoxes,
             calibrate_boxes,
-            guard_path,
+            deployed_guard_path,
             training_distribution,
         )
 
         policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])
-        path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] else guard_path(policy)
-        if not cfg["domain_guard_box"] and cfg["inputs"] == "standard" \
-                and guard_path(policy, "standard").is_file():  # calibrated on these inputs
-            path = guard_path(policy, "standard")
+        path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] \
+            else deployed_guard_path(policy, cfg["inputs"])
         if cfg["domain_guard_box"] or path.is_file():
             boxes = GuardBoxes.load(path)
             if not boxes.made_for(cfg["preset"]):

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from tv_bringup.arguments import (
+    INPUTS,
     controller_params,
     input_file,
     load_policy,
@@ -43,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="calibration runs (default 200)")
     parser.add_argument("--margin", type=float, default=None,
                         help="widening of each box, share of its span per side (default 0.1)")
-    parser.add_argument("--inputs", choices=("vehicle_state", "standard"), default="vehicle_state",
+    parser.add_argument("--inputs", choices=INPUTS, default="vehicle_state",
                         help="calibrate on the sim's tyre forces (vehicle_state, the default) or "
                         "on standard inputs (odometry + IMU, what tv launch --inputs standard "
                         "reads; written as POLICY.standard.guard.json; ~40 s)")

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from tv_bringup.arguments import (
+    INPUTS,
     add_controller_params,
     controller_params,
     input_file,
@@ -50,7 +51,6 @@ from tv_common.proc_stats import PeakRss, start_monotonic
 
 MODES = ("lockstep", "realtime")
 WEIGHTS = ("manual", "ga", "policy", "random")
-INPUTS = ("vehicle_state", "standard")  # tv_controller.standard_inputs.INPUTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
