@@ -23,9 +23,10 @@ samples resolve) and with the policy (−7.3 %: the shield keeps the policy's W_
 more on standard inputs, 19 vetoes against 20 — its decision compares two predicted peaks, and
 the two inputs start the model from slightly different states), strict xfails too: 26 of 28 with
 it. The ``paper`` preset (no shield) with its shipped (``relative``-objective) policy: 28 of 28
-with the policy shipped until session 13; 26 of 28 with today's (it reads the driver's inputs):
-at μ 0.4, 120 and 130 km/h, where its weights trade e_x for sideslip (docs/results.md) and flip
-with small changes of the observation as the reproduction policy's do, strict xfails.
+with the policy shipped until session 12; 26 of 28 with the ones since (they read the driver's
+inputs): session 13's missed at μ 0.4, 120 and 130 km/h, today's (session 14) at μ 0.4, 70 and
+80 km/h, below its training speeds, where its weights flip with small changes of the
+observation as the reproduction policy's do (docs/design.md), strict xfails.
 """
 
 from __future__ import annotations
