@@ -39,6 +39,18 @@ def held_out_cases(calibration: dict[str, float]) -> list[Case]:
                     for mu in (0.5, 0.8)]
 
 
+def gentle_held_out_cases(calibration: dict[str, float]) -> list[Case]:
+    """Eight gentle held-out cases at 100 km/h (added in session 15, docs/study/steer_box_rule.txt,
+    after the handling suite had shown its misses in gentle sine with dwell at 80 km/h): sine
+    with dwell at 1.0A and 1.5A on μ 0.5, 0.75 and 0.9; step steer to half the ISO 7401 angle on
+    μ 0.5 and 0.9. None is a handling-suite case (the suite runs at 80 km/h)."""
+    a = calibration["A_deg"]
+    cases = [Case("sine_with_dwell", mu, SPEED_KMH, round(k * a, 1), k) for mu in (0.5, 0.75, 0.9)
+             for k in (1.0, 1.5)]
+    return cases + [Case("step_steer", mu, SPEED_KMH, round(calibration["step_deg"] / 2, 1))
+                    for mu in (0.5, 0.9)]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -13,11 +13,17 @@ import pytest
 from tv_bringup.cli import main as tv_main
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.controller import TorqueVectoringController
-from tv_controller.observation_box import STEP_ENTRIES, InPeriodGuard, load_step_box
+from tv_controller.observation_box import (
+    STEP_BOX_ENTRIES,
+    STEP_ENTRIES,
+    InPeriodGuard,
+    load_step_box,
+)
 from tv_controller.params import load_controller_params
 from tv_controller.scenario import sample_driver_inputs
 from tv_controller.trace import T_TORQUE, T_WDF
 from tv_rl_tuner.domain_guard import (
+    DEFAULT_STEER_BOX,
     GUARDED_INDEX,
     GuardBoxes,
     GuardedTuner,
@@ -86,6 +92,44 @@ def envelope_policy():
     return cp, policy, calibrate_boxes(policy, cp, runs=40)
 
 
+def _guarded_step_by_step(loop, vp, cp, box, manoeuvre, mu, v0, w_policy, n):
+    """The controller node's way: `TorqueVectoringController.step(choose=InPeriodGuard.choose)`
+    and the plant stepped in Python. Returns (torques, weights, per step whether its values lie
+    outside ``box`` (`ObservationBox.contains_step`, δ's rate by np.diff), the guard)."""
+    delta_seq, tff_seq = sample_driver_inputs(manoeuvre, n, loop.dt_control)
+    rate = np.concatenate([[0.0], np.diff(delta_seq[:n]) / loop.dt_control])
+    ctrl = TorqueVectoringController(vp, cp, dt_control=loop.dt_control)
+    guard = InPeriodGuard(box, cp.w_df_manual_array, loop.steps_per_agent, loop.dt_control)
+    x, fx, fy, p = initial_state(v0), np.empty(4), np.empty(4), vp.as_array()
+    torques, weights, outside = np.empty((n, 4)), np.empty((n, 4)), np.zeros(n, bool)
+    for k in range(n):
+        d = float(delta_seq[k])
+        tyre_forces_nb(x, d, mu, p, fx, fy)
+        vx, vy, r = x[S_VX], x[S_VY], x[S_R]
+        out = ctrl.step(d, tff_seq[k], vx, vy, r, fx, fy, x[S_TACT:S_TACT + 4], w_policy,
+                        choose=lambda e, m, w, k=k, vx=vx, vy=vy, r=r, d=d:
+                        guard.choose(k, w, e, vx, vy, r, m, d))
+        outside[k] = not box.contains_step(out.error, vx, vy, r, out.mu_hat, d, rate[k])
+        torques[k], weights[k] = out.torque, out.w_df
+        advance_nb(x, d, out.torque, mu, p, loop.dt_physics, loop.n_sub)
+    return torques, weights, outside, guard
+
+
+def _assert_fallback_from_first_step_outside(weights, outside, fallback, n_per):
+    """The rule: manual from the first step outside to the end of that period, the policy's
+    weights before."""
+    n = len(weights)
+    on_fallback = np.all(weights == fallback, axis=1)
+    for j in range(-(-n // n_per)):
+        sl = slice(j * n_per, min((j + 1) * n_per, n))
+        first = np.flatnonzero(outside[sl])
+        expect = np.zeros(sl.stop - sl.start, bool)
+        if len(first):
+            expect[first[0]:] = True
+        assert on_fallback[sl].tolist() == expect.tolist(), f"period {j}"
+    assert not on_fallback[:n_per].all() and on_fallback.any()
+
+
 def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     """`ClosedLoop.set_in_period_guard` (numba kernel) against the controller node's way: a
     Python loop calling `TorqueVectoringController.step(choose=InPeriodGuard.choose)` and the
@@ -100,40 +144,16 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     box = ObservationBox.of_values(step_values(gentle), STEP_ENTRIES)
     harsh = make_manoeuvre("sine_with_dwell", amplitude_deg=60.0)
     w_policy = np.array([300.0, 600.0, 900.0, 1000.0])
-    fallback = cp.w_df_manual_array
     loop.set_in_period_guard(box)
     ref, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
-
-    # the node's way: controller + InPeriodGuard, plant stepped in Python
     n = len(ref.data)
-    delta_seq, tff_seq = sample_driver_inputs(harsh, n, loop.dt_control)
-    ctrl = TorqueVectoringController(vp, cp, dt_control=loop.dt_control)
-    guard = InPeriodGuard(box, fallback, loop.steps_per_agent)
-    x, fx, fy, p = initial_state(25.0), np.empty(4), np.empty(4), vp.as_array()
-    torques, weights, outside = np.empty((n, 4)), np.empty((n, 4)), np.zeros(n, bool)
-    for k in range(n):
-        tyre_forces_nb(x, delta_seq[k], 0.8, p, fx, fy)
-        vx, vy, r = x[S_VX], x[S_VY], x[S_R]
-        out = ctrl.step(delta_seq[k], tff_seq[k], vx, vy, r, fx, fy, x[S_TACT:S_TACT + 4],
-                        w_policy, choose=lambda e, m, w, k=k, vx=vx, vy=vy, r=r:
-                        guard.choose(k, w, e, vx, vy, r, m))
-        outside[k] = not box.contains_step(out.error, vx, vy, r, out.mu_hat)
-        torques[k], weights[k] = out.torque, out.w_df
-        advance_nb(x, delta_seq[k], out.torque, 0.8, p, loop.dt_physics, loop.n_sub)
+    torques, weights, outside, guard = _guarded_step_by_step(loop, vp, cp, box, harsh, 0.8, 25.0,
+                                                             w_policy, n)
     np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
     np.testing.assert_array_equal(weights, ref.data[:, T_WDF:T_WDF + 4])
     assert loop.guard_steps == guard.steps_replaced > 0
-    # the rule: manual from the first step outside to the end of that period, the policy before
-    n_per = loop.steps_per_agent
-    on_fallback = np.all(weights == fallback, axis=1)
-    for j in range(-(-n // n_per)):
-        sl = slice(j * n_per, min((j + 1) * n_per, n))
-        first = np.flatnonzero(outside[sl])
-        expect = np.zeros(sl.stop - sl.start, bool)
-        if len(first):
-            expect[first[0]:] = True
-        assert on_fallback[sl].tolist() == expect.tolist(), f"period {j}"
-    assert not on_fallback[:n_per].all() and on_fallback.any()
+    _assert_fallback_from_first_step_outside(weights, outside, cp.w_df_manual_array,
+                                             loop.steps_per_agent)
     # a box holding everything: bit for bit the unguarded run
     loop.set_in_period_guard(ObservationBox((-1e9,) * 7, (1e9,) * 7, STEP_ENTRIES))
     wide, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
@@ -141,6 +161,49 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     plain, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
     np.testing.assert_array_equal(wide.data, plain.data)
     assert not np.array_equal(plain.data, ref.data)
+
+
+@pytest.mark.parametrize("steer_box", ["angle", "angle_rate"])
+def test_steering_bounds_trip_the_guard_where_errors_and_state_stay_inside(steer_box):
+    """A controller box whose error, state and μ̂ bounds hold every step of a sine with dwell
+    (its own run's) but whose steering bounds are a gentler sine's: the guard trips on the
+    driver's δ (and, with ``angle_rate``, its rate, a backward difference) alone — the kernel
+    and the node's step-by-step way bit for bit, manual from the first step whose δ or rate
+    leave the bounds (computed here from the manoeuvre's own δ) to the period's end; the rate
+    bound trips earlier than the angle's."""
+    cp = load_controller_params("envelope")
+    vp = load_params("paper")
+    loop = ClosedLoop(vp, cp)
+    man = make_manoeuvre("sine_with_dwell", amplitude_deg=40.0)
+    w_policy = np.array([300.0, 600.0, 900.0, 1000.0])
+    entries = STEP_BOX_ENTRIES[steer_box]
+    own, _ = loop.run(0.8, 25.0, man, w_df=w_policy, duration=3.0)
+    gentle, _ = loop.run(0.8, 25.0, make_manoeuvre("sine_with_dwell", amplitude_deg=20.0),
+                         w_df=[300.0] * 4, duration=3.0)
+    own_box = ObservationBox.of_values(step_values(own, entries, loop.dt_control), entries)
+    gentle_box = ObservationBox.of_values(step_values(gentle, entries, loop.dt_control), entries)
+    box = ObservationBox((*own_box.low[:7], *gentle_box.low[7:]),
+                         (*own_box.high[:7], *gentle_box.high[7:]), entries)
+    loop.set_in_period_guard(box)
+    ref, _ = loop.run(0.8, 25.0, man, w_df=w_policy, duration=3.0)
+    n = len(ref.data)
+    torques, weights, outside, guard = _guarded_step_by_step(loop, vp, cp, box, man, 0.8, 25.0,
+                                                             w_policy, n)
+    np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
+    np.testing.assert_array_equal(weights, ref.data[:, T_WDF:T_WDF + 4])
+    assert loop.guard_steps == guard.steps_replaced > 0
+    _assert_fallback_from_first_step_outside(weights, outside, cp.w_df_manual_array,
+                                             loop.steps_per_agent)
+    # the first step outside is the first at which the steering leaves the gentle sine's bounds
+    delta = own.delta
+    rate = np.concatenate([[0.0], np.diff(delta) / loop.dt_control])
+    steer_out = (delta < gentle_box.low[7]) | (delta > gentle_box.high[7])
+    if steer_box == "angle_rate":
+        steer_out |= (rate < gentle_box.low[8]) | (rate > gentle_box.high[8])
+    first = int(np.flatnonzero(steer_out)[0])
+    assert int(np.flatnonzero(outside)[0]) == first
+    angle_only = np.flatnonzero((delta < gentle_box.low[7]) | (delta > gentle_box.high[7]))[0]
+    assert first < angle_only if steer_box == "angle_rate" else first == angle_only
 
 
 def test_guard_file_round_trip_and_bad_files(tmp_path):
@@ -253,7 +316,7 @@ def test_friction_estimate_in_the_box_catches_a_road_never_trained_on(envelope_p
     case = Case("ood", 0.3, 80.0)
     loop = ClosedLoop(vp, cp)
     manual = run_case(case, "manual", loop, vp).metrics["max_abs_ex"]
-    step = boxes.step
+    step = ObservationBox(boxes.step.low[:7], boxes.step.high[:7], STEP_ENTRIES)  # no steering
     no_mu = ObservationBox(step.low[:6], step.high[:6])
     results = {}
     for name, box in (("without", no_mu), ("with", step)):
@@ -287,9 +350,36 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
         "mu_range": [0.55, 0.6], "v0_kmh_range": [120.0, 130.0]}}))
     assert tv_main(["guard", str(run / "policy.pt"), "--runs", "5", "--margin", "0"]) == 0
     narrow = GuardBoxes.load(run / "policy.guard.json")
-    vx, mu_hat = GUARDED_INDEX.index(3), -1
+    vx, mu_hat = GUARDED_INDEX.index(3), STEP_ENTRIES.index("mu_hat")
     assert narrow.period.low[vx] > 25.0 > boxes.period.low[vx]  # m/s: starts at 120-130 km/h
     assert narrow.step.low[mu_hat] > 0.5 > boxes.step.low[mu_hat]
+
+
+def test_default_controller_box_bounds_the_training_manoeuvres_steering(envelope_policy,
+                                                                        tmp_path, capsys):
+    """The default box (`DEFAULT_STEER_BOX`) bounds the driver's δ and its rate by what the
+    paper manoeuvre (δ = 1° sin(2π 0.2 Hz t)) gives, widened by the margin 0.1 of the span
+    on each side: ±1.2° and ±1.2 × 2π 0.2 Hz × 1° per s. ``tv guard --steer-box none`` writes the
+    box without them, which the controller reads as before."""
+    from tv_bringup.arguments import STEER_BOXES
+
+    _, _, boxes = envelope_policy
+    step = boxes.step
+    assert step.entries == STEP_BOX_ENTRIES[DEFAULT_STEER_BOX] == (*STEP_ENTRIES, "delta",
+                                                                     "delta_rate")
+    a = np.radians(1.0)
+    assert step.low[7] == pytest.approx(-1.2 * a, rel=1e-9)
+    assert step.high[7] == pytest.approx(1.2 * a, rel=1e-9)
+    assert step.high[8] == pytest.approx(1.2 * a * 2 * np.pi * 0.2, rel=1e-3)
+    assert step.low[8] == pytest.approx(-step.high[8], rel=1e-3)
+    assert set(STEER_BOXES) == set(STEP_BOX_ENTRIES)
+    policy = tmp_path / "p.pt"
+    policy.write_bytes(shipped_policy("envelope").read_bytes())
+    assert tv_main(["guard", str(policy), "--runs", "3", "--steer-box", "none"]) == 0
+    assert load_step_box(guard_path(policy)).entries == STEP_ENTRIES
+    assert tv_main(["guard", str(policy), "--runs", "3"]) == 0
+    assert load_step_box(guard_path(policy)).entries == STEP_BOX_ENTRIES["angle_rate"]
+    capsys.readouterr()
 
 
 def test_input_names_are_the_nodes():

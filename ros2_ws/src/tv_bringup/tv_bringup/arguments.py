@@ -15,6 +15,9 @@ if TYPE_CHECKING:
 #: what the controller and the tuner read (``tv launch --inputs``, ``tv guard --inputs``): the
 #: nodes' `tv_controller.standard_inputs.INPUTS`, here without importing ROS messages
 INPUTS = ("vehicle_state", "standard")
+#: ``tv guard --steer-box``: `tv_controller.observation_box.STEP_BOX_ENTRIES`'s keys, here
+#: without importing numpy
+STEER_BOXES = ("none", "angle", "angle_rate")
 
 
 def error_weights_arg(text: str) -> ErrorWeights:

@@ -146,7 +146,8 @@ class _Base:
     def set_in_period_guard(self, box: ObservationBox | None,
                             fallback: Any = None) -> None:
         """From now on, from the first control step of an agent period whose force error,
-        (vx, vy, r) and friction estimate μ̂ leave ``box`` (its `STEP_ENTRIES`; a box of the
+        (vx, vy, r), friction estimate μ̂ and, if ``box`` bounds them, the driver's road-wheel
+        angle and its rate leave ``box`` (one of `observation_box.STEP_BOX_ENTRIES`; a box of the
         `GUARDED` entries only leaves μ̂ out), the rest of that period runs on ``fallback``
         (default the manual W_df), as the controller node with ``domain_guard_box`` does
         (`observation_box.InPeriodGuard`; the controller's half of the domain guard, beyond the

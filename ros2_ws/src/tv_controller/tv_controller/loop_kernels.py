@@ -98,9 +98,10 @@ def _write_row_nb(row, t, x, delta, tff, fx, fy, torque, u, w_df, des, act, err,
 
 
 @njit(cache=True)
-def inside_nb(err, vx, vy, r, mu_hat, low, high):
-    """Whether a step's force error (3,), vx, vy (m/s), r (rad/s) and (when low/high have a
-    seventh entry) the friction estimate μ̂ lie inside [low, high] —
+def inside_nb(err, vx, vy, r, mu_hat, delta, delta_rate, low, high):
+    """Whether a step's force error (3,), vx, vy (m/s), r (rad/s) and, as far as low/high have
+    the entries (`observation_box.STEP_BOX_ENTRIES`), the friction estimate μ̂, the road-wheel
+    angle δ (rad) and its rate (rad/s) lie inside [low, high] —
     `observation_box.ObservationBox.contains_step`; NaN: outside."""
     for a in range(3):
         if not (low[a] <= err[a] <= high[a]):
@@ -108,7 +109,9 @@ def inside_nb(err, vx, vy, r, mu_hat, low, high):
     if not ((low[3] <= vx <= high[3]) and (low[4] <= vy <= high[4])
             and (low[5] <= r <= high[5])):
         return False
-    return len(low) < 7 or (low[6] <= mu_hat <= high[6])
+    n = len(low)
+    return ((n < 7 or low[6] <= mu_hat <= high[6]) and (n < 8 or low[7] <= delta <= high[7])
+            and (n < 9 or low[8] <= delta_rate <= high[8]))
 
 
 @njit(cache=True)
@@ -116,7 +119,8 @@ def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallba
                          steps_per_period, k0, k1, n_sub, dt_phys, dt_ctrl, tv_on, buf):
     """`run_steps_nb` with the controller's in-period domain guard
     (`observation_box.InPeriodGuard`): from the first step of an agent period whose force
-    error, (vx, vy, r) and friction estimate μ̂ leave [low, high], that period runs on
+    error, (vx, vy, r), friction estimate μ̂ and (for a box with them) road-wheel angle δ and
+    its rate (backward difference over dt_ctrl; 0 at step 0) leave [low, high], that period runs on
     ``w_fallback``. The step is `controller_step_nb` in its two halves (`cim_error_nb`,
     `command_nb`) with W_df picked in between (the same arithmetic: an untripped run equals the
     controller's step by step, bit for bit). `run_steps_nb` is this kernel without a guard.
@@ -138,8 +142,10 @@ def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallba
         t_act = x[S_TACT:S_TACT + 4]
         cg_forces_nb(fx, fy, delta, c, act)
         cim_error_nb(delta, tff, x[S_VX], x[S_VY], x[S_R], act, t_act, est, c, des, err)
-        if not tripped and not inside_nb(err, x[S_VX], x[S_VY], x[S_R], est[E_MU], low, high):
-            tripped = True
+        if not tripped:
+            rate = (delta - delta_seq[k - 1]) / dt_ctrl if k > 0 else 0.0
+            if not inside_nb(err, x[S_VX], x[S_VY], x[S_R], est[E_MU], delta, rate, low, high):
+                tripped = True
         w = w_fallback if tripped else w_df
         replaced += tripped
         pidx = command_nb(delta, tff, err, fx, t_act, w, u, c, tv_on, True, torque)

@@ -110,7 +110,7 @@ class ControllerNode(StandardControllerMixin, Node):
         self.in_guard: InPeriodGuard | None = None
         if cfg["domain_guard_box"]:
             self.in_guard = InPeriodGuard(load_step_box(Path(cfg["domain_guard_box"])),
-                                          self.manual, self.n_agent)
+                                          self.manual, self.n_agent, cfg["control_period"])
             # and the guard's two-half step (a compile in the middle of a run stalls it)
             self.core.step(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(4), np.zeros(4),
                            np.zeros(4), choose=lambda _e, _m, w: w)
@@ -267,7 +267,7 @@ class ControllerNode(StandardControllerMixin, Node):
         # w: the manual weights (validated at start-up) or weights validated on receipt
         out = self.core.step(delta, tff, msg.vx, msg.vy, msg.yaw_rate, msg.tire_fx, msg.tire_fy,
                              msg.wheel_torque, w, checked=True,
-                             choose=self._guard(msg.step, msg.vx, msg.vy, msg.yaw_rate))
+                             choose=self._guard(msg.step, msg.vx, msg.vy, msg.yaw_rate, delta))
         self._publish_step(msg.step, msg.header, out, out.w_df, self._guarded_source(source))
 
     def _shielded(self, step: int, state: Callable[[], np.ndarray], core: object, delta: float,
@@ -285,13 +285,15 @@ class ControllerNode(StandardControllerMixin, Node):
         # last_vetoed: the decision of this period and W_df (choose runs once per key)
         return (self.manual, "sideslip_shield") if self.shield.last_vetoed else (w, source)
 
-    def _guard(self, step: int, vx: float, vy: float, r: float) -> Choose | None:
-        """The in-period domain guard (``domain_guard_box``) for this step: the manual W_df from
-        the first step of an agent period outside its box to the period's end."""
+    def _guard(self, step: int, vx: float, vy: float, r: float,
+               delta: float) -> Choose | None:
+        """The in-period domain guard (``domain_guard_box``) for this step (the state and the
+        driver's road-wheel angle δ, rad): the manual W_df from the first step of an agent
+        period outside its box to the period's end."""
         if self.in_guard is None:
             return None
         guard = self.in_guard
-        return lambda error, mu_hat, w: guard.choose(step, w, error, vx, vy, r, mu_hat)
+        return lambda error, mu_hat, w: guard.choose(step, w, error, vx, vy, r, mu_hat, delta)
 
     def _guarded_source(self, source: str) -> str:
         """``domain_guard`` for a step the guard put on the manual W_df, unless the weights

@@ -30,21 +30,29 @@ GUARDED = ("e_x", "e_y", "e_Mz", "vx", "vy", "r")
 GUARDED_INDEX = tuple(OBS_NAMES.index(name) for name in GUARDED)
 #: entries of the controller's box: those and the friction estimate μ̂ its CIM used (-)
 STEP_ENTRIES = (*GUARDED, "mu_hat")
+#: the driver's steering a controller's box may bound as well: the road-wheel angle δ (rad) and
+#: its rate over the control step (rad/s, backward difference; 0 at a run's first step)
+STEER_ENTRIES = ("delta", "delta_rate")
+#: the controller's boxes by ``tv guard --steer-box``: none, δ, δ and its rate
+STEP_BOX_ENTRIES = {"none": STEP_ENTRIES, "angle": (*STEP_ENTRIES, "delta"),
+                    "angle_rate": (*STEP_ENTRIES, *STEER_ENTRIES)}
 
 
 @dataclass(frozen=True)
 class ObservationBox:
     """Per-entry bounds ``low``/``high`` (N, N, N m, m/s, m/s, rad/s; μ̂ -) of ``entries``: the
-    `GUARDED` observation entries (the tuner's box) or `STEP_ENTRIES` (the controller's)."""
+    `GUARDED` observation entries (the tuner's box) or one of `STEP_BOX_ENTRIES` (the
+    controller's: `STEP_ENTRIES`, with the driver's δ (rad) and its rate (rad/s) or not)."""
 
     low: tuple[float, ...]
     high: tuple[float, ...]
     entries: tuple[str, ...] = GUARDED
 
     def __post_init__(self) -> None:
-        if tuple(self.entries) not in (GUARDED, STEP_ENTRIES):
+        if tuple(self.entries) not in (GUARDED, *STEP_BOX_ENTRIES.values()):
             raise ValueError(f"observation box entries must be {list(GUARDED)} or "
-                             f"{list(STEP_ENTRIES)}, got {list(self.entries)}")
+                             f"{list(STEP_ENTRIES)} (with {' or '.join(STEER_ENTRIES)} after "
+                             f"them), got {list(self.entries)}")
         object.__setattr__(self, "entries", tuple(self.entries))
         n = len(self.entries)
         lo, hi = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
@@ -88,12 +96,13 @@ class ObservationBox:
         return np.all(inside, axis=1)
 
     def contains_step(self, error: ArrayLike, vx: float, vy: float, r: float,
-                      mu_hat: float) -> bool:
+                      mu_hat: float, delta: float = 0.0, delta_rate: float = 0.0) -> bool:
         """Whether a control step's force error (3,), vx, vy (m/s), r (rad/s) and, for a
-        controller's box, the friction estimate μ̂ lie inside (non-finite: outside) — the rule
-        of `loop_kernels.run_steps_guarded_nb`."""
+        controller's box, the friction estimate μ̂ and (if it bounds them) the driver's
+        road-wheel angle δ (rad) and its rate (rad/s) lie inside (non-finite: outside) — the
+        rule of `loop_kernels.inside_nb`."""
         values = (*np.asarray(error, dtype=float).reshape(3).tolist(), vx, vy, r,
-                  mu_hat)[:len(self.entries)]
+                  mu_hat, delta, delta_rate)[:len(self.entries)]
         return all(lo <= v <= hi for v, lo, hi in zip(values, self.low, self.high, strict=True))
 
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -111,28 +120,40 @@ class ObservationBox:
 @dataclass
 class InPeriodGuard:
     """Latch of the controller: from the first control step of an agent period
-    (``steps_per_period`` control steps) whose force error and state leave ``box``, the rest of
-    that period gets ``fallback`` — the rule of `loop_kernels.run_steps_guarded_nb`.
+    (``steps_per_period`` control steps of ``dt`` s) whose force error, state and steering leave
+    ``box``, the rest of that period gets ``fallback`` — the rule of
+    `loop_kernels.run_steps_guarded_nb`.
 
     Per step, once its error and friction estimate are known
     (``TorqueVectoringController.step(choose=...)``): ``w = guard.choose(k, w, error, vx, vy, r,
-    mu_hat)``; ``last_replaced`` says whether it replaced."""
+    mu_hat, delta)``; ``last_replaced`` says whether it replaced. δ's rate is the backward
+    difference to the previous step's δ (0 at the first step, and after a gap in ``step`` over
+    the steps between)."""
 
     box: ObservationBox
     fallback: NDArray[np.float64]
     steps_per_period: int
+    dt: float = 0.01
     period: int = -1
     tripped: bool = False
     last_replaced: bool = False
     steps_replaced: int = field(default=0)
+    last_step: int | None = None
+    last_delta: float = 0.0
 
     def choose(self, step: int, w: NDArray[np.float64], error: ArrayLike, vx: float, vy: float,
-               r: float, mu_hat: float) -> NDArray[np.float64]:
+               r: float, mu_hat: float, delta: float = 0.0) -> NDArray[np.float64]:
         """The W_df of control step ``step``: ``w``, or the fallback once tripped."""
         period = step // self.steps_per_period
         if period != self.period:
             self.period, self.tripped = period, False
-        if not self.tripped and not self.box.contains_step(error, vx, vy, r, mu_hat):
+        rate = 0.0
+        if self.last_step is not None and step > self.last_step:
+            gap = step - self.last_step
+            rate = (delta - self.last_delta) / (self.dt if gap == 1 else gap * self.dt)
+        self.last_step, self.last_delta = step, float(delta)
+        if not self.tripped and not self.box.contains_step(error, vx, vy, r, mu_hat, delta,
+                                                           rate):
             self.tripped = True
         self.last_replaced = self.tripped
         if self.tripped:

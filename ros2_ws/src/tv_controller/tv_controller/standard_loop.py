@@ -115,7 +115,7 @@ class StandardInputLoop(_Base):
         if self.sideslip_shield is not None:
             self.sideslip_shield.reset()
         guard = None if self.in_period_guard is None else InPeriodGuard(
-            *self.in_period_guard, self.steps_per_agent)
+            *self.in_period_guard, self.steps_per_agent, self.dt_control)
         while k < self.n_steps and not terminated:
             t = round(k * self.dt_control * 1e9) * 1e-9  # as the graph's stamp (integer ns)
             delta, tff = float(delta_seq[k]), tff_seq[k]
@@ -135,7 +135,7 @@ class StandardInputLoop(_Base):
             choose = None
             if guard is not None:
                 def choose(error, mu_hat, w_k, k=k, s=sample):
-                    return guard.choose(k, w_k, error, s.vx, s.vy, s.r, mu_hat)
+                    return guard.choose(k, w_k, error, s.vx, s.vy, s.r, mu_hat, s.delta)
             out = ctrl.step(sample, w, checked=True, choose=choose)
             row = buf[k]
             row[T_T] = t

@@ -84,7 +84,8 @@ class StandardControllerMixin:
         w, source = self._shielded(step, lambda: self.std_core.model_state(sample),
                                    self.std_core.core, sample.delta, sample.tff, *weights)
         out = self.std_core.step(sample, w, checked=True,
-                                 choose=self._guard(step, sample.vx, sample.vy, sample.r))
+                                 choose=self._guard(step, sample.vx, sample.vy, sample.r,
+                                                    sample.delta))
         self._publish_step(step, Header(stamp=msg.header.stamp, frame_id=topics.BASE_FRAME), out,
                            out.w_df, self._guarded_source(source))
 

@@ -10,12 +10,14 @@ on each side (`tv_controller.observation_box.ObservationBox`):
 
 - ``period``: the observations at the agent periods. An agent period whose observation leaves it
   gets the manual W_df (`GuardedTuner`, in the tuner).
-- ``step``: the controller's error, state and friction estimate μ̂ at every control step. From
-  a step outside it, the rest of that agent period runs on the manual W_df (`InPeriodGuard` in
+- ``step``: the controller's error, state and friction estimate μ̂ at every control step, and
+  (since session 15, `DEFAULT_STEER_BOX`) the driver's road-wheel angle δ and its rate. From a
+  step outside it, the rest of that agent period runs on the manual W_df (`InPeriodGuard` in
   the controller node, `ClosedLoop.set_in_period_guard` in-process): a steering step from
   straight driving starts inside a period whose first observation was inside, which the 2 Hz
-  tuner cannot see; and μ̂ tells a road the policy was never trained on (μ 0.3) before the
-  manoeuvre that exposes it.
+  tuner cannot see; μ̂ tells a road the policy was never trained on (μ 0.3) before the
+  manoeuvre that exposes it; and a steering input larger or faster than the training
+  manoeuvre's is one the policy never met, even while the errors it causes are still small.
 
 `GuardBoxes` is stored next to a policy (`guard_path`: ``policy.guard.json``; `tv guard`), so a
 node loads it instead of calibrating. Measured in ``scripts/domain_guard_check.py``
@@ -37,13 +39,15 @@ from tv_controller.observation_box import (
     GUARD_FILE_FORMAT,
     GUARDED,
     GUARDED_INDEX,
+    STEP_BOX_ENTRIES,
     STEP_ENTRIES,
     ObservationBox,
     read_guard_file,
 )
 from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
 
-__all__ = ["GUARDED", "GUARDED_INDEX", "GUARD_INPUTS", "ObservationBox", "GuardBoxes",
+__all__ = ["DEFAULT_STEER_BOX", "GUARDED", "GUARDED_INDEX", "GUARD_INPUTS", "STEP_BOX_ENTRIES",
+           "ObservationBox", "GuardBoxes",
            "GuardedTuner", "calibrate_boxes", "deployed_guard_path", "guard_path", "step_values"]
 
 #: widening of the boxes on each side, as a share of the span; chosen on the held-out manoeuvres
@@ -52,6 +56,11 @@ __all__ = ["GUARDED", "GUARDED_INDEX", "GUARD_INPUTS", "ObservationBox", "GuardB
 DEFAULT_MARGIN = 0.1
 CALIBRATION_RUNS = 200
 CALIBRATION_SEED = 777
+#: the controller's box bounds the driver's road-wheel angle δ and its rate as well (the policies
+#: are trained on one manoeuvre, |δ| ≤ 1°, ≤ 1.26°/s); chosen on the held-out manoeuvres and the
+#: validation sets by docs/study/steer_box_rule.txt (scripts/steer_box_check.py): held-out cases
+#: above manual 4 → 1 of 14 (envelope), 3 → 0 (paper), no validation win lost
+DEFAULT_STEER_BOX = "angle_rate"
 #: what a guard's boxes were calibrated on: the sim's tyre forces (``tv launch``'s default
 #: ``--inputs vehicle_state``) or standard inputs (odometry + IMU, ``--inputs standard``)
 GUARD_INPUTS = ("vehicle_state", "standard")
@@ -153,13 +162,19 @@ def training_distribution(policy_path: Path) -> dict[str, Any]:
             "mu_range": env.get("mu_range"), "v0_kmh_range": env.get("v0_kmh_range")}
 
 
-def step_values(trace: Any) -> NDArray[np.float64]:
-    """The controller's box entries (`STEP_ENTRIES`: force error, vx, vy, r, μ̂) of every
-    control step of a `tv_controller.trace.Trace`, (N, 7)."""
+def step_values(trace: Any, entries: tuple[str, ...] = STEP_ENTRIES,
+                dt: float = 0.01) -> NDArray[np.float64]:
+    """The controller's box ``entries`` (one of `STEP_BOX_ENTRIES`: force error, vx, vy, r, μ̂
+    and, if named, the driver's δ and its rate over the control step ``dt`` s, 0 at the first
+    step) of every control step of a `tv_controller.trace.Trace`, (N, len(entries))."""
     from tv_sim.vehicle import S_R, S_VX, S_VY  # here: the tuner node stays numba-free
 
     st = trace.state
-    return np.column_stack([trace.error, st[:, S_VX], st[:, S_VY], st[:, S_R], trace.mu_hat])
+    delta = np.asarray(trace.delta, dtype=float)
+    rate = np.concatenate([[0.0], (delta[1:] - delta[:-1]) / dt])
+    columns = np.column_stack([trace.error, st[:, S_VX], st[:, S_VY], st[:, S_R], trace.mu_hat,
+                               delta, rate])
+    return columns[:, :len(entries)]
 
 
 def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float = DEFAULT_MARGIN,
@@ -167,19 +182,26 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
                     mu_range: Sequence[float] | None = None,
                     v0_kmh_range: Sequence[float] | None = None,
                     vehicle_params: Any = None, preset_name: str = "",
-                    inputs: str = "vehicle_state") -> GuardBoxes:
+                    inputs: str = "vehicle_state",
+                    steer_box: str = DEFAULT_STEER_BOX) -> GuardBoxes:
     """The boxes of what ``tuner`` meets, greedy, on ``runs`` draws (``seed``) of its training
     distribution (default the paper's; the paper manoeuvre) with ``controller_params`` and
     ``vehicle_params`` (None: the defaults): the observations at its agent periods and the
     error, state and friction estimate of every control step. Deterministic; 4–7 s for 200 runs
     on this machine. ``inputs`` ``"standard"``: the runs read standard inputs
     (`StandardInputLoop`, what ``tv launch --inputs standard`` gives the nodes; ~40 s for 200),
-    so the boxes are what the policy meets there."""
+    so the boxes are what the policy meets there. ``steer_box`` (a key of `STEP_BOX_ENTRIES`):
+    whether the controller's box bounds the driver's road-wheel angle δ (``angle``) and its
+    rate (``angle_rate``, the default) as well, or not (``none``)."""
     from tv_common.units import kmh_to_mps
     from tv_controller.closed_loop import ClosedLoop
     from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
     from tv_rl_tuner.training.returns import evaluation_conditions
 
+    if steer_box not in STEP_BOX_ENTRIES:
+        raise ValueError(f"steer_box must be one of {', '.join(STEP_BOX_ENTRIES)}, "
+                         f"got {steer_box!r}")
+    entries = STEP_BOX_ENTRIES[steer_box]
     if _inputs(inputs) == "standard":
         from tv_controller.standard_loop import StandardInputLoop
 
@@ -196,9 +218,10 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
 
     ranges = (tuple(mu_range or MU_RANGE), tuple(v0_kmh_range or V0_KMH_RANGE))
     for mu, v0 in evaluation_conditions(runs, seed, *ranges):
-        steps.append(step_values(loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)[0]))
+        steps.append(step_values(loop.run(mu, kmh_to_mps(v0), "paper", w_df=act)[0], entries,
+                                 loop.dt_control))
     return GuardBoxes(ObservationBox.of(seen, margin),
-                      ObservationBox.of_values(np.concatenate(steps), STEP_ENTRIES, margin),
+                      ObservationBox.of_values(np.concatenate(steps), entries, margin),
                       margin, runs, seed, preset_name, inputs)
 
 

@@ -2,7 +2,8 @@
 
 The guard's two boxes (`tv_rl_tuner.domain_guard`) are what the policy meets, greedy, on 200
 seeded runs of its training distribution: its observations at the agent periods (the tuner's
-box) and the controller's error and state at every control step (the controller's). Stored as
+box) and the controller's error, state and the driver's steering (``--steer-box``) at every
+control step (the controller's). Stored as
 ``POLICY.guard.json``, where ``tv launch --domain-guard``, the tuner node (``domain_guard``),
 the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. With ``--inputs
 standard`` the runs read standard inputs (odometry + IMU) and the boxes go to
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from tv_bringup.arguments import (
     INPUTS,
+    STEER_BOXES,
     controller_params,
     input_file,
     load_policy,
@@ -48,6 +50,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="calibrate on the sim's tyre forces (vehicle_state, the default) or "
                         "on standard inputs (odometry + IMU, what tv launch --inputs standard "
                         "reads; written as POLICY.standard.guard.json; ~40 s)")
+    parser.add_argument("--steer-box", choices=STEER_BOXES, default=None,
+                        help="what of the driver's steering the controller's box bounds: the "
+                        "road-wheel angle and its rate (angle_rate, the default), the angle "
+                        "(angle) or nothing (none, the guard files before session 15)")
     parser.add_argument("--out", type=output_file, default=None, metavar="PATH",
                         help="where to write (default: POLICY.guard.json beside the policy, "
                         "POLICY.standard.guard.json with --inputs standard)")
@@ -56,7 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from tv_controller.params import RECOMMENDED_PRESET
-    from tv_rl_tuner.domain_guard import CALIBRATION_RUNS, DEFAULT_MARGIN, guard_path
+    from tv_rl_tuner.domain_guard import (
+        CALIBRATION_RUNS,
+        DEFAULT_MARGIN,
+        DEFAULT_STEER_BOX,
+        guard_path,
+    )
 
     margin = DEFAULT_MARGIN if args.margin is None else args.margin
     if not (margin >= 0.0 and margin < 10.0):
@@ -67,7 +78,8 @@ def main(args: argparse.Namespace) -> int:
     tuner = load_policy(args.policy, cp)
     boxes = write_guard(args.out or guard_path(args.policy, args.inputs), tuner, cp, preset,
                         margin, args.runs or CALIBRATION_RUNS, env.get("mu_range"),
-                        env.get("v0_kmh_range"), args.inputs)
+                        env.get("v0_kmh_range"), args.inputs,
+                        args.steer_box or DEFAULT_STEER_BOX)
     for name, box in (("tuner (agent periods)", boxes.period), ("controller (steps)", boxes.step)):
         cells = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]"
                           for n, lo, hi in zip(box.to_dict()["entries"], box.low, box.high,
@@ -78,14 +90,16 @@ def main(args: argparse.Namespace) -> int:
 
 def write_guard(out: Path, tuner: object, cp: object, preset: str, margin: float, runs: int,
                 mu_range: object = None, v0_kmh_range: object = None,
-                inputs: str = "vehicle_state") -> object:
-    """Calibrate ``tuner``'s boxes on its training distribution (on ``inputs``) and write them to
-    ``out`` (said on stderr); returns the `GuardBoxes`. `tv guard` and `tv train --guard`."""
-    from tv_rl_tuner.domain_guard import calibrate_boxes
+                inputs: str = "vehicle_state", steer_box: str | None = None) -> object:
+    """Calibrate ``tuner``'s boxes on its training distribution (on ``inputs``; ``steer_box``
+    None: the default) and write them to ``out`` (said on stderr); returns the `GuardBoxes`.
+    `tv guard` and `tv train --guard`."""
+    from tv_rl_tuner.domain_guard import DEFAULT_STEER_BOX, calibrate_boxes
 
     t0 = time.perf_counter()
     boxes = calibrate_boxes(tuner, cp, margin, runs, mu_range=mu_range,
-                            v0_kmh_range=v0_kmh_range, preset_name=preset, inputs=inputs)
+                            v0_kmh_range=v0_kmh_range, preset_name=preset, inputs=inputs,
+                            steer_box=steer_box or DEFAULT_STEER_BOX)
     out.parent.mkdir(parents=True, exist_ok=True)
     boxes.save(out)
     print(f"wrote {out} ({boxes.runs} runs on {inputs}, controller preset {preset}, margin "

@@ -32,6 +32,7 @@ from tv_controller.handling_metrics import (
     sine_with_dwell_metrics,
     step_steer_metrics,
 )
+from tv_controller.metrics import Metrics
 from tv_controller.params import ControllerParams, load_controller_params
 from tv_controller.trace import Trace
 from tv_rl_tuner.evaluation.evaluate import make_grid
@@ -159,9 +160,8 @@ def _manoeuvre(case: Case, vp: VehicleParams) -> tuple[Any, float | None]:
     return case.kind, None  # the scenario names "paper" and "ood"
 
 
-def case_metrics(case: Case, trace: Trace, loop: ClosedLoop) -> dict[str, Any]:
-    """The metrics of one run of ``case``."""
-    m = loop.metrics()
+def case_metrics(case: Case, trace: Trace, m: Metrics) -> dict[str, Any]:
+    """The metrics of one run of ``case`` (its trace and `compute_metrics`)."""
     out: dict[str, Any] = {
         "max_abs_beta_deg": m.max_abs_beta_deg, "terminated": m.terminated,
         "t_end": m.t_end, "max_abs_ex": m.max_abs_ex, "rms_ey": m.rms_ey,
@@ -181,11 +181,12 @@ def case_metrics(case: Case, trace: Trace, loop: ClosedLoop) -> dict[str, Any]:
 
 def run_case(case: Case, variant: str, loop: ClosedLoop, vp: VehicleParams,
              tuner: Tuner | None = None) -> CaseResult:
-    """One run of ``case`` on ``loop`` (weights: manual, or ``tuner`` per agent period)."""
+    """One run of ``case`` on ``loop`` (a `ClosedLoop` or a `StandardInputLoop`; weights:
+    manual, or ``tuner`` per agent period)."""
     man, duration = _manoeuvre(case, vp)
     w = None if tuner is None else schedule(tuner)
-    trace, _ = loop.run(case.mu, kmh_to_mps(case.v0_kmh), man, w_df=w, duration=duration)
-    return CaseResult(case, variant, trace, case_metrics(case, trace, loop))
+    trace, m = loop.run(case.mu, kmh_to_mps(case.v0_kmh), man, w_df=w, duration=duration)
+    return CaseResult(case, variant, trace, case_metrics(case, trace, m))
 
 
 @dataclass

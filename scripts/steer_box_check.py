@@ -1,0 +1,122 @@
+#!/usr/bin/env python3
+"""Should the domain guard's controller box bound the driver's steering too? (issue 13: "no worse
+than manual on max |e_x| outside the training distribution"; the rule:
+docs/study/steer_box_rule.txt, written before this ran)
+
+Variants of the controller's step box (`domain_guard.calibrate_boxes(steer_box=…)`, 200 greedy
+runs of the policy's training distribution, seed 777, margin 0.1): ``none`` (today's: force error,
+vx, vy, r, μ̂), ``angle`` (+ the road-wheel angle δ) and ``angle_rate`` (+ δ and its rate). Per
+bound is min … max of its own column, so the three are one calibration's projections. The
+policy runs as deployed: behind both halves of the guard and, where its preset has it by default
+(`envelope`), the sideslip shield. Measured on the standard and low-μ validation sets (wins
+against manual, `tuner_study.validate_tuner`) and on the held-out manoeuvres of
+`ood_validation.py` (its six and the eight gentle ones): max |e_x| ratio to manual, cases above
+manual, spins where manual completes. Never the handling suite, never the test table.
+``--inputs standard``: everything on standard inputs (`StandardInputLoop`, what ``tv launch
+--inputs standard`` gives the nodes), the boxes calibrated there, manual on the same inputs.
+
+Usage: ``python scripts/steer_box_check.py [POLICY.pt] [--controller-params envelope]
+[--inputs standard] [--json P]`` (default POLICY: the preset's shipped policy)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+from ood_validation import gentle_held_out_cases, held_out_cases
+from sideslip_shield_study import condition_sets, row_counts
+from tqdm import tqdm
+
+from tv_common.units import kmh_to_mps
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.observation_box import STEP_BOX_ENTRIES, ObservationBox
+from tv_controller.params import load_controller_params
+from tv_controller.sideslip_shield import shield_by_default
+from tv_controller.standard_loop import StandardInputLoop
+from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, calibrate_boxes, guard_path
+from tv_rl_tuner.evaluation.evaluate import versus_manual
+from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
+from tv_rl_tuner.shipped import shipped_policy
+from tv_rl_tuner.tuners import DeployedPolicyTuner
+from tv_sim.params import load_params
+
+
+def projected(boxes: GuardBoxes, steer_box: str) -> GuardBoxes:
+    """``boxes`` with the controller's box cut to the entries of ``steer_box``."""
+    entries = STEP_BOX_ENTRIES[steer_box]
+    n = len(entries)
+    step = ObservationBox(boxes.step.low[:n], boxes.step.high[:n], entries)
+    return GuardBoxes(boxes.period, step, boxes.margin, boxes.runs, boxes.seed,
+                      boxes.controller_params, boxes.inputs)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("policy", type=Path, nargs="?", default=None)
+    ap.add_argument("--controller-params", default="envelope", help="the policy's preset")
+    ap.add_argument("--inputs", choices=("vehicle_state", "standard"), default="vehicle_state")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    loop_class = StandardInputLoop if args.inputs == "standard" else ClosedLoop
+    preset = args.controller_params
+    path = args.policy or shipped_policy(preset)
+    if not path.is_file():
+        ap.error(f"policy not found: {path}")
+    policy = DeployedPolicyTuner.from_checkpoint(path)
+    cp = load_controller_params(preset)
+    shield = shield_by_default(preset)
+    full = calibrate_boxes(policy, cp, steer_box="angle_rate", preset_name=preset,
+                           inputs=args.inputs)
+    shipped = guard_path(path, args.inputs)
+    same = (shipped.is_file()
+            and GuardBoxes.load(shipped).step.to_dict() == projected(full, "none").step.to_dict())
+    vp = load_params("paper")
+    cal = steering_calibration(vp)
+    cases = held_out_cases(cal) + gentle_held_out_cases(cal)
+    plain = loop_class(vp, cp)
+    manual = [run_case(c, "manual", plain, vp).metrics for c in cases]
+    sets = condition_sets()
+    manual_sets = {name: [plain.run(c.mu, kmh_to_mps(c.v0_kmh), c.scenario)[1] for c in conds]
+                   for name, conds in sets.items()}
+    out = {"policy": str(path), "controller_params": preset, "inputs": args.inputs,
+           "sideslip_shield": shield,
+           "shipped_guard_equals_variant_none": same, "cases": [c.__dict__ for c in cases],
+           "step_box": full.step.to_dict(), "variants": []}
+    for name in tqdm(STEP_BOX_ENTRIES, desc="variants", unit="variant"):
+        boxes = projected(full, name)
+        loop = loop_class(vp, cp)
+        loop.set_in_period_guard(boxes.step)
+        loop.set_sideslip_shield(shield)
+        tuner = GuardedTuner(policy, boxes.period, cp.w_df_manual)
+        ratios, spins = [], 0
+        for c, m in zip(cases, manual, strict=True):
+            r = run_case(c, "DDPG", loop, vp, tuner).metrics
+            ratios.append(r["max_abs_ex"] / m["max_abs_ex"])
+            spins += int(r["terminated"] and not m["terminated"])
+        row = {"steer_box": name, "entries": list(boxes.step.entries),
+               "held_out_ex_ratio": ratios,
+               "held_out_above_manual": sum(r > 1.0 + 1e-9 for r in ratios),
+               "held_out_median_ratio": statistics.median(ratios),
+               "held_out_spins_where_manual_completes": spins}
+        for set_name, conds in sets.items():
+            rows = versus_manual(loop, tuner, conds, manual_sets[set_name])
+            row[set_name] = {**row_counts(rows), "spins": sum(r["terminated"] for r in rows)}
+        row["validation_wins"] = sum(row[s]["wins"] for s in sets)
+        out["variants"].append(row)
+        per_set = ", ".join(f"{s} {row[s]['wins']}" for s in sets)
+        tqdm.write(f"{name}: held-out above manual {row['held_out_above_manual']}/{len(cases)} "
+                   f"(median ratio {row['held_out_median_ratio']:.4f}, spins {spins}), "
+                   f"validation wins {row['validation_wins']}/40 "
+                   f"({per_set})")
+        tqdm.write("  ratios " + " ".join(f"{r:.4f}" for r in ratios))
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
