@@ -64,7 +64,8 @@ PARAMS = [
     Param("driver_input_wait", 0.005, "wait this long for the DriverInput of a state [s] wall",
           0.0, 1.0),
     Param("domain_guard_box", "", "beyond the paper: the domain guard's file (tv guard); from "
-          "the first step of an agent period whose error, state or friction estimate leave its "
+          "the first step of an agent period whose error, state, friction estimate or steering "
+          "(road-wheel angle and its rate, if the file bounds them) leave its "
           "controller box, that period runs on the manual W_df (source domain_guard); empty: "
           "off"),
     Param("sideslip_shield", "auto", "beyond the paper: at the start of each agent period the "
