@@ -130,6 +130,23 @@ def _assert_fallback_from_first_step_outside(weights, outside, fallback, n_per):
     assert not on_fallback[:n_per].all() and on_fallback.any()
 
 
+def _kernel_equals_step_by_step(loop, vp, cp, box, manoeuvre, w_policy):
+    """``loop`` behind ``box`` on ``manoeuvre`` (μ 0.8, 25 m/s, 3 s) against
+    `_guarded_step_by_step`: the same torques and weights bit for bit, some steps replaced, and
+    the fallback from the first step outside to its period's end. Returns (the kernel's trace,
+    per step whether it lies outside ``box``)."""
+    loop.set_in_period_guard(box)
+    ref, _ = loop.run(0.8, 25.0, manoeuvre, w_df=w_policy, duration=3.0)
+    torques, weights, outside, guard = _guarded_step_by_step(
+        loop, vp, cp, box, manoeuvre, 0.8, 25.0, w_policy, len(ref.data))
+    np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
+    np.testing.assert_array_equal(weights, ref.data[:, T_WDF:T_WDF + 4])
+    assert loop.guard_steps == guard.steps_replaced > 0
+    _assert_fallback_from_first_step_outside(weights, outside, cp.w_df_manual_array,
+                                             loop.steps_per_agent)
+    return ref, outside
+
+
 def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     """`ClosedLoop.set_in_period_guard` (numba kernel) against the controller node's way: a
     Python loop calling `TorqueVectoringController.step(choose=InPeriodGuard.choose)` and the
@@ -144,16 +161,7 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     box = ObservationBox.of_values(step_values(gentle), STEP_ENTRIES)
     harsh = make_manoeuvre("sine_with_dwell", amplitude_deg=60.0)
     w_policy = np.array([300.0, 600.0, 900.0, 1000.0])
-    loop.set_in_period_guard(box)
-    ref, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
-    n = len(ref.data)
-    torques, weights, outside, guard = _guarded_step_by_step(loop, vp, cp, box, harsh, 0.8, 25.0,
-                                                             w_policy, n)
-    np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
-    np.testing.assert_array_equal(weights, ref.data[:, T_WDF:T_WDF + 4])
-    assert loop.guard_steps == guard.steps_replaced > 0
-    _assert_fallback_from_first_step_outside(weights, outside, cp.w_df_manual_array,
-                                             loop.steps_per_agent)
+    ref, _ = _kernel_equals_step_by_step(loop, vp, cp, box, harsh, w_policy)
     # a box holding everything: bit for bit the unguarded run
     loop.set_in_period_guard(ObservationBox((-1e9,) * 7, (1e9,) * 7, STEP_ENTRIES))
     wide, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
@@ -184,16 +192,7 @@ def test_steering_bounds_trip_the_guard_where_errors_and_state_stay_inside(steer
     gentle_box = ObservationBox.of_values(step_values(gentle, entries, loop.dt_control), entries)
     box = ObservationBox((*own_box.low[:7], *gentle_box.low[7:]),
                          (*own_box.high[:7], *gentle_box.high[7:]), entries)
-    loop.set_in_period_guard(box)
-    ref, _ = loop.run(0.8, 25.0, man, w_df=w_policy, duration=3.0)
-    n = len(ref.data)
-    torques, weights, outside, guard = _guarded_step_by_step(loop, vp, cp, box, man, 0.8, 25.0,
-                                                             w_policy, n)
-    np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
-    np.testing.assert_array_equal(weights, ref.data[:, T_WDF:T_WDF + 4])
-    assert loop.guard_steps == guard.steps_replaced > 0
-    _assert_fallback_from_first_step_outside(weights, outside, cp.w_df_manual_array,
-                                             loop.steps_per_agent)
+    _, outside = _kernel_equals_step_by_step(loop, vp, cp, box, man, w_policy)
     # the first step outside is the first at which the steering leaves the gentle sine's bounds
     delta = own.delta
     rate = np.concatenate([[0.0], np.diff(delta) / loop.dt_control])
