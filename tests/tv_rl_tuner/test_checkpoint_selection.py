@@ -41,7 +41,8 @@ def test_candidate_schedule():
     assert default_select_every("paper") == 0 and default_select_every("relative") == 100
     assert default_select_every("relative", "envelope") == 50
     assert default_select_every("paper", "envelope") == 0
-    assert default_select_every("relative", "paper") == 100
+    assert default_select_every("relative", "paper") == 50
+    assert default_select_every("relative", "paper_16k") == 100
 
 
 def test_selection_conditions_are_held_out_from_validation_and_training_range():

@@ -210,8 +210,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "from --select-from (and at the last) against the manual W_df on 20 "
                         "held-out conditions of the training distribution and keep the best as "
                         "policy.pt (checkpoint.pt stays the final agent); 0: off, the final "
-                        "actor (default: 50 with the envelope preset, 100 otherwise, chosen by "
-                        "the seed study, ~12 s per 650 episodes behind the shield; "
+                        "actor (default: 50 with the envelope and paper presets, 100 "
+                        "otherwise, chosen by the seed studies, ~12 s per 650 episodes behind "
+                        "the shield; "
                         "with --objective paper: 0, the paper's; beyond the paper, "
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",

@@ -202,10 +202,11 @@ class CheckpointSelector:
 #: 450, 550 and 650 of the 650 …
 STUDY_SELECT_EVERY = 100
 STUDY_SELECT_FROM = 250
-#: … and per controller preset where a later study chose otherwise: ``envelope`` every 50 (250,
-#: 300, …, 650; session 11, "Adopted: nine candidates instead of five"; the ``paper`` preset was
-#: not studied and keeps every 100)
-STUDY_SELECT_EVERY_PRESET: dict[str, int] = {"envelope": 50}
+#: … and per controller preset where a later study chose otherwise: every 50 (250, 300, …, 650)
+#: for ``envelope`` (session 11, "Adopted: nine candidates instead of five") and ``paper``
+#: (session 15, docs/study/selection_every50_paper_rule.txt: 30 seeds, median 42.5 against 39 of
+#: the 80 validation wins); other presets were not studied and keep every 100
+STUDY_SELECT_EVERY_PRESET: dict[str, int] = {"envelope": 50, "paper": 50}
 
 
 def default_select_every(objective: str, preset: str | None = None) -> int:
