@@ -122,12 +122,13 @@ def test_agent_update_soft_updates_targets_after_the_steps():
 # --- agent wiring ----------------------------------------------------------------------------
 
 
-def filled_agent(seed: int, n: int, **cfg) -> DDPGAgent:
+def filled_agent(seed: int, n: int, reward_sd: float = 1.0, **cfg) -> DDPGAgent:
     agent = DDPGAgent(DDPGConfig(seed=seed, buffer_size=10_000, learning_starts=10**9, **cfg))
     rng = np.random.default_rng(123)
     for _ in range(n):
         obs = synthetic_obs(rng)
-        agent.observe(Transition(obs, agent.act(obs, True), rng.normal(), obs, False, False))
+        agent.observe(Transition(obs, agent.act(obs, True), reward_sd * rng.normal(), obs, False,
+                                 False))
     return agent
 
 
@@ -283,9 +284,18 @@ def test_adam_kernel_refuses_unsupported_variants():
         kernel.step([torch.zeros_like(p) for p in critic.parameters()])
 
 
-def test_update_matches_autograd_reference():
-    agent = filled_agent(seed=5, n=300)
-    reference = copy.deepcopy(agent)
+@pytest.mark.parametrize("loss", ["mse", "huber"])
+def test_update_matches_autograd_reference(loss):
+    """The hand-written step equals autograd + torch.optim; with ``critic_loss`` "huber" the
+    reference is torch's ``huber_loss`` (rewards of scale 3 give TD errors on both sides of
+    δ 0.5, so both branches are exercised)."""
+    agent = filled_agent(seed=5, n=300, critic_loss=loss, huber_delta=0.5, reward_sd=3.0)
+    reference, probe = copy.deepcopy(agent), copy.deepcopy(agent)
+    batch = probe.buffer.sample(probe.config.batch_size)
+    with torch.no_grad():
+        error = probe.critic(batch.obs, batch.action) - bootstrapped_target(
+            batch, probe.actor_target, probe.critic_target, probe.config.gamma)
+    assert 0.1 < float((error.abs() > 0.5).float().mean()) < 0.9
     for _ in range(30):
         fast_losses = agent.update()
         ref_losses = reference_update(reference)

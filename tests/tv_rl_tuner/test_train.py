@@ -394,3 +394,27 @@ def test_tv_train_no_reference_prefetch_gives_the_same_run(tmp_path):
     assert runs["prefetch"][0] == runs["none"][0]
     a, b = (r[1].actor.state_dict() for r in runs.values())
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_tv_train_critic_loss_huber_is_recorded_and_changes_the_learning(tmp_path):
+    """``--critic-loss huber``: config.json and the checkpoint record it. While every TD error
+    is below δ (1 learner unit; these short episodes' rewards are ~1e-2) it is the squared loss:
+    the same run. With rewards scaled by 1e4 the errors pass δ and the critic learns otherwise
+    (other TD losses) than with the squared loss."""
+    losses = {}
+    for name, extra in (("mse", ()), ("huber", ("--critic-loss", "huber")),
+                        ("mse_big", ("--reward-scale", "1e4")),
+                        ("huber_big", ("--critic-loss", "huber", "--reward-scale", "1e4"))):
+        out = tmp_path / name
+        assert run_tv_train(out, "--episodes", "40", "--duration", "1", "--select-every", "0",
+                            *extra) == 0
+        with open(out / "returns.csv", newline="") as fh:
+            losses[name] = [float(r["critic_loss"]) for r in csv.DictReader(fh)]
+        loss = "huber" if "huber" in name else "mse"
+        assert json.loads((out / "config.json").read_text())["ddpg"]["critic_loss"] == loss
+        assert load_checkpoint(out / "checkpoint.pt").agent.config.critic_loss == loss
+    learnt = [i for i, v in enumerate(losses["mse"]) if v == v]  # NaN before learning starts
+    assert learnt
+    np.testing.assert_allclose([losses["huber"][i] for i in learnt],
+                               [losses["mse"][i] for i in learnt], rtol=1e-6)
+    assert all(losses["huber_big"][i] < losses["mse_big"][i] for i in learnt)

@@ -90,7 +90,8 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
                                    ("noise_sigma_decay", args.noise_decay),
-                                   ("initial_action", args.initial_action)) if v is not None}
+                                   ("initial_action", args.initial_action),
+                                   ("critic_loss", args.critic_loss)) if v is not None}
     overrides["gamma"] = default_gamma(args.objective, args.controller_params) \
         if args.gamma is None else args.gamma
     if overrides.get("initial_action") == RANDOM_INIT:
@@ -193,6 +194,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
                         help="σ decay per agent step (default 1e-4, chosen by the seed study; "
                         "with --objective paper: 1e-3, the paper's)")
+    parser.add_argument("--critic-loss", choices=("mse", "huber"), default=None,
+                        help="the critic's loss on the TD error: mse (0.5 e², the paper's) or "
+                        "huber (δ 1 in the learner's reward units; beyond the paper, "
+                        "docs/results.md) (default mse)")
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
                         help="the critic's discount per agent period, in [0, 1] (default 0.7 "
                         "with --controller-params envelope and an objective beyond the paper's, "

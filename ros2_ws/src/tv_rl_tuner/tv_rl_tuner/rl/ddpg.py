@@ -32,6 +32,7 @@ were bit-identical (2000 updates; the 650-episode paper training).
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -63,6 +64,9 @@ from tv_rl_tuner.rl.networks import (
 )
 from tv_rl_tuner.rl.noise import OUNoise
 from tv_rl_tuner.rl.replay import Batch, ReplayBuffer
+
+#: `DDPGConfig.critic_loss` values (``tv train --critic-loss``)
+CRITIC_LOSSES = ("mse", "huber")
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,11 @@ class DDPGConfig:
     # tuning): output layer U(±3e-3) and bias atanh of the action (Lillicrap et al. 2016's
     # final-layer init); None = torch's default init (the paper's behaviour)
     initial_action: float | None = None
+    # beyond the paper: the critic's loss, "mse" (0.5 e², the paper's) or "huber" (0.5 e² for
+    # |e| ≤ huber_delta, huber_delta (|e| − 0.5 huber_delta) beyond; e the TD error in the
+    # learner's reward units)
+    critic_loss: str = "mse"
+    huber_delta: float = 1.0
     seed: int = 0
     flush_denormal: bool = True  # set torch.set_flush_denormal(True) at agent construction
 
@@ -106,6 +115,11 @@ class DDPGConfig:
             raise ValueError("action_low must be < action_high")
         if self.batch_size < 1 or self.learning_starts < 1 or self.num_envs < 1:
             raise ValueError("batch_size, learning_starts and num_envs must be >= 1")
+        if self.critic_loss not in CRITIC_LOSSES:
+            raise ValueError(f"critic_loss must be one of {', '.join(CRITIC_LOSSES)}, got "
+                             f"{self.critic_loss!r}")
+        if not (math.isfinite(self.huber_delta) and self.huber_delta > 0.0):
+            raise ValueError(f"huber_delta must be a finite number > 0, got {self.huber_delta}")
 
 
 @dataclass(frozen=True)
@@ -428,10 +442,18 @@ class DDPGAgent:
         return td_target(batch.reward, batch.terminated, next_q, self.config.gamma)
 
     def _critic_step(self, batch: Batch) -> float:
-        """Adam step on the critic loss ``0.5 · mean (Q(s, a) − y)²``."""
+        """Adam step on the critic loss ``0.5 · mean (Q(s, a) − y)²`` (``critic_loss`` "mse"), or
+        on the mean Huber loss of Q − y with ``huber_delta`` ("huber")."""
         y = self._target(batch)
         activations = mlp_forward(self._critic_layers, torch.cat((batch.obs, batch.action), 1))
         error = activations[-1] - y
+        if self.config.critic_loss == "huber":
+            d = self.config.huber_delta
+            clipped = error.clamp(-d, d)
+            # d loss / d Q = clip(Q − y, ±δ) / B; loss = mean(δ·|e| − 0.5 δ²) beyond δ
+            self._critic_adam.step(
+                mlp_param_grads(self._critic_layers, activations, clipped * (1.0 / len(error))))
+            return mean_item(clipped * (error - 0.5 * clipped))
         # d loss / d Q = (Q − y) / B
         self._critic_adam.step(
             mlp_param_grads(self._critic_layers, activations, error * (1.0 / len(error)))

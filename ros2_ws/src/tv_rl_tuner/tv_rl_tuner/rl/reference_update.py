@@ -9,7 +9,8 @@ textbook formulation next to it as the documented semantics the fast update must
 
 One step on a mini-batch ``(s, a, r, s', terminated)`` sampled from the agent's buffer:
 
-1. critic: ``L_Q = 0.5 · mean (Q(s, a) − y)²`` with ``y = r + γ (1 − terminated) Q'(s', μ'(s'))``
+1. critic: ``L_Q = 0.5 · mean (Q(s, a) − y)²`` (``critic_loss`` "huber": torch's
+   ``huber_loss`` with ``huber_delta``) with ``y = r + γ (1 − terminated) Q'(s', μ'(s'))``
    from the target networks (`bootstrapped_target`, no gradient); one Adam step of
    ``critic_optim`` (L2 on the weights, none on the biases: `make_adam`);
 2. actor: ``L_μ = −mean Q(s, μ(s))`` through the *updated* critic, gradients to the actor's
@@ -18,6 +19,8 @@ One step on a mini-batch ``(s, a, r, s', terminated)`` sampled from the agent's 
 """
 
 from __future__ import annotations
+
+import torch
 
 from tv_rl_tuner.rl.ddpg import DDPGAgent, Losses, bootstrapped_target, soft_update
 
@@ -30,7 +33,11 @@ def reference_update(agent: DDPGAgent) -> Losses:
     c = agent.config
     batch = agent.buffer.sample(c.batch_size)
     y = bootstrapped_target(batch, agent.actor_target, agent.critic_target, c.gamma)
-    critic_loss = 0.5 * (agent.critic(batch.obs, batch.action) - y).square().mean()
+    q = agent.critic(batch.obs, batch.action)
+    if c.critic_loss == "huber":
+        critic_loss = torch.nn.functional.huber_loss(q, y, delta=c.huber_delta)
+    else:
+        critic_loss = 0.5 * (q - y).square().mean()
     agent.critic_optim.zero_grad()
     critic_loss.backward()
     agent.critic_optim.step()
