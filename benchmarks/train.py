@@ -67,11 +67,14 @@ def training_observation(objective: str) -> str:
 
 
 def training_config(objective: str):
-    """``tv train``'s learner settings for ``objective`` with the paper preset."""
+    """``tv train``'s learner settings for ``objective`` with the paper preset, but the squared
+    critic loss: Stable-Baselines3's DDPG has only that one, and the head-to-head compares the
+    same algorithm (``tv train --controller-params paper`` uses the Huber loss since session 15,
+    the same arithmetic per step)."""
     from tv_rl_tuner.env.spaces import observation_scale
     from tv_rl_tuner.training.online import default_config
 
-    return default_config(objective,
+    return default_config(objective, critic_loss="mse",
                           obs_scale=observation_scale(training_observation(objective)))
 
 

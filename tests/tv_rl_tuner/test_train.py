@@ -418,3 +418,22 @@ def test_tv_train_critic_loss_huber_is_recorded_and_changes_the_learning(tmp_pat
     np.testing.assert_allclose([losses["huber"][i] for i in learnt],
                                [losses["mse"][i] for i in learnt], rtol=1e-6)
     assert all(losses["huber_big"][i] < losses["mse_big"][i] for i in learnt)
+
+
+def test_critic_loss_default_follows_the_seed_study(tmp_path):
+    """Huber with the paper preset and an objective beyond the paper's (the session-15 seed
+    study); the squared loss with the paper's objective (the paper, bit for bit) and with
+    envelope (not studied); ``tv train`` records what it used."""
+    from tv_rl_tuner.training.online import default_critic_loss
+
+    assert default_critic_loss("relative", "paper") == "huber"
+    assert default_critic_loss("paper", "paper") == "mse"
+    assert default_critic_loss("relative", "envelope") == "mse"
+    for name, extra, loss in (("p", ("--controller-params", "paper"), "huber"),
+                              ("pp", ("--controller-params", "paper", "--objective", "paper"),
+                               "mse"),
+                              ("forced", ("--controller-params", "paper", "--critic-loss", "mse"),
+                               "mse")):
+        out = tmp_path / name
+        assert run_tv_train(out, "--episodes", "1", "--select-every", "0", *extra) == 0
+        assert json.loads((out / "config.json").read_text())["ddpg"]["critic_loss"] == loss

@@ -85,13 +85,14 @@ SELECT_SHIELD = "auto"
 
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
-    from tv_rl_tuner.training.online import default_config, default_gamma
+    from tv_rl_tuner.training.online import default_config, default_critic_loss, default_gamma
 
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
                                    ("noise_sigma_decay", args.noise_decay),
-                                   ("initial_action", args.initial_action),
-                                   ("critic_loss", args.critic_loss)) if v is not None}
+                                   ("initial_action", args.initial_action)) if v is not None}
+    overrides["critic_loss"] = default_critic_loss(args.objective, args.controller_params) \
+        if args.critic_loss is None else args.critic_loss
     overrides["gamma"] = default_gamma(args.objective, args.controller_params) \
         if args.gamma is None else args.gamma
     if overrides.get("initial_action") == RANDOM_INIT:
@@ -197,7 +198,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--critic-loss", choices=("mse", "huber"), default=None,
                         help="the critic's loss on the TD error: mse (0.5 e², the paper's) or "
                         "huber (δ 1 in the learner's reward units; beyond the paper, "
-                        "docs/results.md) (default mse)")
+                        "docs/results.md) (default huber with --controller-params paper and an "
+                        "objective beyond the paper's, chosen by the seed study; else mse)")
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
                         help="the critic's discount per agent period, in [0, 1] (default 0.7 "
                         "with --controller-params envelope and an objective beyond the paper's, "

@@ -121,6 +121,22 @@ def default_gamma(objective: str, preset: str) -> float:
     return paper if objective == "paper" else STUDY_GAMMA.get(str(preset), paper)
 
 
+#: The critic's loss per controller preset for the objectives beyond the paper's, from the
+#: session-15 seed study (docs/results.md, "Adopted (session 15): a Huber critic loss"; rule
+#: docs/study/huber_critic_paper_rule.txt): with ``paper`` over 30 seeds 56 [1 … 70] of the four
+#: validation sets' 80 wins against 42.5 [0 … 78] with the squared loss. Other presets keep the
+#: paper's `DDPGConfig.critic_loss` (``envelope`` was not studied).
+STUDY_CRITIC_LOSS: dict[str, str] = {"paper": "huber"}
+
+
+def default_critic_loss(objective: str, preset: str) -> str:
+    """``tv train``'s critic loss for ``objective`` and controller ``preset`` (a name or a YAML
+    path): the paper's squared loss for the paper's objective and any preset the seed study did
+    not choose otherwise for, else `STUDY_CRITIC_LOSS`'s."""
+    paper = DDPGConfig.critic_loss
+    return paper if objective == "paper" else STUDY_CRITIC_LOSS.get(str(preset), paper)
+
+
 def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
     """``tv train``'s action cost for ``objective``: 0 for ``paper``, else `STUDY_ACTION_COST`."""
     return 0.0 if objective == "paper" else STUDY_ACTION_COST
