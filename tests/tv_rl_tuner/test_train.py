@@ -284,11 +284,14 @@ def test_learner_defaults_follow_the_objective():
     # and the discount: 0.7 with envelope (the default preset), the paper's 0.99 otherwise
     driver = dataclasses.replace(relative, obs_scale=observation_scale("driver"))
     assert config() == dataclasses.replace(driver, gamma=0.7)
-    assert config("--controller-params", "paper") == driver
+    # and the paper preset's critic loss: Huber (the session-15 seed study)
+    assert config("--controller-params", "paper") == dataclasses.replace(driver,
+                                                                         critic_loss="huber")
     assert config("--offline", __file__) == dataclasses.replace(
         relative, obs_scale=observation_scale("no_pose"), gamma=0.7)
     assert config("--objective", "paper") == paper
-    assert config("--observation", "paper", "--controller-params", "paper") == relative
+    assert config("--observation", "paper", "--controller-params", "paper") == \
+        dataclasses.replace(relative, critic_loss="huber")
     with pytest.raises(SystemExit):
         config("--initial-action", "lots")
     # the discount: the paper's 0.99 for the paper's objective and presets not studied
