@@ -141,6 +141,11 @@ def test_tv_train_init_warm_start(tmp_path):
     assert run_tv_train(tmp_path / "g", "--init", str(tmp_path / "a" / "checkpoint.pt"),
                         "--gamma", "0.5") == 0
     assert load_checkpoint(tmp_path / "g" / "checkpoint.pt").agent.config.gamma == 0.5
+    # the critic loss likewise: the checkpoint's (mse) unless --critic-loss is given
+    assert ck.agent.config.critic_loss == first.critic_loss == "mse"
+    assert run_tv_train(tmp_path / "h", "--init", str(tmp_path / "a" / "checkpoint.pt"),
+                        "--critic-loss", "huber") == 0
+    assert load_checkpoint(tmp_path / "h" / "checkpoint.pt").agent.config.critic_loss == "huber"
     assert run_tv_train(tmp_path / "c", "--init", str(tmp_path / "missing.pt")) == 2
 
 

@@ -199,7 +199,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the critic's loss on the TD error: mse (0.5 e², the paper's) or "
                         "huber (δ 1 in the learner's reward units; beyond the paper, "
                         "docs/results.md) (default huber with --controller-params paper and an "
-                        "objective beyond the paper's, chosen by the seed study; else mse)")
+                        "objective beyond the paper's, chosen by the seed study; else mse; with "
+                        "--init the checkpoint's unless given)")
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
                         help="the critic's discount per agent period, in [0, 1] (default 0.7 "
                         "with --controller-params envelope and an objective beyond the paper's, "
@@ -304,7 +305,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
 
     agent = None
     if args.init is not None:
-        agent = _with_gamma(_reseeded(load_agent(args.init), args.seed), args.gamma)
+        agent = _with_gamma(_reseeded(load_agent(args.init), args.seed), args.gamma,
+                            args.critic_loss)
         if not getattr(args, "observation_given", True):  # resume in the actor's own variant
             args.observation = observation_name(agent.config.obs_scale) or "paper"
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
@@ -411,11 +413,12 @@ def _reseeded(agent, seed: int):
     return fresh
 
 
-def _with_gamma(agent, gamma: float | None):
-    """``agent`` learning with discount ``gamma`` from now on (``--gamma`` with ``--init``; the
-    checkpoint's own discount when None)."""
-    if gamma is not None:
-        agent.config = dataclasses.replace(agent.config, gamma=gamma)
+def _with_gamma(agent, gamma: float | None, critic_loss: str | None = None):
+    """``agent`` learning with discount ``gamma`` and critic loss ``critic_loss`` from now on
+    (``--gamma``, ``--critic-loss`` with ``--init``; the checkpoint's own when None)."""
+    changes = {k: v for k, v in (("gamma", gamma), ("critic_loss", critic_loss)) if v is not None}
+    if changes:
+        agent.config = dataclasses.replace(agent.config, **changes)
     return agent
 
 
@@ -424,7 +427,8 @@ def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.training.artefacts import git_revision, write_json
     from tv_rl_tuner.training.offline import load_agent, load_dataset, train_offline
 
-    agent = _with_gamma(load_agent(args.init), args.gamma) if args.init is not None else None
+    agent = _with_gamma(load_agent(args.init), args.gamma, args.critic_loss) \
+        if args.init is not None else None
     try:
         with reading(args.offline, "--offline"):
             data = load_dataset(args.offline)
