@@ -51,8 +51,8 @@ class ObservationBox:
     def __post_init__(self) -> None:
         if tuple(self.entries) not in (GUARDED, *STEP_BOX_ENTRIES.values()):
             raise ValueError(f"observation box entries must be {list(GUARDED)} or "
-                             f"{list(STEP_ENTRIES)} (with {' or '.join(STEER_ENTRIES)} after "
-                             f"them), got {list(self.entries)}")
+                             f"{list(STEP_ENTRIES)} (followed by 'delta', or by 'delta' and "
+                             f"'delta_rate'), got {list(self.entries)}")
         object.__setattr__(self, "entries", tuple(self.entries))
         n = len(self.entries)
         lo, hi = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
