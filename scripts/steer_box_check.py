@@ -36,7 +36,13 @@ from tv_controller.observation_box import STEP_BOX_ENTRIES, ObservationBox
 from tv_controller.params import load_controller_params
 from tv_controller.sideslip_shield import shield_by_default
 from tv_controller.standard_loop import StandardInputLoop
-from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, calibrate_boxes, guard_path
+from tv_rl_tuner.domain_guard import (
+    GUARD_INPUTS,
+    GuardBoxes,
+    GuardedTuner,
+    calibrate_boxes,
+    guard_path,
+)
 from tv_rl_tuner.evaluation.evaluate import versus_manual
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
 from tv_rl_tuner.shipped import shipped_policy
@@ -58,7 +64,7 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("policy", type=Path, nargs="?", default=None)
     ap.add_argument("--controller-params", default="envelope", help="the policy's preset")
-    ap.add_argument("--inputs", choices=("vehicle_state", "standard"), default="vehicle_state")
+    ap.add_argument("--inputs", choices=GUARD_INPUTS, default="vehicle_state")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     loop_class = StandardInputLoop if args.inputs == "standard" else ClosedLoop

@@ -149,8 +149,7 @@ class InPeriodGuard:
             self.period, self.tripped = period, False
         rate = 0.0
         if self.last_step is not None and step > self.last_step:
-            gap = step - self.last_step
-            rate = (delta - self.last_delta) / (self.dt if gap == 1 else gap * self.dt)
+            rate = (delta - self.last_delta) / ((step - self.last_step) * self.dt)
         self.last_step, self.last_delta = step, float(delta)
         if not self.tripped and not self.box.contains_step(error, vx, vy, r, mu_hat, delta,
                                                            rate):
