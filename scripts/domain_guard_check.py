@@ -30,7 +30,7 @@ from ood_validation import held_out_cases
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_boxes
+from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_boxes, guard_as_deployed
 from tv_rl_tuner.evaluation.evaluate import beats_manual, validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
 from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
@@ -65,10 +65,9 @@ def main() -> int:
     for margin in (float(m) for m in args.margins.split(",")):
         boxes = tight.widened(margin)
         for halves in ("period", "period+step"):
-            guard = GuardedTuner(policy, boxes.period)
             gloop = ClosedLoop(controller_params=cp)
-            if halves == "period+step":
-                gloop.set_in_period_guard(boxes.step)
+            guard = (guard_as_deployed(gloop, policy, boxes) if halves == "period+step"
+                     else GuardedTuner(policy, boxes.period, cp.w_df_manual))
             ratios, steps, n_steps = [], 0, 0
             for c, m in zip(cases, manual_cases, strict=True):
                 r = run_case(c, "DDPG", gloop, vp, guard)

@@ -30,8 +30,8 @@ from tv_controller.sideslip_shield import shield_flag
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.domain_guard import (
     GuardBoxes,
-    GuardedTuner,
     calibrate_boxes,
+    guard_as_deployed,
     guard_path,
     training_distribution,
 )
@@ -68,7 +68,6 @@ def main() -> int:
     alone_loop.set_sideslip_shield(shield)
     guarded = StandardInputLoop(controller_params=cp)
     guarded.set_sideslip_shield(shield)
-    guarded.set_in_period_guard(boxes.step)
     rows = []
     for cond in make_grid("paper").conditions():
         if cond.scenario != "paper" or any(r["key"] == cond.key for r in rows):
@@ -76,7 +75,7 @@ def main() -> int:
         v0 = kmh_to_mps(cond.v0_kmh)
         _, manual = plain.run(cond.mu, v0, "paper")
         _, alone = alone_loop.run(cond.mu, v0, "paper", w_df=schedule(policy))
-        tuner = GuardedTuner(policy, boxes.period)
+        tuner = guard_as_deployed(guarded, policy, boxes)
         _, behind = guarded.run(cond.mu, v0, "paper", w_df=schedule(tuner))
         rows.append({"key": cond.key, "mu": cond.mu, "v0_kmh": cond.v0_kmh,
                      "manual_max_abs_ex": manual.max_abs_ex, "policy_max_abs_ex": alone.max_abs_ex,
@@ -96,7 +95,7 @@ def main() -> int:
     validation = {}
     for name, conds in condition_sets().items():
         manual = [plain.run(c.mu, kmh_to_mps(c.v0_kmh), c.scenario)[1] for c in conds]
-        tuner = GuardedTuner(policy, boxes.period)
+        tuner = guard_as_deployed(guarded, policy, boxes)
         validation[name] = {
             "wins_alone": sum(r["win"] for r in versus_manual(alone_loop, policy, conds, manual)),
             "wins_guarded": sum(r["win"] for r in versus_manual(guarded, tuner, conds, manual)),

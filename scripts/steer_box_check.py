@@ -39,8 +39,8 @@ from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.domain_guard import (
     GUARD_INPUTS,
     GuardBoxes,
-    GuardedTuner,
     calibrate_boxes,
+    guard_as_deployed,
     guard_path,
 )
 from tv_rl_tuner.evaluation.evaluate import versus_manual
@@ -95,9 +95,8 @@ def main() -> int:
     for name in tqdm(STEP_BOX_ENTRIES, desc="variants", unit="variant"):
         boxes = projected(full, name)
         loop = loop_class(vp, cp)
-        loop.set_in_period_guard(boxes.step)
         loop.set_sideslip_shield(shield)
-        tuner = GuardedTuner(policy, boxes.period, cp.w_df_manual)
+        tuner = guard_as_deployed(loop, policy, boxes)
         ratios, spins = [], 0
         for c, m in zip(cases, manual, strict=True):
             r = run_case(c, "DDPG", loop, vp, tuner).metrics

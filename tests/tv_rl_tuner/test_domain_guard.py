@@ -454,3 +454,32 @@ def test_guard_calibrated_on_the_fly_uses_the_runs_training_distribution(tmp_pat
                              "envelope")
     assert tv_main(["guard", str(run / "policy.pt")]) == 0
     assert on_the_fly.to_dict() == GuardBoxes.load(run / "policy.guard.json").to_dict()
+
+
+@pytest.mark.parametrize("half", ["period", "step"])
+def test_guard_as_deployed_falls_back_to_the_loops_preset_manual(half: str):
+    """`guard_as_deployed` arms both halves with the manual W_df of the loop's preset (not the
+    package default): with a preset whose manual W_df is 250 and a box that every observation
+    (``period``) or every control step (``step``) leaves, the whole run runs on 250, where the
+    tuner alone gives 1000."""
+    from tv_common.units import kmh_to_mps
+    from tv_rl_tuner.domain_guard import guard_as_deployed
+    from tv_rl_tuner.tuners import schedule
+
+    cp = load_controller_params("paper").replace(w_df_manual=(250.0,) * 4)
+    loop = ClosedLoop(controller_params=cp)
+    n_period, n_step = len(GUARDED_INDEX), len(STEP_ENTRIES)
+    inside = {"period": ObservationBox((-1e12,) * n_period, (1e12,) * n_period),
+              "step": ObservationBox((-1e12,) * n_step, (1e12,) * n_step, STEP_ENTRIES)}
+    outside = {"period": ObservationBox((1e11,) * n_period, (1e12,) * n_period),
+               "step": ObservationBox((1e11,) * n_step, (1e12,) * n_step, STEP_ENTRIES)}
+    boxes = GuardBoxes(**{h: (outside if h == half else inside)[h] for h in ("period", "step")})
+    inner = ConstantTuner([1000.0] * 4, name="DDPG")
+    guard = guard_as_deployed(loop, inner, boxes)
+    trace, _ = loop.run(0.5, kmh_to_mps(100.0), "paper", w_df=schedule(guard))
+    w = trace.data[:, T_WDF:T_WDF + 4]
+    np.testing.assert_array_equal(w, 250.0)
+    assert guard.replaced == (guard.periods if half == "period" else 0) and guard.periods > 0
+    loop.set_in_period_guard(None)
+    alone, _ = loop.run(0.5, kmh_to_mps(100.0), "paper", w_df=schedule(inner))
+    np.testing.assert_array_equal(alone.data[:, T_WDF:T_WDF + 4], 1000.0)

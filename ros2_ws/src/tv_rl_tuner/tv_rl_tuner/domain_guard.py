@@ -254,3 +254,16 @@ class GuardedTuner(Tuner):
     def describe(self) -> dict[str, Any]:
         return {**self.tuner.describe(), "domain_guard": self.box.to_dict(),
                 "periods": self.periods, "replaced": self.replaced}
+
+
+def guard_as_deployed(loop: Any, tuner: Tuner, boxes: GuardBoxes) -> GuardedTuner:
+    """Both halves of the domain guard in-process, as the nodes deploy them: ``loop``'s
+    controller half on ``boxes.step`` (`ClosedLoop.set_in_period_guard`; a `StandardInputLoop`
+    too) and ``tuner`` inside ``boxes.period``, both falling back to the manual W_df of the
+    loop's controller preset (what the controller node and the tuner node of that ``preset``
+    fall back to). Returns a new `GuardedTuner` (its counts start at 0), so call it once per
+    run whose replaced periods are counted."""
+    manual = np.asarray(loop.controller_params.w_df_manual, dtype=float)
+    loop.set_in_period_guard(boxes.step, manual)
+    return GuardedTuner(tuner, boxes.period, manual)
+

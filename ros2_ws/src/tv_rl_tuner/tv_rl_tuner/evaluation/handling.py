@@ -230,10 +230,9 @@ def run_suite(preset: str = "envelope", vehicle: str = "paper", tuner: Tuner | N
     if tuner is not None:
         tuner_loop = ClosedLoop(vp, presets[preset])
         if guard is not None:
-            from tv_rl_tuner.domain_guard import GuardedTuner
+            from tv_rl_tuner.domain_guard import guard_as_deployed
 
-            tuner = GuardedTuner(tuner, guard.period, presets[preset].w_df_manual)
-            tuner_loop.set_in_period_guard(guard.step)
+            tuner = guard_as_deployed(tuner_loop, tuner, guard)
         if sideslip_shield:
             tuner_loop.set_sideslip_shield()
         loops[tuner.name] = (tuner_loop, tuner)
