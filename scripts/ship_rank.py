@@ -13,7 +13,11 @@ margin, both halves): it is adopted iff behind it the policy keeps every one of 
 ``--standard-inputs`` (rule v3, docs/study/shipping_standard_inputs_rule.txt): each candidate also
 runs on `StandardInputLoop` (what the nodes get from a stack's IMU and odometry) against the manual
 weights there, and a condition counts as won only if it is won on both inputs; the worst ratio is
-then over both.
+then over both. ``--bound-worst`` (rule v4, docs/study/shipping_bounded_worst_rule.txt): a candidate
+whose worst ratio exceeds 1 (the target, max |e_x| ≤ manual everywhere) ranks after every one
+that keeps it, whatever its wins; ``--rerank JSON`` applies a rule to the scores a ranking already
+wrote (they are deterministic) instead of re-running the candidates. v4 also reports the first
+ranked of v3 and of v4 on a fresh seeded set (`FRESH`), not chosen on.
 
 Usage: ``python scripts/ship_rank.py SWEEP_OR_POLICY… --controller-params paper
 [--json docs/study/shipping_paper.json]``
@@ -26,7 +30,7 @@ import json
 from pathlib import Path
 
 from edge_validation import runs_below
-from sideslip_shield_study import condition_sets, row_counts
+from sideslip_shield_study import condition_sets, drawn_set, row_counts
 from tqdm import tqdm
 from tuner_study import validate_tuner
 
@@ -34,14 +38,38 @@ from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_controller.standard_loop import StandardInputLoop
-from tv_rl_tuner.domain_guard import GuardedTuner, calibrate_boxes
+from tv_rl_tuner.domain_guard import calibrate_boxes, guard_as_deployed
 from tv_rl_tuner.evaluation.evaluate import versus_manual
 from tv_rl_tuner.tuners import DeployedPolicyTuner, PolicyTuner
+
+#: rule v4's bound on the worst max |e_x| ratio to manual: the target itself
+WORST_RATIO_BOUND = 1.0
+#: rule v4's fresh set (never used before it), reported for the firsts of v3 and v4
+FRESH = {"n": 40, "seed": 31_337, "mu_range": (0.40, 0.60), "v0_kmh_range": (80.0, 130.0)}
 
 
 def rank_key(row: dict) -> tuple[float, float, float]:
     """Most wins of the 40, then the lowest worst ratio, then the lowest standard mean ratio."""
     return (-row["wins"], row["worst_ex_ratio"], row["validation"]["mean_ex_ratio"])
+
+
+def rank_key_bounded(row: dict) -> tuple[bool, float, float, float]:
+    """Rule v4: the worst ratio within `WORST_RATIO_BOUND` first, then `rank_key`."""
+    return (row["worst_ex_ratio"] > WORST_RATIO_BOUND, *rank_key(row))
+
+
+def rank_key_unbounded_fallback(row: dict) -> tuple[float, float, float]:
+    """Rule v4 when no candidate keeps the bound: the lowest worst ratio, then wins, then mean."""
+    return (row["worst_ex_ratio"], -row["wins"], row["validation"]["mean_ex_ratio"])
+
+
+def rank(rows: list[dict], bound_worst: bool) -> list[dict]:
+    """``rows`` ranked by rule v3 (or v2: the same keys), or by v4 with ``bound_worst``."""
+    if not bound_worst:
+        return sorted(rows, key=rank_key)
+    if any(r["worst_ex_ratio"] <= WORST_RATIO_BOUND for r in rows):
+        return sorted(rows, key=rank_key_bounded)
+    return sorted(rows, key=rank_key_unbounded_fallback)
 
 
 def standard_references(preset: str, sets: dict) -> dict:
@@ -83,8 +111,7 @@ def guard_keeps_wins(policy: Path, preset: str, sets: dict, wins: int) -> dict:
     tuner = DeployedPolicyTuner.from_checkpoint(policy)
     boxes = calibrate_boxes(tuner, cp, preset_name=preset)
     loop = ClosedLoop(controller_params=cp)
-    loop.set_in_period_guard(boxes.step)
-    guarded = GuardedTuner(tuner, boxes.period)
+    guarded = guard_as_deployed(loop, tuner, boxes)
     per_set = {name: validate_tuner(guarded, preset, conds, loop) for name, conds in sets.items()}
     guarded_wins = sum(v["wins"] for v in per_set.values())
     return {"wins": guarded_wins, "adopted": guarded_wins >= wins,
@@ -93,45 +120,102 @@ def guard_keeps_wins(policy: Path, preset: str, sets: dict, wins: int) -> dict:
                for name, v in per_set.items()}}
 
 
+#: what each rule ranks by, recorded with the shipped policy (`ship_tuner.py --rank`)
+RANKING = {
+    "v2": "most wins on the validation sets, then the lowest worst max|e_x| ratio, then the "
+          "lowest standard mean ratio",
+    "v3": "most wins on the validation sets on tyre forces and standard inputs both, then the "
+          "lowest worst max|e_x| ratio over both, then the lowest standard mean ratio",
+    "v4": f"worst max|e_x| ratio over the validation sets and both inputs <= {WORST_RATIO_BOUND} "
+          "first, then most wins on both inputs, then the lowest worst ratio, then the lowest "
+          "standard mean ratio",
+}
+RULES = {"v2": "docs/study/shipping_worst_ratio_rule.txt",
+         "v3": "docs/study/shipping_standard_inputs_rule.txt",
+         "v4": "docs/study/shipping_bounded_worst_rule.txt"}
+
+
+def fresh_report(policies: list[str], preset: str) -> dict:
+    """Each policy on `FRESH`, tyre forces and standard inputs (v3's scores), by policy path."""
+    sets = {"fresh_2026": drawn_set(FRESH)}
+    standard = standard_references(preset, sets)
+    return {p: score(Path(p), preset, sets, standard) for p in dict.fromkeys(policies)}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("candidates", type=Path, nargs="+", help="tv sweep folders or policy files")
+    ap.add_argument("candidates", type=Path, nargs="*", help="tv sweep folders or policy files")
     ap.add_argument("--controller-params", default="paper", help="the candidates' preset")
     ap.add_argument("--standard-inputs", action="store_true",
                     help="rule v3 (docs/study/shipping_standard_inputs_rule.txt): a condition "
                          "counts as won iff won on tyre forces and on standard inputs")
+    ap.add_argument("--bound-worst", action="store_true",
+                    help="rule v4 (docs/study/shipping_bounded_worst_rule.txt, needs "
+                         "--standard-inputs): candidates whose worst ratio exceeds "
+                         f"{WORST_RATIO_BOUND} rank last")
+    ap.add_argument("--rerank", type=Path, default=None, metavar="JSON",
+                    help="rank the scores of an earlier --json instead of running candidates")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
-    found = {c: runs_below(c) for c in args.candidates}
-    for c, policies in found.items():
-        if not policies:
-            ap.error(f"no policy file at or below {c}")
-    sets = condition_sets()
-    policies = [p for ps in found.values() for p in ps]
-    standard = (standard_references(args.controller_params, sets) if args.standard_inputs
-                else None)
-    rows = sorted((score(p, args.controller_params, sets, standard)
-                   for p in tqdm(policies, desc="candidates", unit="policy")), key=rank_key)
-    n = sum(len(c) for c in sets.values())
+    if args.bound_worst and not args.standard_inputs:
+        ap.error("--bound-worst is rule v4, which scores on both inputs: add --standard-inputs")
+    if args.rerank is not None:
+        if args.candidates:
+            ap.error("give candidates or --rerank, not both")
+        if not args.rerank.is_file():
+            ap.error(f"no ranking file {args.rerank}")
+        earlier = json.loads(args.rerank.read_text())
+        if earlier.get("standard_inputs") != args.standard_inputs or \
+                earlier.get("controller_params") != args.controller_params:
+            ap.error(f"{args.rerank} was scored with standard_inputs="
+                     f"{earlier.get('standard_inputs')}, controller_params="
+                     f"{earlier.get('controller_params')}; rerank it with the same")
+        scored = earlier["ranked"]
+        sets = {name: None for name in earlier["sets"]}
+    else:
+        if not args.candidates:
+            ap.error("give candidate folders or policies, or --rerank JSON")
+        found = {c: runs_below(c) for c in args.candidates}
+        for c, policies in found.items():
+            if not policies:
+                ap.error(f"no policy file at or below {c}")
+        sets = condition_sets()
+        policies = [p for ps in found.values() for p in ps]
+        standard = (standard_references(args.controller_params, sets) if args.standard_inputs
+                    else None)
+        scored = [score(p, args.controller_params, sets, standard)
+                  for p in tqdm(policies, desc="candidates", unit="policy")]
+    rows = rank(scored, args.bound_worst)
+    n = 20 * len(sets)
     for i, r in enumerate(rows, 1):
         print(f"{i:2d}. {r['wins']:2d}/{n} wins, worst ratio {r['worst_ex_ratio']:.3f}, "
               f"standard mean {r['validation']['mean_ex_ratio']:.3f}  {r['policy']}")
     best = rows[0]
+    sets = condition_sets()
     guard = guard_keeps_wins(Path(best["policy"]), args.controller_params, sets,
                              best["tyre_force_wins"])
     print(f"first: {best['policy']}; behind the domain guard {guard['wins']}/{n} wins (of "
           f"{best['tyre_force_wins']} on tyre forces alone) "
           f"({guard['periods_replaced']} of {guard['periods']} periods manual): guard "
           f"{'adopted' if guard['adopted'] else 'not adopted'}")
+    rule = "v4" if args.bound_worst else "v3" if args.standard_inputs else "v2"
+    out = {"rule": RULES[rule], "ranking": RANKING[rule], "standard_inputs": args.standard_inputs,
+           "controller_params": args.controller_params, "sets": list(sets), "ranked": rows,
+           "first": best["policy"], "guard": guard}
+    if args.bound_worst:
+        v3_first = rank(rows, bound_worst=False)[0]["policy"]
+        out["fresh"] = {"set": FRESH, "v3_first": v3_first, "v4_first": best["policy"],
+                        "scores": fresh_report([v3_first, best["policy"]],
+                                               args.controller_params)}
+        for name, key in (("v3", "v3_first"), ("v4", "v4_first")):
+            r = out["fresh"]["scores"][out["fresh"][key]]
+            print(f"fresh set, {name}'s first: {r['wins']}/{FRESH['n']} wins on both inputs, "
+                  f"worst ratio {r['worst_ex_ratio']:.3f}, mean ratio tyre forces "
+                  f"{r['fresh_2026']['mean_ex_ratio']:.3f}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(
-            {"rule": ("docs/study/shipping_standard_inputs_rule.txt" if args.standard_inputs
-                      else "docs/study/shipping_worst_ratio_rule.txt"),
-             "standard_inputs": args.standard_inputs,
-             "controller_params": args.controller_params, "sets": list(sets), "ranked": rows,
-             "first": best["policy"], "guard": guard}, indent=1) + "\n")
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
         print(f"wrote {args.json}")
     return 0
 

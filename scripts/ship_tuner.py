@@ -67,10 +67,10 @@ def main() -> int:
                          "max|e_x| ratio (validation conditions only, never the test table)",
             "validation": validation}
     if rank is not None:
-        meta["chosen_by"] = (f"scripts/ship_rank.py ({rank['rule']}): most wins on the "
-                             f"validation sets {', '.join(rank['sets'])}, then the lowest worst "
-                             "max|e_x| ratio, then the lowest standard mean ratio (validation "
-                             "conditions only, never the test table)")
+        ranking = rank.get("ranking", "most wins on the validation sets, then the lowest "
+                                      "worst max|e_x| ratio, then the lowest standard mean ratio")
+        meta["chosen_by"] = (f"scripts/ship_rank.py ({rank['rule']}): {ranking} (validation "
+                             f"sets {', '.join(rank['sets'])} only, never the test table)")
         meta["rank"] = {"place": rank["ranked"].index(row) + 1, "of": len(rank["ranked"]),
                         **{k: v for k, v in row.items() if k != "policy"}}
     (POLICY_DIR / f"ddpg_{args.preset}.json").write_text(json.dumps(meta, indent=1) + "\n")

@@ -108,9 +108,9 @@ def test_nodes_on_standard_inputs_read_no_state_and_follow_remapping(tmp_path: P
 def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> None:
     """``tv launch --controller-params paper --inputs standard --weights policy --domain-guard``
     gives both nodes the shipped ``ddpg_paper.standard.guard.json`` (calibrated on standard
-    inputs): at μ 0.4 / 120 km/h the graph equals `StandardInputLoop` behind those boxes, which
-    replace no period there, while the tyre-force boxes trip on these inputs (one period;
-    docs/design.md, "The domain guard on standard inputs")."""
+    inputs): at μ 0.4 / 100 km/h the graph equals `StandardInputLoop` behind those boxes, which
+    replace no period there, while the tyre-force boxes trip on these inputs (3 periods: the
+    miss of docs/design.md, "The domain guard on standard inputs")."""
     from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
     from tv_rl_tuner.shipped import shipped_policy
     from tv_rl_tuner.tuners import schedule
@@ -118,7 +118,7 @@ def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> Non
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", "--inputs",
            "standard", "--controller-params", "paper", "--weights", "policy", "--domain-guard",
-           "--mu", "0.4", "--v0", "120", "--trace", str(trace), "--summary-json", str(summary),
+           "--trace", str(trace), "--summary-json", str(summary),
            "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
@@ -132,7 +132,7 @@ def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> Non
         loop = StandardInputLoop(controller_params=cp)
         loop.set_in_period_guard(boxes.step)
         guard = GuardedTuner(policy, boxes.period)
-        runs[inputs] = (loop.run(0.4, kmh_to_mps(120.0), "paper", w_df=schedule(guard))[0],
+        runs[inputs] = (loop.run(0.4, kmh_to_mps(100.0), "paper", w_df=schedule(guard))[0],
                         guard.replaced)
     assert_graph_equals_trace(dict(np.load(trace)), runs["standard"][0], w_df_rtol=1e-9,
                               w_df_atol=1e-9)
