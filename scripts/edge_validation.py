@@ -95,18 +95,21 @@ def main() -> int:
             for name, conds in sets.items():
                 row[name] = counts(policy, args.controller_params, conds, loop)
             row["total_wins"] = sum(row[name]["wins"] for name in sets)
+            row["worst_ex_ratio"] = max(row[name]["worst_ex_ratio"] for name in sets)
             row["test_table"] = policy_targets(PolicyTuner.from_checkpoint(policy), plain,
                                                shielded, args.shield_horizon)
             rows.append(row)
         median = {name: {k: spread([r[name][k] for r in rows])
                          for k in ("wins", "mean_ex_ratio")} for name in sets}
         median["total_wins"] = spread([r["total_wins"] for r in rows])
+        median["worst_ex_ratio"] = spread([r["worst_ex_ratio"] for r in rows])
         median["test_table"] = {k: statistics.median(r["test_table"][k] for r in rows)
                                 for k in rows[0]["test_table"] if k != "n"}
         out["folders"][str(folder)] = {"median": median, "runs": rows}
         print(f"{folder}: {len(rows)} runs, total wins (of {20 * len(sets)}) median "
               f"{median['total_wins'][0]} [{median['total_wins'][1]} … "
-              f"{median['total_wins'][2]}]; " + ", ".join(
+              f"{median['total_wins'][2]}], worst ratio median "
+              f"{median['worst_ex_ratio'][0]:.3f}; " + ", ".join(
                   f"{name} {median[name]['wins'][0]} wins, ratio "
                   f"{median[name]['mean_ex_ratio'][0]:.3f}" for name in sets))
     if args.json is not None:

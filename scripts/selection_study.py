@@ -6,10 +6,13 @@
 candidates of a variant on that run's selection conditions (`training.selection`: drawn from the
 run's training distribution, config.json, with `SELECTION_SEED`; ``--conditions N`` of them),
 behind the sideslip shield where the run's preset deploys behind it (``--select-shield``, as
-``tv train``), and picks one by `Score.key` — the rule ``tv train`` uses — then links it as
+``tv train``), and picks one by `selection_key` (``--key``: ``wins``, `Score.key`, the rule
+``tv train`` uses; or ``bounded_worst``) — then links it as
 ``OUT/seed-S/policy.pt``, so `edge_validation.py OUT` measures the variant on the validation
 sets. A variant: ``--episodes`` (the candidate episodes, e.g. ``250,350,450,550,650``, tv train's
-default) and ``--conditions`` (20, tv train's). Every score goes to ``OUT/scores.json``.
+default), ``--conditions`` (20, tv train's), ``--low-mu N`` (N more from the low-μ end of the
+training distribution, `low_mu_selection_conditions`) and ``--key``. Every score goes to
+``OUT/scores.json``.
 
 Usage: ``python scripts/selection_study.py SWEEP --episodes 250,300,...,650 --conditions 20
 --out runs/sel/B``
@@ -28,7 +31,14 @@ from tv_controller.params import load_controller_params
 from tv_controller.sideslip_shield import SHIELD_MODES, shield_on
 from tv_rl_tuner.rl.checkpoint import load_actor
 from tv_rl_tuner.training.artefacts import candidate_path
-from tv_rl_tuner.training.selection import CheckpointSelector, Score, selection_conditions
+from tv_rl_tuner.training.selection import (
+    SELECTION_KEYS,
+    CheckpointSelector,
+    Score,
+    low_mu_selection_conditions,
+    selection_conditions,
+    selection_key,
+)
 
 
 def episodes_arg(text: str) -> list[int]:
@@ -47,8 +57,9 @@ def run_dirs(folder: Path) -> list[Path]:
     return sorted({p.parent.parent for p in folder.rglob("candidates/policy-ep*.pt")})
 
 
-def select(run: Path, episodes: list[int], n_conditions: int, mode: str) -> dict:
-    """Score the run's candidates ``episodes`` and pick one (`Score.key`)."""
+def select(run: Path, episodes: list[int], n_conditions: int, mode: str, key: str = "wins",
+           low_mu: int = 0) -> dict:
+    """Score the run's candidates ``episodes`` and pick one (`selection_key` ``key``)."""
     config = json.loads((run / "config.json").read_text())
     preset = config["controller_params"]
     env = config["env"]
@@ -56,6 +67,9 @@ def select(run: Path, episodes: list[int], n_conditions: int, mode: str) -> dict
     loop.set_sideslip_shield(shield_on(mode, preset))
     conds = selection_conditions(tuple(env["mu_range"]), tuple(env["v0_kmh_range"]),
                                  n=n_conditions)
+    if low_mu:
+        conds += low_mu_selection_conditions(tuple(env["mu_range"]), tuple(env["v0_kmh_range"]),
+                                             n=low_mu)
     selector = CheckpointSelector(loop, conds, every=1, start=1)
     scores: list[Score] = []
     for episode in episodes:
@@ -63,7 +77,7 @@ def select(run: Path, episodes: list[int], n_conditions: int, mode: str) -> dict
         c = policy.config
         scores.append(selector.score(policy.actor, (c.obs_scale, c.obs_offset),
                                      (c.action_low, c.action_high), episode))
-    best = max(scores, key=lambda s: s.key)
+    best = max(scores, key=lambda s: selection_key(s, key))
     return {"run": str(run), "shielded": loop.sideslip_shield is not None,
             "chosen_episode": best.episode, "scores": [s.as_dict() for s in scores]}
 
@@ -75,13 +89,17 @@ def main() -> int:
     ap.add_argument("--episodes", type=episodes_arg, required=True,
                     help="candidate episodes of the variant, e.g. 250,350,450,550,650")
     ap.add_argument("--conditions", type=int, default=20, help="selection conditions (20)")
+    ap.add_argument("--low-mu", type=int, default=0,
+                    help="selection conditions added from the low-mu end (0)")
+    ap.add_argument("--key", choices=SELECTION_KEYS, default="wins",
+                    help="how candidates are ranked (wins: tv train's)")
     ap.add_argument("--select-shield", choices=SHIELD_MODES, default="auto",
                     help="score behind the sideslip shield (auto: where the preset deploys "
                          "behind it, as tv train)")
     ap.add_argument("--out", type=Path, required=True, help="the variant's folder")
     args = ap.parse_args()
-    if args.conditions < 1:
-        ap.error("--conditions must be >= 1")
+    if args.conditions < 1 or args.low_mu < 0:
+        ap.error("--conditions must be >= 1 and --low-mu >= 0")
     runs = [r for folder in args.folders for r in run_dirs(folder)]
     if not runs:
         ap.error("no run with candidates/ below " + ", ".join(map(str, args.folders)))
@@ -92,13 +110,15 @@ def main() -> int:
                  f"trained with --keep-candidates and --select-every for these --episodes?)")
     results = []
     for run in tqdm(runs, desc=str(args.out), unit="run"):
-        r = select(run, args.episodes, args.conditions, args.select_shield)
+        r = select(run, args.episodes, args.conditions, args.select_shield, args.key,
+                   args.low_mu)
         link = args.out / run.name / "policy.pt"
         link.parent.mkdir(parents=True, exist_ok=True)
         link.unlink(missing_ok=True)
         link.symlink_to(candidate_path(run, r["chosen_episode"]).resolve())
         results.append(r)
     summary = {"episodes": args.episodes, "conditions": args.conditions,
+               "low_mu": args.low_mu, "key": args.key,
                "select_shield": args.select_shield, "runs": results}
     (args.out / "scores.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"{args.out}: {len(results)} runs, chosen episodes "

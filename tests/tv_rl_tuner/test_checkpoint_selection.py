@@ -18,11 +18,15 @@ from tv_rl_tuner.rl.ddpg import DDPGAgent
 from tv_rl_tuner.training.artefacts import write_outputs
 from tv_rl_tuner.training.online import default_config, train
 from tv_rl_tuner.training.selection import (
+    SELECTION_KEYS,
     CheckpointSelector,
+    Score,
     candidates,
     default_select_every,
+    low_mu_selection_conditions,
     make_selector,
     selection_conditions,
+    selection_key,
 )
 
 #: three selection conditions (the low-μ edge, where low weights lose on β) to keep tests short
@@ -195,10 +199,61 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
 
 
 def test_select_shield_modes_are_the_controller_nodes():
-    from tv_bringup.commands.train import SELECT_SHIELD_MODES
+    from tv_bringup.commands.train import SELECT_KEYS, SELECT_SHIELD_MODES
     from tv_controller.sideslip_shield import SHIELD_MODES
 
     assert SELECT_SHIELD_MODES == SHIELD_MODES
+    assert SELECT_KEYS == SELECTION_KEYS
+
+
+def test_bounded_worst_key_puts_a_large_loss_behind_fewer_wins():
+    big_loss = Score(450, wins=19, mean_ex_ratio=0.80, n=20, worst_ex_ratio=3.4)
+    no_loss = Score(350, wins=17, mean_ex_ratio=0.90, n=20, worst_ex_ratio=0.95)
+    also_none = Score(650, wins=17, mean_ex_ratio=0.85, n=20, worst_ex_ratio=0.99)
+    scores = [big_loss, no_loss, also_none]
+    assert max(scores, key=lambda s: selection_key(s, "wins")) is big_loss
+    assert max(scores, key=lambda s: selection_key(s, "bounded_worst")) is also_none
+    # with no candidate within the bound, bounded_worst is today's key
+    over = [Score(1, 5, 1.1, 20, 1.5), Score(2, 6, 1.2, 20, 2.0)]
+    assert max(over, key=lambda s: selection_key(s, "bounded_worst")).episode == 2
+    assert selection_key(Score(1, 1, 0.9, 1, 1.0), "bounded_worst")[0]  # the bound is <= 1
+    for key, chosen in (("wins", big_loss), ("bounded_worst", also_none)):
+        sel = CheckpointSelector(None, CONDS, 1, 1, key=key)
+        sel.scores = list(scores)
+        assert sel.best is chosen
+    with pytest.raises(ValueError):
+        selection_key(big_loss, "best")
+    with pytest.raises(ValueError):
+        CheckpointSelector(None, CONDS, 1, 1, key="best")
+
+
+def test_low_mu_selection_conditions_are_the_low_end_and_new_draws():
+    low = low_mu_selection_conditions((0.4, 0.6), (80.0, 130.0), 20)
+    assert len(low) == 20 and all(0.40 <= c.mu <= 0.45 and 80 <= c.v0_kmh <= 130 for c in low)
+    from tv_rl_tuner.training.returns import evaluation_conditions
+
+    low_mu_validation = {(round(mu, 6), round(v, 6))
+                         for mu, v in evaluation_conditions(20, 777, (0.40, 0.45), (80.0, 130.0))}
+    assert not {c.key[:2] for c in low} & low_mu_validation
+    assert not {c.key for c in low} & {c.key for c in selection_conditions()}
+    narrow = low_mu_selection_conditions((0.4, 0.42), (80.0, 130.0), 5)
+    assert all(c.mu <= 0.42 for c in narrow)  # the band stays inside the range
+
+
+def test_selector_key_and_low_mu_conditions_from_tv_train(tmp_path):
+    """``tv train --select-key bounded_worst --select-low-mu 3``: 23 scored conditions, the
+    key recorded, and the chosen candidate the best under that key of the recorded scores."""
+    out = tmp_path / "b"
+    assert tv_main(["train", "--episodes", "3", "--seed", "2", "--quiet", "--duration", "1.5",
+                    "--select-every", "1", "--select-from", "1", "--select-key",
+                    "bounded_worst", "--select-low-mu", "3", "--out", str(out)]) == 0
+    meta = json.loads((out / "config.json").read_text())["selection"]
+    assert meta["key"] == "bounded_worst" and len(meta["conditions"]) == 23
+    scores = [Score(c["episode"], c["wins"], c["mean_ex_ratio"], c["n"], c["worst_ex_ratio"])
+              for c in meta["candidates"]]
+    assert all(s.n == 23 for s in scores)
+    best = max(scores, key=lambda s: selection_key(s, "bounded_worst"))
+    assert meta["chosen_episode"] == best.episode
 
 
 def test_selector_behind_the_shield_scores_the_shielded_runs():

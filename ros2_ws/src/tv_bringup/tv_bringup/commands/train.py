@@ -78,6 +78,9 @@ if TYPE_CHECKING:
 #: ``--select-shield``'s modes: the controller node's ``sideslip_shield`` modes
 #: (`tv_controller.sideslip_shield.SHIELD_MODES`, not imported here: it loads the numba kernels)
 SELECT_SHIELD_MODES = ("auto", "enabled", "disabled")
+#: ``--select-key``'s keys: `tv_rl_tuner.training.selection.SELECTION_KEYS` (not imported here
+#: for the same reason)
+SELECT_KEYS = ("wins", "bounded_worst")
 #: ``--select-shield``'s default: behind the shield where the preset deploys behind it, chosen by
 #: the seed study on validation conditions (docs/results.md, "Adopted: candidates scored behind
 #: the shield")
@@ -225,6 +228,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "docs/design.md)")
     parser.add_argument("--select-from", type=positive_int, default=None, metavar="EPISODE",
                         help="first candidate episode of --select-every (default 250)")
+    parser.add_argument("--select-key", choices=SELECT_KEYS, default="wins",
+                        help="how the candidates are ranked: wins (most wins, then the lowest "
+                        "mean max|e_x| ratio; default) or bounded_worst (those whose worst "
+                        "ratio is <= 1 first, then the same; beyond the paper, "
+                        "docs/study/selection_bounded_worst_rule.txt)")
+    parser.add_argument("--select-low-mu", type=nonnegative_int, default=0, metavar="N",
+                        help="score the candidates on N more conditions from the low-mu end of "
+                        "the training distribution (mu within 0.05 of its low end; default 0)")
     parser.add_argument("--no-reference-prefetch", dest="reference_prefetch",
                         action="store_false",
                         help="compute each episode's manual reference run (relative objective) "
@@ -339,7 +350,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         else args.select_every
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
                              shield_on(args.select_shield, args.controller_params),
-                             args.keep_candidates)
+                             args.keep_candidates, args.select_key, args.select_low_mu)
     if selector is None and args.keep_candidates:
         print("tv train: --keep-candidates needs the checkpoint selection (--select-every > 0; "
               "off by default with --objective paper)", file=sys.stderr)

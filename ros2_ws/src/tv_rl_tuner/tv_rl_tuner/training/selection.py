@@ -42,6 +42,14 @@ from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
 SELECTION_SEED = 2468
 #: number of selection conditions
 SELECTION_N = 20
+#: seed of the optional low-μ selection conditions (`low_mu_selection_conditions`)
+LOW_MU_SELECTION_SEED = 2469
+#: their μ band above the low end of the training distribution's μ range (-)
+LOW_MU_BAND = 0.05
+#: the candidate keys (`selection_key`): ``wins`` (today's) and ``bounded_worst``
+SELECTION_KEYS = ("wins", "bounded_worst")
+#: ``bounded_worst``'s bound on a candidate's worst max |e_x| ratio to manual: the target (≤ manual)
+WORST_RATIO_BOUND = 1.0
 
 
 def _same_flush_denormal(flush: bool) -> None:
@@ -59,6 +67,19 @@ def selection_conditions(mu_range: tuple[float, float] = MU_RANGE,
     """The ``n`` (`SELECTION_N`) selection conditions, drawn by `SELECTION_SEED` from the run's
     training distribution (paper manoeuvre)."""
     pairs = evaluation_conditions(n, SELECTION_SEED, tuple(mu_range), tuple(v0_kmh_range))
+    return [EvalCondition(mu, v0) for mu, v0 in pairs]
+
+
+def low_mu_selection_conditions(mu_range: tuple[float, float] = MU_RANGE,
+                                v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
+                                n: int = SELECTION_N) -> list[EvalCondition]:
+    """``n`` further selection conditions from the low-μ end of the training distribution: μ ~
+    U[μ_lo, μ_lo + `LOW_MU_BAND`], v0 over the run's range, seed `LOW_MU_SELECTION_SEED`
+    (disjoint draws from the low-μ validation set's seed 777)."""
+    lo = float(mu_range[0])
+    pairs = evaluation_conditions(n, LOW_MU_SELECTION_SEED, (lo, min(lo + LOW_MU_BAND,
+                                                                     float(mu_range[1]))),
+                                  tuple(v0_kmh_range))
     return [EvalCondition(mu, v0) for mu, v0 in pairs]
 
 
@@ -80,6 +101,8 @@ class Score:
     wins: int
     mean_ex_ratio: float
     n: int
+    #: the largest max |e_x| ratio to manual over the conditions (nan: not recorded)
+    worst_ex_ratio: float = float("nan")
 
     @property
     def key(self) -> tuple[int, float, int]:
@@ -88,7 +111,17 @@ class Score:
 
     def as_dict(self) -> dict[str, Any]:
         return {"episode": self.episode, "wins": self.wins, "n": self.n,
-                "mean_ex_ratio": self.mean_ex_ratio}
+                "mean_ex_ratio": self.mean_ex_ratio, "worst_ex_ratio": self.worst_ex_ratio}
+
+
+def selection_key(score: Score, key: str = "wins") -> tuple[Any, ...]:
+    """Larger is better. ``wins``: `Score.key`. ``bounded_worst``: the candidates whose worst
+    max |e_x| ratio is within `WORST_RATIO_BOUND` first, then `Score.key`."""
+    if key == "wins":
+        return score.key
+    if key == "bounded_worst":
+        return (bool(score.worst_ex_ratio <= WORST_RATIO_BOUND), *score.key)
+    raise ValueError(f"selection key must be one of {', '.join(SELECTION_KEYS)}, got {key!r}")
 
 
 @dataclass
@@ -99,7 +132,8 @@ class CheckpointSelector:
     simulator settings; reset by every run; with its sideslip shield on if the actor is to be
     scored behind it); conditions: the selection conditions; every, start: the candidate
     schedule (`candidates`); keep_all: also keep every candidate's actor (``candidate_states``,
-    by episode: ``tv train --keep-candidates``, for selection studies without retraining).
+    by episode: ``tv train --keep-candidates``, for selection studies without retraining);
+    key: how candidates are ranked (`selection_key`).
     """
 
     loop: ClosedLoop
@@ -107,6 +141,7 @@ class CheckpointSelector:
     every: int
     start: int
     keep_all: bool = False
+    key: str = "wins"
     scores: list[Score] = field(default_factory=list)
     best_actor_state: dict[str, Any] | None = field(default=None, repr=False)
     candidate_states: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
@@ -116,10 +151,16 @@ class CheckpointSelector:
 
     def __post_init__(self) -> None:
         candidates(1, self.every, self.start)  # an invalid schedule fails before training
+        if self.key not in SELECTION_KEYS:  # and so does an unknown key
+            selection_key(Score(0, 0, 0.0, 0), self.key)
 
     @property
     def best(self) -> Score | None:
-        return max(self.scores, key=lambda s: s.key) if self.scores else None
+        return max(self.scores, key=self.rank) if self.scores else None
+
+    def rank(self, score: Score) -> tuple[Any, ...]:
+        """``score``'s sort key under this selector's ``key`` (larger is better)."""
+        return selection_key(score, self.key)
 
     def wants(self, episode: int, episodes: int) -> bool:
         """Whether ``episode`` of a run of ``episodes`` is a candidate."""
@@ -133,8 +174,9 @@ class CheckpointSelector:
             self._manual = [run_tuner(self.loop, manual, c)[1] for c in self.conditions]
         rows = versus_manual(self.loop, PolicyTuner(actor, obs_scaling, action_scaling),
                              self.conditions, self._manual)
-        return Score(episode, sum(r["win"] for r in rows),
-                     float(np.mean([r["ex_ratio"] for r in rows])), len(rows))
+        ratios = [r["ex_ratio"] for r in rows]
+        return Score(episode, sum(r["win"] for r in rows), float(np.mean(ratios)), len(rows),
+                     float(max(ratios)))
 
     def offer(self, episode: int, agent: Any) -> Score:
         """Score the agent's greedy actor at ``episode``; keep a copy of it if it is the best."""
@@ -181,7 +223,7 @@ class CheckpointSelector:
                        episode)
         best = self.best
         self.scores.append(s)
-        if best is None or s.key > best.key:
+        if best is None or self.rank(s) > self.rank(best):
             self.best_actor_state = actor.state_dict()  # of the private copy
         if self.keep_all:
             self.candidate_states[episode] = actor.state_dict()
@@ -191,6 +233,7 @@ class CheckpointSelector:
         """What config.json records of the selection."""
         best = self.best
         return {"every": self.every, "start": self.start, "conditions_seed": SELECTION_SEED,
+                "key": self.key, "low_mu_seed": LOW_MU_SELECTION_SEED,
                 "shielded": self.loop.sideslip_shield is not None,
                 "conditions": [{"mu": c.mu, "v0_kmh": c.v0_kmh} for c in self.conditions],
                 "candidates": [s.as_dict() for s in self.scores],
@@ -219,14 +262,22 @@ def default_select_every(objective: str, preset: str | None = None) -> int:
 
 
 def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
-                  shielded: bool = False, keep_all: bool = False) -> CheckpointSelector | None:
+                  shielded: bool = False, keep_all: bool = False, key: str = "wins",
+                  low_mu: int = 0) -> CheckpointSelector | None:
     """The selector of a run on training environment ``env`` (its vehicle, controller,
     simulator settings and training distribution), scoring behind the sideslip shield if
-    ``shielded`` and keeping every candidate if ``keep_all``; None if ``every`` is 0."""
+    ``shielded``, keeping every candidate if ``keep_all``, ranking by ``key``
+    (`selection_key`) on the `SELECTION_N` selection conditions and ``low_mu`` more from the
+    low-μ end (`low_mu_selection_conditions`); None if ``every`` is 0."""
+    if key not in SELECTION_KEYS or low_mu < 0:
+        raise ValueError(f"selection: key must be one of {', '.join(SELECTION_KEYS)} and "
+                         f"low_mu >= 0, got {key!r}, {low_mu}")
     if every == 0:
         candidates(1, every, start)  # checks the schedule
         return None
     loop = ClosedLoop(env.loop.vehicle_params, env.controller_params, env.sim_config)
     loop.set_sideslip_shield(shielded)
-    return CheckpointSelector(loop, selection_conditions(env.mu_range, env.v0_kmh_range),
-                              every, start, keep_all)
+    conditions = selection_conditions(env.mu_range, env.v0_kmh_range)
+    if low_mu:
+        conditions += low_mu_selection_conditions(env.mu_range, env.v0_kmh_range, low_mu)
+    return CheckpointSelector(loop, conditions, every, start, keep_all, key)
