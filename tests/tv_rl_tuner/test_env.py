@@ -115,6 +115,34 @@ def test_conditions_drawn_inside_training_ranges():
     assert env.loop.v0 == pytest.approx(kmh_to_mps(v0s[-1]))
 
 
+def test_low_mu_fraction_redraws_that_share_of_mu_from_the_low_end():
+    """``low_mu_fraction`` p: 0 leaves the draws the paper's (the same generator calls), 1 puts
+    every μ in [μ_lo, μ_lo + 0.05], and p = 0.25 puts 0.25 + 0.75 × 0.05 / 0.2 of them there
+    (binomial, 4000 draws: ±0.03 is over four standard deviations); v0 is never touched."""
+    from tv_rl_tuner.env.environment import LOW_MU_BAND
+
+    n = 4000
+    plain = TorqueVectoringEnv(prefetch_reference=False)
+    ref = np.random.default_rng(5)
+    mu, v0 = plain._draw(np.random.default_rng(5), n)
+    np.testing.assert_array_equal(mu, ref.uniform(*MU_RANGE, size=n))
+    np.testing.assert_array_equal(v0, ref.uniform(*V0_KMH_RANGE, size=n))
+    lo = MU_RANGE[0]
+    for p, share in ((1.0, 1.0), (0.25, 0.25 + 0.75 * LOW_MU_BAND / (MU_RANGE[1] - lo))):
+        env = TorqueVectoringEnv(prefetch_reference=False, low_mu_fraction=p)
+        mu_p, v0_p = env._draw(np.random.default_rng(5), n)
+        np.testing.assert_array_equal(v0_p, v0)  # drawn before the μ redraw
+        assert lo <= mu_p.min() and mu_p.max() <= MU_RANGE[1]
+        assert np.mean(mu_p <= lo + LOW_MU_BAND) == pytest.approx(share, abs=0.03)
+    single = TorqueVectoringEnv(prefetch_reference=False, low_mu_fraction=1.0)
+    single.reset(seed=3)
+    _, info = single.reset()
+    assert isinstance(info["mu"], float) and lo <= info["mu"] <= lo + LOW_MU_BAND
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="low_mu_fraction"):
+            TorqueVectoringEnv(prefetch_reference=False, low_mu_fraction=bad)
+
+
 def test_options_fix_the_condition():
     env = TorqueVectoringEnv()
     obs, info = env.reset(seed=1, options={"mu": 0.45, "v0_kmh": 90.0})

@@ -213,6 +213,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="training distribution of the road friction μ (default 0.4,0.7 with "
                         "--controller-params envelope and an objective beyond the paper's, "
                         "chosen by the seed study; else 0.4,0.6, the paper's)")
+    parser.add_argument("--low-mu-fraction", type=probability, default=0.0, metavar="P",
+                        help="share of the training episodes whose mu is redrawn from the low "
+                        "end of --mu-range (within 0.05; beyond the paper; default 0, the "
+                        "paper's uniform mu)")
     parser.add_argument("--v0-range", type=range_arg, default=None, metavar="LO,HI",
                         help="training distribution of the initial speed in km/h (default "
                         "80,130, the paper's)")
@@ -335,6 +339,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         env_kwargs["reward_weights"] = args.reward_weights
     args.mu_range = mu_range(args)  # as config.json records it
     env_kwargs["mu_range"] = args.mu_range
+    if args.low_mu_fraction:
+        env_kwargs["low_mu_fraction"] = args.low_mu_fraction
     if args.v0_range is not None:
         env_kwargs["v0_kmh_range"] = args.v0_range
     if agent is not None:

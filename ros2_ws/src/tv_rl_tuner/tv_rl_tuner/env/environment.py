@@ -63,6 +63,9 @@ from tv_sim.params import SimConfig, VehicleParams
 #: Training distribution (SPEC §5).
 MU_RANGE = (0.4, 0.6)
 V0_KMH_RANGE = (80.0, 130.0)
+#: width of the low-μ end of a μ range (-): ``low_mu_fraction``'s band, and the checkpoint
+#: selection's low-μ conditions (`training.selection.low_mu_selection_conditions`)
+LOW_MU_BAND = 0.05
 TRAIN_SCENARIO = "paper"
 EPISODE_DURATION_S = 15.0
 
@@ -142,9 +145,25 @@ class _Common:
             return None
         return reference_run(self.ref_loop, mu, kmh_to_mps(v0_kmh), scenario, self.duration)
 
+    low_mu_fraction: float = 0.0
+
+    def _set_low_mu_fraction(self, fraction: float) -> None:
+        fraction = float(fraction)
+        if not (np.isfinite(fraction) and 0.0 <= fraction <= 1.0):
+            raise ValueError(f"low_mu_fraction must be in [0, 1], got {fraction}")
+        self.low_mu_fraction = fraction
+
     def _draw(self, rng: np.random.Generator, n: int | None) -> tuple[Any, Any]:
+        """An episode's (μ, v0 km/h): uniform over the ranges; with ``low_mu_fraction`` p > 0,
+        μ is then redrawn from the low-μ band U[μ_lo, μ_lo + `LOW_MU_BAND`] with probability p
+        (two more draws per episode; none with p = 0, so the paper's draws are unchanged)."""
         mu = rng.uniform(*self.mu_range, size=n)
         v0 = rng.uniform(*self.v0_kmh_range, size=n)
+        if self.low_mu_fraction > 0.0:
+            lo = self.mu_range[0]
+            band = rng.uniform(lo, min(lo + LOW_MU_BAND, self.mu_range[1]), size=n)
+            mu = np.where(rng.uniform(size=n) < self.low_mu_fraction, band, mu)
+            mu = float(mu) if n is None else mu
         return mu, v0
 
 
@@ -174,6 +193,9 @@ class TorqueVectoringEnv(_Common, gym.Env):
         observation_layout: ``pose`` (ψ, X, Y: the paper's) or ``driver`` (the driver's inputs
             δ, T̄_ff, dT̄_ff/dt in their entries, `tv_controller.observation`; beyond the paper,
             ``tv train --observation driver``).
+        low_mu_fraction: share p ∈ [0, 1] of the drawn episodes whose μ is redrawn from the
+            low-μ end of ``mu_range`` (within `LOW_MU_BAND`; beyond the paper, ``tv train
+            --low-mu-fraction``); 0 (default): the paper's uniform μ.
     """
 
     metadata = {"render_modes": []}
@@ -192,10 +214,12 @@ class TorqueVectoringEnv(_Common, gym.Env):
         action_cost: float = 0.0,
         prefetch_reference: bool = True,
         observation_layout: str = "pose",
+        low_mu_fraction: float = 0.0,
     ) -> None:
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost)
+        self._set_low_mu_fraction(low_mu_fraction)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
         self.loop.set_observation_layout(observation_layout)
         self.prefetch_reference = bool(prefetch_reference)
@@ -328,12 +352,14 @@ class BatchTorqueVectoringEnv(_Common):
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
         observation_layout: str = "pose",
+        low_mu_fraction: float = 0.0,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost)
+        self._set_low_mu_fraction(low_mu_fraction)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
         self.loop.set_observation_layout(observation_layout)

@@ -238,7 +238,8 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
             "max_episode_steps": env.max_episode_steps,
             "reward_weights": list(env.reward_weights), "objective": env.objective.name,
             "objective_terms": list(env.objective.terms), "action_cost": env.action_cost,
-            "observation_layout": env.loop.observation_layout}
+            "observation_layout": env.loop.observation_layout,
+            "low_mu_fraction": env.low_mu_fraction}
 
 
 def check_observation_match(obs_scale: Any, layout: str) -> None:

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from tv_controller.closed_loop import ClosedLoop
-from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
+from tv_rl_tuner.env.environment import LOW_MU_BAND, MU_RANGE, V0_KMH_RANGE
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, versus_manual
 from tv_rl_tuner.training.returns import evaluation_conditions
 from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
@@ -44,8 +44,6 @@ SELECTION_SEED = 2468
 SELECTION_N = 20
 #: seed of the optional low-μ selection conditions (`low_mu_selection_conditions`)
 LOW_MU_SELECTION_SEED = 2469
-#: their μ band above the low end of the training distribution's μ range (-)
-LOW_MU_BAND = 0.05
 #: the candidate keys (`selection_key`): ``wins`` (today's) and ``bounded_worst``
 SELECTION_KEYS = ("wins", "bounded_worst")
 #: ``bounded_worst``'s bound on a candidate's worst max |e_x| ratio to manual: the target (≤ manual)
