@@ -141,11 +141,11 @@ def test_tv_train_init_warm_start(tmp_path):
     assert run_tv_train(tmp_path / "g", "--init", str(tmp_path / "a" / "checkpoint.pt"),
                         "--gamma", "0.5") == 0
     assert load_checkpoint(tmp_path / "g" / "checkpoint.pt").agent.config.gamma == 0.5
-    # the critic loss likewise: the checkpoint's (mse) unless --critic-loss is given
-    assert ck.agent.config.critic_loss == first.critic_loss == "mse"
+    # the critic loss likewise: the checkpoint's (envelope's huber) unless --critic-loss is given
+    assert ck.agent.config.critic_loss == first.critic_loss == "huber"
     assert run_tv_train(tmp_path / "h", "--init", str(tmp_path / "a" / "checkpoint.pt"),
-                        "--critic-loss", "huber") == 0
-    assert load_checkpoint(tmp_path / "h" / "checkpoint.pt").agent.config.critic_loss == "huber"
+                        "--critic-loss", "mse") == 0
+    assert load_checkpoint(tmp_path / "h" / "checkpoint.pt").agent.config.critic_loss == "mse"
     assert run_tv_train(tmp_path / "c", "--init", str(tmp_path / "missing.pt")) == 2
 
 
@@ -288,12 +288,12 @@ def test_learner_defaults_follow_the_objective():
     # paper's nine entries with the paper's objective
     # and the discount: 0.7 with envelope (the default preset), the paper's 0.99 otherwise
     driver = dataclasses.replace(relative, obs_scale=observation_scale("driver"))
-    assert config() == dataclasses.replace(driver, gamma=0.7)
-    # and the paper preset's critic loss: Huber (the session-15 seed study)
+    # and the critic loss: Huber with both presets (the session-15 and session-16 seed studies)
+    assert config() == dataclasses.replace(driver, gamma=0.7, critic_loss="huber")
     assert config("--controller-params", "paper") == dataclasses.replace(driver,
                                                                          critic_loss="huber")
     assert config("--offline", __file__) == dataclasses.replace(
-        relative, obs_scale=observation_scale("no_pose"), gamma=0.7)
+        relative, obs_scale=observation_scale("no_pose"), gamma=0.7, critic_loss="huber")
     assert config("--objective", "paper") == paper
     assert config("--observation", "paper", "--controller-params", "paper") == \
         dataclasses.replace(relative, critic_loss="huber")
@@ -410,8 +410,8 @@ def test_tv_train_critic_loss_huber_is_recorded_and_changes_the_learning(tmp_pat
     the same run. With rewards scaled by 1e4 the errors pass δ and the critic learns otherwise
     (other TD losses) than with the squared loss."""
     losses = {}
-    for name, extra in (("mse", ()), ("huber", ("--critic-loss", "huber")),
-                        ("mse_big", ("--reward-scale", "1e4")),
+    for name, extra in (("mse", ("--critic-loss", "mse")), ("huber", ("--critic-loss", "huber")),
+                        ("mse_big", ("--critic-loss", "mse", "--reward-scale", "1e4")),
                         ("huber_big", ("--critic-loss", "huber", "--reward-scale", "1e4"))):
         out = tmp_path / name
         assert run_tv_train(out, "--episodes", "40", "--duration", "1", "--select-every", "0",
@@ -429,14 +429,16 @@ def test_tv_train_critic_loss_huber_is_recorded_and_changes_the_learning(tmp_pat
 
 
 def test_critic_loss_default_follows_the_seed_study(tmp_path):
-    """Huber with the paper preset and an objective beyond the paper's (the session-15 seed
-    study); the squared loss with the paper's objective (the paper, bit for bit) and with
-    envelope (not studied); ``tv train`` records what it used."""
+    """Huber with the paper and envelope presets and an objective beyond the paper's (the
+    session-15 and session-16 seed studies); the squared loss with the paper's objective (the
+    paper, bit for bit) and presets not studied; ``tv train`` records what it used."""
     from tv_rl_tuner.training.online import default_critic_loss
 
     assert default_critic_loss("relative", "paper") == "huber"
     assert default_critic_loss("paper", "paper") == "mse"
-    assert default_critic_loss("relative", "envelope") == "mse"
+    assert default_critic_loss("relative", "envelope") == "huber"
+    assert default_critic_loss("paper", "envelope") == "mse"
+    assert default_critic_loss("relative", "paper_16k") == "mse"
     for name, extra, loss in (("p", ("--controller-params", "paper"), "huber"),
                               ("pp", ("--controller-params", "paper", "--objective", "paper"),
                                "mse"),

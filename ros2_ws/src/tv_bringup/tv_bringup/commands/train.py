@@ -201,9 +201,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--critic-loss", choices=("mse", "huber"), default=None,
                         help="the critic's loss on the TD error: mse (0.5 e², the paper's) or "
                         "huber (δ 1 in the learner's reward units; beyond the paper, "
-                        "docs/results.md) (default huber with --controller-params paper and an "
-                        "objective beyond the paper's, chosen by the seed study; else mse; with "
-                        "--init the checkpoint's unless given)")
+                        "docs/results.md) (default huber with the envelope and paper presets "
+                        "and an objective beyond the paper's, chosen by the seed studies; else "
+                        "mse; with --init the checkpoint's unless given)")
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
                         help="the critic's discount per agent period, in [0, 1] (default 0.7 "
                         "with --controller-params envelope and an objective beyond the paper's, "

@@ -121,12 +121,14 @@ def default_gamma(objective: str, preset: str) -> float:
     return paper if objective == "paper" else STUDY_GAMMA.get(str(preset), paper)
 
 
-#: The critic's loss per controller preset for the objectives beyond the paper's, from the
-#: session-15 seed study (docs/results.md, "Adopted (session 15): a Huber critic loss"; rule
-#: docs/study/huber_critic_paper_rule.txt): with ``paper`` over 30 seeds 56 [1 … 70] of the four
-#: validation sets' 80 wins against 42.5 [0 … 78] with the squared loss. Other presets keep the
-#: paper's `DDPGConfig.critic_loss` (``envelope`` was not studied).
-STUDY_CRITIC_LOSS: dict[str, str] = {"paper": "huber"}
+#: The critic's loss per controller preset for the objectives beyond the paper's, from the seed
+#: studies (docs/results.md, "Adopted (session 15): a Huber critic loss"): with ``paper`` over 30
+#: seeds 56 [1 … 70] of the four validation sets' 80 wins against 42.5 [0 … 78] with the squared
+#: loss (docs/study/huber_critic_paper_rule.txt); with ``envelope`` (session 16,
+#: docs/study/huber_critic_envelope_rule.txt) over 20 seeds behind the shield 78.5 [50 … 80]
+#: against 78 [44 … 80], within the spread (paired 8 more, 11 fewer). Other presets keep the
+#: paper's `DDPGConfig.critic_loss`.
+STUDY_CRITIC_LOSS: dict[str, str] = {"paper": "huber", "envelope": "huber"}
 
 
 def default_critic_loss(objective: str, preset: str) -> str:
