@@ -150,7 +150,8 @@ class CheckpointSelector:
     def __post_init__(self) -> None:
         candidates(1, self.every, self.start)  # an invalid schedule fails before training
         if self.key not in SELECTION_KEYS:  # and so does an unknown key
-            selection_key(Score(0, 0, 0.0, 0), self.key)
+            raise ValueError(f"selection key must be one of {', '.join(SELECTION_KEYS)}, "
+                             f"got {self.key!r}")
 
     @property
     def best(self) -> Score | None:
