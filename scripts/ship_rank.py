@@ -154,8 +154,9 @@ def main() -> int:
                     help="rule v4 (docs/study/shipping_bounded_worst_rule.txt, needs "
                          "--standard-inputs): candidates whose worst ratio exceeds "
                          f"{WORST_RATIO_BOUND} rank last")
-    ap.add_argument("--rerank", type=Path, default=None, metavar="JSON",
-                    help="rank the scores of an earlier --json instead of running candidates")
+    ap.add_argument("--rerank", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="rank the scores of earlier --json files (merged; a policy scored in "
+                         "two counts once) instead of running candidates")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     if args.bound_worst and not args.standard_inputs:
@@ -163,16 +164,22 @@ def main() -> int:
     if args.rerank is not None:
         if args.candidates:
             ap.error("give candidates or --rerank, not both")
-        if not args.rerank.is_file():
-            ap.error(f"no ranking file {args.rerank}")
-        earlier = json.loads(args.rerank.read_text())
-        if earlier.get("standard_inputs") != args.standard_inputs or \
-                earlier.get("controller_params") != args.controller_params:
-            ap.error(f"{args.rerank} was scored with standard_inputs="
-                     f"{earlier.get('standard_inputs')}, controller_params="
-                     f"{earlier.get('controller_params')}; rerank it with the same")
-        scored = earlier["ranked"]
-        sets = {name: None for name in earlier["sets"]}
+        scored, names = [], None
+        for path in args.rerank:
+            if not path.is_file():
+                ap.error(f"no ranking file {path}")
+            earlier = json.loads(path.read_text())
+            if earlier.get("standard_inputs") != args.standard_inputs or \
+                    earlier.get("controller_params") != args.controller_params:
+                ap.error(f"{path} was scored with standard_inputs="
+                         f"{earlier.get('standard_inputs')}, controller_params="
+                         f"{earlier.get('controller_params')}; rerank it with the same")
+            if names is not None and earlier["sets"] != names:
+                ap.error(f"{path} was scored on other sets ({earlier['sets']})")
+            names = earlier["sets"]
+            seen = {r["policy"] for r in scored}
+            scored += [r for r in earlier["ranked"] if r["policy"] not in seen]
+        sets = {name: None for name in names}
     else:
         if not args.candidates:
             ap.error("give candidate folders or policies, or --rerank JSON")

@@ -14,6 +14,7 @@ scripts/standard_inputs_check.py. The nodes on standard inputs never subscribe t
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -107,23 +108,40 @@ def test_nodes_on_standard_inputs_read_no_state_and_follow_remapping(tmp_path: P
 
 def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> None:
     """``tv launch --controller-params paper --inputs standard --weights policy --domain-guard``
-    gives both nodes the shipped ``ddpg_paper.standard.guard.json`` (calibrated on standard
-    inputs): at μ 0.4 / 100 km/h the graph equals `StandardInputLoop` behind those boxes, which
-    replace no period there, while the tyre-force boxes trip on these inputs (3 periods: the
-    miss of docs/design.md, "The domain guard on standard inputs")."""
+    gives both nodes the policy's ``POLICY.standard.guard.json`` (calibrated on standard inputs)
+    rather than its ``POLICY.guard.json``. To tell the two apart, the shipped policy is copied
+    with its tyre-force file unchanged and a standard-input file whose boxes are the shipped
+    ones narrowed by 30 % of their span on each side: at μ 0.4 / 100 km/h those trip (periods
+    go to manual), the tyre-force boxes do not, and the graph equals `StandardInputLoop`
+    behind the narrowed boxes."""
+    import shutil
+
+    from tv_controller.observation_box import ObservationBox
     from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
     from tv_rl_tuner.shipped import shipped_policy
     from tv_rl_tuner.tuners import schedule
 
+    def narrowed(box: ObservationBox) -> ObservationBox:
+        lo, hi = np.asarray(box.low), np.asarray(box.high)
+        span = hi - lo
+        return ObservationBox(tuple((lo + 0.3 * span).tolist()),
+                              tuple((hi - 0.3 * span).tolist()), box.entries)
+
+    shipped = shipped_policy("paper")
+    path = tmp_path / "policy.pt"
+    shutil.copyfile(shipped, path)
+    shutil.copyfile(guard_path(shipped, "vehicle_state"), guard_path(path, "vehicle_state"))
+    standard = GuardBoxes.load(guard_path(shipped, "standard"))
+    dataclasses.replace(standard, period=narrowed(standard.period),
+                        step=narrowed(standard.step)).save(guard_path(path, "standard"))
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", "--inputs",
            "standard", "--controller-params", "paper", "--weights", "policy", "--domain-guard",
-           "--trace", str(trace), "--summary-json", str(summary),
+           "--policy", str(path), "--trace", str(trace), "--summary-json", str(summary),
            "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "calibrated on vehicle_state" not in res.stderr
-    path = shipped_policy("paper")
     policy = DeployedPolicyTuner.from_checkpoint(path)
     cp = load_controller_params("paper")
     runs = {}
@@ -136,4 +154,4 @@ def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> Non
                         guard.replaced)
     assert_graph_equals_trace(dict(np.load(trace)), runs["standard"][0], w_df_rtol=1e-9,
                               w_df_atol=1e-9)
-    assert runs["standard"][1] == 0 < runs["vehicle_state"][1]
+    assert runs["standard"][1] > 0 == runs["vehicle_state"][1]
