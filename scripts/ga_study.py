@@ -16,9 +16,11 @@ validation line that chose it.
 
 ``--rule v2`` ranks as the DDPG policy's shipping rule v2 does (docs/study/ga_worst_ratio_rule.txt):
 wins on the 40 conditions of the standard and low-μ sets, then the worst max |e_x| ratio.
+``--rule v3`` as its rule v4 does (docs/study/ga_bounded_worst_rule.txt): the results whose worst
+ratio over those 40 is ≤ 1 first, then v2's keys (none within: the lowest worst ratio first).
 
 Usage: ``python scripts/ga_study.py --controller-params envelope --seeds 0-4 --out runs/ga-envelope
-[--json docs/study/ga_envelope.json] [--rule v1|v2] [--ship]``
+[--json docs/study/ga_envelope.json] [--rule v1|v2|v3] [--ship]``
 """
 
 from __future__ import annotations
@@ -48,16 +50,44 @@ RULE_V2 = ("scripts/ga_study.py --rule v2 (docs/study/ga_worst_ratio_rule.txt): 
            "without a trade on the standard and low-mu validation sets (40 conditions), then the "
            "lowest worst max|e_x| ratio over them, then the lowest standard mean ratio, over the "
            "seeds of tv ga (validation conditions only, never the test table)")
+#: ``--rule v3`` (docs/study/ga_bounded_worst_rule.txt): the DDPG policy's shipping rule v4's bound
+RULE_V3 = ("scripts/ga_study.py --rule v3 (docs/study/ga_bounded_worst_rule.txt): worst max|e_x| "
+           "ratio over the standard and low-mu validation sets (40 conditions) <= 1 first, then "
+           "most wins without a trade over them, then the lowest worst ratio, then the lowest "
+           "standard mean ratio, over the seeds of tv ga (validation conditions only, never the "
+           "test table)")
+RULES = {"v1": RULE, "v2": RULE_V2, "v3": RULE_V3}
 INSIDE = ("validation", "validation_low_mu")  # the sets drawn from the training distribution
+#: rule v3's bound on the worst max |e_x| ratio to manual: the target itself
+WORST_RATIO_BOUND = 1.0
+
+
+def worst_inside(run: dict) -> float:
+    """The worst max |e_x| ratio over the 40 in-distribution conditions."""
+    return max(run[n]["worst_ex_ratio"] for n in INSIDE)
 
 
 def rank_key(run: dict, rule: str) -> tuple[float, ...]:
     """Larger is better: v1 the standard set's wins, then the lower mean ratio; v2 the wins of
-    the 40 in-distribution conditions, then the lower worst ratio, then the lower mean ratio."""
+    the 40 in-distribution conditions, then the lower worst ratio, then the lower mean ratio;
+    v3 v2's keys after the worst ratio within `WORST_RATIO_BOUND` (see `choose` for when no
+    run is within)."""
     if rule == "v1":
         return (run["validation"]["wins"], -run["validation"]["mean_ex_ratio"])
-    return (sum(run[n]["wins"] for n in INSIDE), -max(run[n]["worst_ex_ratio"] for n in INSIDE),
-            -run["validation"]["mean_ex_ratio"])
+    v2 = (sum(run[n]["wins"] for n in INSIDE), -worst_inside(run),
+          -run["validation"]["mean_ex_ratio"])
+    if rule == "v2":
+        return v2
+    return (worst_inside(run) <= WORST_RATIO_BOUND, *v2)
+
+
+def choose(runs: list[dict], rule: str) -> dict:
+    """The first ranked of ``runs`` by ``rule``; v3 with no run within the bound: the lowest
+    worst ratio, then the most wins, then the lowest standard mean ratio."""
+    if rule == "v3" and not any(worst_inside(r) <= WORST_RATIO_BOUND for r in runs):
+        return max(runs, key=lambda r: (-worst_inside(r), sum(r[n]["wins"] for n in INSIDE),
+                                        -r["validation"]["mean_ex_ratio"]))
+    return max(runs, key=lambda r: rank_key(r, rule))
 
 
 def score(result: Path, preset: str, conds: list[EvalCondition]) -> dict:
@@ -77,9 +107,10 @@ def main() -> int:
     ap.add_argument("--seeds", default="0-4", help="GA seeds: 0-4, 0,3,7 (default 0-4)")
     ap.add_argument("--out", type=Path, required=True, help="folder of the tv ga results")
     ap.add_argument("--json", type=Path, default=None, help="write the study here")
-    ap.add_argument("--rule", choices=("v1", "v2"), default="v1",
+    ap.add_argument("--rule", choices=tuple(RULES), default="v1",
                     help="v1: the standard set's wins, then the mean ratio (session 10); v2: "
-                         "the 40 in-distribution conditions' wins, then the worst ratio")
+                         "the 40 in-distribution conditions' wins, then the worst ratio; v3: "
+                         "v2 after the worst ratio within 1 (session 16)")
     ap.add_argument("--ship", action="store_true",
                     help="copy the chosen result to tv_rl_tuner/policies/ga_<preset>.json")
     args = ap.parse_args()
@@ -107,8 +138,8 @@ def main() -> int:
         data = json.loads(path.read_text())
         runs.append({"seed": seed, "result": str(path), "w_df": data["best_w_df"],
                      **{name: score(path, preset, conds) for name, conds in sets.items()}})
-    best = max(runs, key=lambda r: rank_key(r, args.rule))
-    rule = RULE if args.rule == "v1" else RULE_V2
+    best = choose(runs, args.rule)
+    rule = RULES[args.rule]
     for r in runs:
         mark = "*" if r is best else " "
         print(f"{mark} seed {r['seed']}: W_df [{', '.join(f'{w:.0f}' for w in r['w_df'])}]  "
