@@ -196,6 +196,12 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--select-every/--select-from/--keep-candidates apply to online training only" in err
     assert len(err.strip().splitlines()) == 1
+    for flags in (("--select-key", "bounded_worst"), ("--select-low-mu", "5"),
+                  ("--low-mu-fraction", "0.25")):
+        assert tv_main(["train", "--offline", str(data), *flags,
+                        "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err
+        assert "apply to online training only" in err and len(err.strip().splitlines()) == 1
 
 
 def test_select_shield_modes_are_the_controller_nodes():

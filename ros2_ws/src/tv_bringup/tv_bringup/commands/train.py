@@ -280,6 +280,11 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --select-every/--select-from/--keep-candidates apply to online "
               "training only", file=sys.stderr)
         return 2
+    if args.offline is not None and (args.select_key != "wins" or args.select_low_mu
+                                     or args.low_mu_fraction):
+        print("tv train: --select-key/--select-low-mu/--low-mu-fraction apply to online "
+              "training only", file=sys.stderr)
+        return 2
     if args.objective_terms is not None and args.objective != "relative":
         print("tv train: --objective-terms applies to --objective relative only", file=sys.stderr)
         return 2
