@@ -161,10 +161,11 @@ def main() -> int:
     args = ap.parse_args()
     if args.bound_worst and not args.standard_inputs:
         ap.error("--bound-worst is rule v4, which scores on both inputs: add --standard-inputs")
+    sets = condition_sets()
     if args.rerank is not None:
         if args.candidates:
             ap.error("give candidates or --rerank, not both")
-        scored, names = [], None
+        scored = []
         for path in args.rerank:
             if not path.is_file():
                 ap.error(f"no ranking file {path}")
@@ -174,12 +175,10 @@ def main() -> int:
                 ap.error(f"{path} was scored with standard_inputs="
                          f"{earlier.get('standard_inputs')}, controller_params="
                          f"{earlier.get('controller_params')}; rerank it with the same")
-            if names is not None and earlier["sets"] != names:
+            if earlier["sets"] != list(sets):
                 ap.error(f"{path} was scored on other sets ({earlier['sets']})")
-            names = earlier["sets"]
             seen = {r["policy"] for r in scored}
             scored += [r for r in earlier["ranked"] if r["policy"] not in seen]
-        sets = {name: None for name in names}
     else:
         if not args.candidates:
             ap.error("give candidate folders or policies, or --rerank JSON")
@@ -187,19 +186,17 @@ def main() -> int:
         for c, policies in found.items():
             if not policies:
                 ap.error(f"no policy file at or below {c}")
-        sets = condition_sets()
         policies = [p for ps in found.values() for p in ps]
         standard = (standard_references(args.controller_params, sets) if args.standard_inputs
                     else None)
         scored = [score(p, args.controller_params, sets, standard)
                   for p in tqdm(policies, desc="candidates", unit="policy")]
     rows = rank(scored, args.bound_worst)
-    n = 20 * len(sets)
+    n = sum(len(conds) for conds in sets.values())
     for i, r in enumerate(rows, 1):
         print(f"{i:2d}. {r['wins']:2d}/{n} wins, worst ratio {r['worst_ex_ratio']:.3f}, "
               f"standard mean {r['validation']['mean_ex_ratio']:.3f}  {r['policy']}")
     best = rows[0]
-    sets = condition_sets()
     guard = guard_keeps_wins(Path(best["policy"]), args.controller_params, sets,
                              best["tyre_force_wins"])
     print(f"first: {best['policy']}; behind the domain guard {guard['wins']}/{n} wins (of "

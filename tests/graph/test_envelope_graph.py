@@ -65,13 +65,12 @@ def _launch_guarded(tmp_path: Path, *args: str) -> tuple[dict, dict]:
 def _guarded(loop_type: type) -> tuple:
     """(loop with the controller's half, the tuner's half, the bare policy) of the shipped
     envelope policy's guard file, in-process."""
-    from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
+    from tv_rl_tuner.domain_guard import GuardBoxes, guard_as_deployed, guard_path
 
     policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("envelope"))
     boxes = GuardBoxes.load(guard_path(shipped_policy("envelope")))
     loop = loop_type(controller_params=load_controller_params("envelope"))
-    loop.set_in_period_guard(boxes.step)
-    return loop, GuardedTuner(policy, boxes.period), policy
+    return loop, guard_as_deployed(loop, policy, boxes), policy
 
 
 def test_domain_guard_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:

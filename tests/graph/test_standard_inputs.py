@@ -117,7 +117,7 @@ def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> Non
     import shutil
 
     from tv_controller.observation_box import ObservationBox
-    from tv_rl_tuner.domain_guard import GuardBoxes, GuardedTuner, guard_path
+    from tv_rl_tuner.domain_guard import GuardBoxes, guard_as_deployed, guard_path
     from tv_rl_tuner.shipped import shipped_policy
     from tv_rl_tuner.tuners import schedule
 
@@ -148,8 +148,7 @@ def test_standard_input_guard_file_is_what_the_graph_runs(tmp_path: Path) -> Non
     for inputs in ("standard", "vehicle_state"):
         boxes = GuardBoxes.load(guard_path(path, inputs))
         loop = StandardInputLoop(controller_params=cp)
-        loop.set_in_period_guard(boxes.step)
-        guard = GuardedTuner(policy, boxes.period)
+        guard = guard_as_deployed(loop, policy, boxes)
         runs[inputs] = (loop.run(0.4, kmh_to_mps(100.0), "paper", w_df=schedule(guard))[0],
                         guard.replaced)
     assert_graph_equals_trace(dict(np.load(trace)), runs["standard"][0], w_df_rtol=1e-9,

@@ -66,6 +66,12 @@ V0_KMH_RANGE = (80.0, 130.0)
 #: width of the low-μ end of a μ range (-): ``low_mu_fraction``'s band, and the checkpoint
 #: selection's low-μ conditions (`training.selection.low_mu_selection_conditions`)
 LOW_MU_BAND = 0.05
+
+
+def low_mu_band(mu_range: tuple[float, float]) -> tuple[float, float]:
+    """The low-μ end of ``mu_range``: [μ_lo, min(μ_lo + `LOW_MU_BAND`, μ_hi)]."""
+    lo = float(mu_range[0])
+    return lo, min(lo + LOW_MU_BAND, float(mu_range[1]))
 TRAIN_SCENARIO = "paper"
 EPISODE_DURATION_S = 15.0
 
@@ -160,8 +166,7 @@ class _Common:
         mu = rng.uniform(*self.mu_range, size=n)
         v0 = rng.uniform(*self.v0_kmh_range, size=n)
         if self.low_mu_fraction > 0.0:
-            lo = self.mu_range[0]
-            band = rng.uniform(lo, min(lo + LOW_MU_BAND, self.mu_range[1]), size=n)
+            band = rng.uniform(*low_mu_band(self.mu_range), size=n)
             mu = np.where(rng.uniform(size=n) < self.low_mu_fraction, band, mu)
             mu = float(mu) if n is None else mu
         return mu, v0

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from tv_controller.closed_loop import ClosedLoop
-from tv_rl_tuner.env.environment import LOW_MU_BAND, MU_RANGE, V0_KMH_RANGE
+from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE, low_mu_band
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, run_tuner, versus_manual
 from tv_rl_tuner.training.returns import evaluation_conditions
 from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
@@ -72,11 +72,9 @@ def low_mu_selection_conditions(mu_range: tuple[float, float] = MU_RANGE,
                                 v0_kmh_range: tuple[float, float] = V0_KMH_RANGE,
                                 n: int = SELECTION_N) -> list[EvalCondition]:
     """``n`` further selection conditions from the low-μ end of the training distribution: μ ~
-    U[μ_lo, μ_lo + `LOW_MU_BAND`], v0 over the run's range, seed `LOW_MU_SELECTION_SEED`
-    (disjoint draws from the low-μ validation set's seed 777)."""
-    lo = float(mu_range[0])
-    pairs = evaluation_conditions(n, LOW_MU_SELECTION_SEED, (lo, min(lo + LOW_MU_BAND,
-                                                                     float(mu_range[1]))),
+    U[μ_lo, μ_lo + `LOW_MU_BAND`] (`low_mu_band`), v0 over the run's range, seed
+    `LOW_MU_SELECTION_SEED` (disjoint draws from the low-μ validation set's seed 777)."""
+    pairs = evaluation_conditions(n, LOW_MU_SELECTION_SEED, low_mu_band(mu_range),
                                   tuple(v0_kmh_range))
     return [EvalCondition(mu, v0) for mu, v0 in pairs]
 
@@ -112,14 +110,20 @@ class Score:
                 "mean_ex_ratio": self.mean_ex_ratio, "worst_ex_ratio": self.worst_ex_ratio}
 
 
+def check_key(key: str) -> None:
+    """ValueError unless ``key`` is one of `SELECTION_KEYS`."""
+    if key not in SELECTION_KEYS:
+        raise ValueError(f"selection key must be one of {', '.join(SELECTION_KEYS)}, "
+                         f"got {key!r}")
+
+
 def selection_key(score: Score, key: str = "wins") -> tuple[Any, ...]:
     """Larger is better. ``wins``: `Score.key`. ``bounded_worst``: the candidates whose worst
     max |e_x| ratio is within `WORST_RATIO_BOUND` first, then `Score.key`."""
+    check_key(key)
     if key == "wins":
         return score.key
-    if key == "bounded_worst":
-        return (bool(score.worst_ex_ratio <= WORST_RATIO_BOUND), *score.key)
-    raise ValueError(f"selection key must be one of {', '.join(SELECTION_KEYS)}, got {key!r}")
+    return (bool(score.worst_ex_ratio <= WORST_RATIO_BOUND), *score.key)
 
 
 @dataclass
@@ -149,9 +153,7 @@ class CheckpointSelector:
 
     def __post_init__(self) -> None:
         candidates(1, self.every, self.start)  # an invalid schedule fails before training
-        if self.key not in SELECTION_KEYS:  # and so does an unknown key
-            raise ValueError(f"selection key must be one of {', '.join(SELECTION_KEYS)}, "
-                             f"got {self.key!r}")
+        check_key(self.key)  # and so does an unknown key
 
     @property
     def best(self) -> Score | None:
@@ -268,9 +270,9 @@ def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
     ``shielded``, keeping every candidate if ``keep_all``, ranking by ``key``
     (`selection_key`) on the `SELECTION_N` selection conditions and ``low_mu`` more from the
     low-μ end (`low_mu_selection_conditions`); None if ``every`` is 0."""
-    if key not in SELECTION_KEYS or low_mu < 0:
-        raise ValueError(f"selection: key must be one of {', '.join(SELECTION_KEYS)} and "
-                         f"low_mu >= 0, got {key!r}, {low_mu}")
+    check_key(key)
+    if low_mu < 0:
+        raise ValueError(f"selection: low_mu must be >= 0, got {low_mu}")
     if every == 0:
         candidates(1, every, start)  # checks the schedule
         return None
