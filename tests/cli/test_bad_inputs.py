@@ -70,15 +70,15 @@ class Files:
         shutil.copyfile(shipped_policy("paper"), self.unguarded)
 
     def _checkpoints(self) -> None:
-        """A checkpoint of the wrong shape (5 observations, 3 actions) and one trained for
-        other W_df bounds ([50, 900]) than the presets' ([40, 1000])."""
+        """A checkpoint of the wrong shape (5 observations, 3 actions) and one whose action
+        range ([20, 900]) is not inside the presets' W_df bounds ([40, 1000])."""
         from tv_rl_tuner.rl.checkpoint import save_checkpoint
         from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig
 
         small = DDPGConfig(obs_dim=5, obs_scale=(1.0,) * 5, obs_offset=(0.0,) * 5, action_dim=3,
                            buffer_size=10)
         save_checkpoint(self.wrong_shape, DDPGAgent(small), {})
-        bounds = DDPGConfig(action_low=50.0, action_high=900.0, buffer_size=10)
+        bounds = DDPGConfig(action_low=20.0, action_high=900.0, buffer_size=10)
         save_checkpoint(self.wrong_bounds, DDPGAgent(bounds), {})
 
 
@@ -190,7 +190,7 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["eval", "--policy", str(f.corrupt)], "not a tv checkpoint: " + str(f.corrupt)),
         (["eval", "--policy", str(f.notmcap)], "not a tv checkpoint"),
         (["eval", "--policy", str(f.wrong_shape)], "observation dim 5, expected 9"),
-        (["eval", "--policy", str(f.wrong_bounds)], "trained for W_df in [50, 900]"),
+        (["eval", "--policy", str(f.wrong_bounds)], "trained for W_df in [20, 900]"),
         (["eval", "--policy", d], "is a directory"),
         (["eval", "--policy", str(f.missing)], "no such file"),
         (["eval", "--no-policy", "--ga", str(f.bad_json)], "--ga: GA result"),

@@ -117,8 +117,8 @@ def _rewrite_config(src: Path, dst: Path, **changes: object) -> Path:
 @pytest.mark.parametrize(("changes", "message"), [
     ({"obs_scale": [1.0] * 9}, "obs_scale"),
     ({"obs_offset": [1.0] * 9}, "obs_offset"),
-    ({"action_low": 50.0}, "action_low"),
-    ({"action_high": 900.0}, "action_high"),
+    ({"action_low": 30.0}, "action range"),
+    ({"action_high": 1100.0}, "action range"),
 ])
 def test_mismatched_scaling_is_refused_in_one_line(files: dict[str, Path], tmp_path: Path,
                                                    changes: dict, message: str) -> None:
@@ -126,6 +126,24 @@ def test_mismatched_scaling_is_refused_in_one_line(files: dict[str, Path], tmp_p
     with pytest.raises(PolicyFileError, match=message) as err:
         DeployedPolicyTuner.from_checkpoint(bad)
     assert "\n" not in str(err.value) and str(bad) in str(err.value)
+
+
+def test_narrower_action_range_is_deployed_with_its_own_map(tmp_path: Path) -> None:
+    """A policy trained with ``--action-range 40,160`` (inside the controller's [40, 1000]) is
+    accepted by the deployed tuner and maps its tanh output onto [40, 160]: W = 100 + 60·a,
+    computed here from the exact MLP, and equal to the torch actor's W_df."""
+    agent = DDPGAgent(DDPGConfig(seed=5, buffer_size=100, action_low=40.0, action_high=160.0))
+    path = save_actor(tmp_path / "narrow.pt", agent)
+    deployed = DeployedPolicyTuner.from_checkpoint(path)
+    obs = observations(500)
+    w = deployed.batch(obs)
+    np.testing.assert_allclose(w, 100.0 + 60.0 * exact_actor(deployed.policy, obs), rtol=0,
+                               atol=60 * 4e-6)
+    np.testing.assert_allclose(w, PolicyTuner.from_checkpoint(path).batch(obs), rtol=0,
+                               atol=60 * 4e-6)
+    assert w.min() >= 40.0 and w.max() <= 160.0
+    with pytest.raises(PolicyFileError, match=r"action range \[40.0, 160.0\] is not inside"):
+        DeployedPolicyTuner.from_checkpoint(path, (50.0, 1000.0))
 
 
 def test_mismatched_sizes_are_refused(tmp_path: Path) -> None:

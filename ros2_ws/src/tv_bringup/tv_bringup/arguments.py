@@ -228,8 +228,9 @@ def controller_params(name_or_path: object, flag: str = "--controller-params") -
 # ------------------------------------------------------------------ checkpoints
 def load_policy(path: Path, controller_params: object = None, flag: str = "--policy") -> object:
     """The `tv_rl_tuner.tuners.PolicyTuner` of checkpoint ``path``; a `CliError` naming ``flag``
-    for a file that is not a tv checkpoint, has the wrong shape, or was trained for W_df bounds
-    other than those of ``controller_params`` (a `ControllerParams`, None: not checked)."""
+    for a file that is not a tv checkpoint, has the wrong shape, or whose action range (``tv
+    train --action-range``) is not inside the W_df bounds of ``controller_params`` (a
+    `ControllerParams`, None: not checked)."""
     from tv_bringup.errors import CliError, reading
     from tv_rl_tuner.tuners import PolicyTuner
 
@@ -237,7 +238,7 @@ def load_policy(path: Path, controller_params: object = None, flag: str = "--pol
         tuner = PolicyTuner.from_checkpoint(path)
     if controller_params is not None:
         lo, hi = controller_params.w_df_min, controller_params.w_df_max
-        if (float(tuner.low), float(tuner.high)) != (float(lo), float(hi)):
+        if not float(lo) <= float(tuner.low) < float(tuner.high) <= float(hi):
             raise CliError(f"{flag} {path}: the policy was trained for W_df in "
                            f"[{tuner.low:g}, {tuner.high:g}], the controller preset bounds "
                            f"W_df to [{lo:g}, {hi:g}]: train it with that preset")

@@ -152,16 +152,21 @@ class DeployedPolicyTuner(Tuner):
     def from_checkpoint(cls, path: str | os.PathLike[str],
                         bounds: tuple[float, float] = (W_MIN, W_MAX)) -> DeployedPolicyTuner:
         """Load the actor of a `tv train` checkpoint without torch; raises
-        `numpy_actor.PolicyFileError` (one line) for a bad file or one whose observation/action
-        sizes or scalings are not this code's (`env.spaces`: one of its observation variants)
-        with the W_df ``bounds``."""
-        from tv_rl_tuner.rl.numpy_actor import PolicySpec, check_spec, load_policy
+        `numpy_actor.PolicyFileError` (one line) for a bad file, one whose observation/action
+        sizes or observation scalings are not this code's (`env.spaces`: one of its observation
+        variants), or one whose action range (``tv train --action-range``; the paper's [40,
+        1000] by default) is not inside the controller's W_df ``bounds``."""
+        from tv_rl_tuner.rl.numpy_actor import PolicyFileError, PolicySpec, check_spec, load_policy
 
         policy = load_policy(path)
         variant = observation_name(policy.spec.obs_scale) or "paper"  # else: refused below
+        low, high = policy.spec.action_low, policy.spec.action_high
         expected = PolicySpec(OBS_DIM, ACTION_DIM, observation_scale(variant),
-                              tuple(OBS_OFFSET), float(bounds[0]), float(bounds[1]))
+                              tuple(OBS_OFFSET), low, high)
         check_spec(policy, expected, path)
+        if not float(bounds[0]) <= low < high <= float(bounds[1]):
+            raise PolicyFileError(f"{path}: action range [{low}, {high}] is not inside this "
+                                  f"tuner's W_df bounds [{bounds[0]}, {bounds[1]}]")
         return cls(policy, source=str(path))
 
     @property

@@ -100,6 +100,7 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
         if args.gamma is None else args.gamma
     if overrides.get("initial_action") == RANDOM_INIT:
         overrides["initial_action"] = None  # torch's default initialisation
+    overrides["action_low"], overrides["action_high"] = action_range(args)
     overrides["obs_scale"] = observation_scale(observation(args))
     return default_config(args.objective, **overrides)
 
@@ -131,6 +132,48 @@ def mu_range(args: argparse.Namespace) -> tuple[float, float]:
     if args.mu_range is not None:
         return tuple(args.mu_range)
     return default_mu_range(args.objective, args.controller_params)
+
+
+def action_range(args: argparse.Namespace) -> tuple[float, float]:
+    """The W_df range the actor's tanh output maps onto: ``--action-range``, else the seed
+    study's default for the objective and preset (`tv_rl_tuner.training.online
+    .default_action_range`: the paper's [40, 1000] unless a study chose otherwise)."""
+    from tv_rl_tuner.training.online import default_action_range
+
+    if getattr(args, "action_range", None) is not None:
+        return tuple(args.action_range)
+    return default_action_range(args.objective, args.controller_params)
+
+
+def check_action_range(args: argparse.Namespace, cp: ControllerParams) -> str | None:
+    """Why ``--action-range`` cannot be used as given (None: it can): it must lie inside the
+    preset's W_df bounds with LO < HI, hold the initial action strictly inside, and start a
+    fresh online training (an ``--init`` or ``--offline`` agent keeps its own range)."""
+    if args.action_range is None:
+        return None
+    lo, hi = args.action_range
+    if args.init is not None or args.offline is not None:
+        return "--action-range applies to a fresh online training only (an --init or " \
+               "--offline agent keeps its checkpoint's range)"
+    if not cp.w_df_min <= lo < hi <= cp.w_df_max:
+        return (f"--action-range {lo:g},{hi:g} must satisfy {cp.w_df_min:g} <= LO < HI <= "
+                f"{cp.w_df_max:g} (the controller preset's W_df bounds)")
+    w0 = _config_initial_action(args)
+    if w0 is not None and not lo < w0 < hi:
+        return (f"--action-range {lo:g},{hi:g} must hold the actor's initial W_df {w0:g} "
+                "strictly inside (see --initial-action)")
+    return None
+
+
+def _config_initial_action(args: argparse.Namespace) -> float | None:
+    """The actor's initial W_df of a fresh training (None: torch's default initialisation)."""
+    from tv_rl_tuner.training.online import default_config
+
+    if args.initial_action == RANDOM_INIT:
+        return None
+    if args.initial_action is not None:
+        return float(args.initial_action)
+    return default_config(args.objective).initial_action
 
 
 def initial_action(text: str) -> float | str:
@@ -193,6 +236,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "--observation-layout driver') "
                         "(default: driver with the envelope and paper presets and an objective "
                         "beyond the paper's, chosen by the seed studies; else paper)")
+    parser.add_argument("--action-range", type=range_arg, default=None, metavar="LO,HI",
+                        help="the W_df range the actor's tanh output maps onto, inside the "
+                        "preset's W_df bounds (default 40,1000, the paper's; beyond the paper: "
+                        "docs/results.md)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",
@@ -293,6 +340,10 @@ def main(args: argparse.Namespace) -> int:
               "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
     cp = controller_params(args.controller_params)
+    why = check_action_range(args, cp)
+    if why is not None:
+        print(f"tv train: {why}", file=sys.stderr)
+        return 2
     args.observation_given = args.observation is not None
     args.observation = observation(args)  # as config.json records it
     configure_torch(args.threads)

@@ -144,6 +144,20 @@ def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
     return 0.0 if objective == "paper" else STUDY_ACTION_COST
 
 
+#: The W_df range of the actor's tanh map per controller preset for the objectives beyond the
+#: paper's (``tv train --action-range``); presets not listed keep the paper's
+#: [`DDPGConfig.action_low`, `DDPGConfig.action_high`] = [40, 1000].
+STUDY_ACTION_RANGE: dict[str, tuple[float, float]] = {}
+
+
+def default_action_range(objective: str, preset: str) -> tuple[float, float]:
+    """``tv train``'s action range for ``objective`` and controller ``preset`` (a name or a YAML
+    path): the paper's for the paper's objective and any preset the seed study did not choose
+    otherwise for, else `STUDY_ACTION_RANGE`'s."""
+    paper = (DDPGConfig.action_low, DDPGConfig.action_high)
+    return paper if objective == "paper" else tuple(STUDY_ACTION_RANGE.get(str(preset), paper))
+
+
 def default_config(objective: str = DEFAULT_OBJECTIVE, **overrides: Any) -> DDPGConfig:
     """The DDPG configuration of ``tv train`` for ``objective``. ``paper``: the paper's
     (`DDPGConfig`) with the learner reward scale ``DEFAULT_REWARD_SCALE``; any other: the
