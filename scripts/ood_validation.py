@@ -51,6 +51,33 @@ def gentle_held_out_cases(calibration: dict[str, float]) -> list[Case]:
                     for mu in (0.5, 0.9)]
 
 
+def drawn_held_out_cases(calibration: dict[str, float], n: int, seed: int,
+                         mu_range: tuple[float, float], v0_kmh_range: tuple[float, float],
+                         swd_factor_range: tuple[float, float],
+                         step_fraction_range: tuple[float, float],
+                         swd_share: float) -> list[Case]:
+    """``n`` held-out cases drawn with ``seed`` (shipping rule v5's fresh set, `ship_rank.py
+    --fresh-ood`): each a sine with dwell with probability ``swd_share`` (amplitude a factor
+    from ``swd_factor_range`` times A), else a step steer (a fraction from
+    ``step_fraction_range`` of the ISO 7401 angle), on μ and v0 (km/h) uniform in their
+    ranges; amplitudes to 0.1°, μ to 0.01, v0 to 1 km/h."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    cases = []
+    for _ in range(n):
+        swd = bool(rng.uniform() < swd_share)
+        mu = round(float(rng.uniform(*mu_range)), 2)
+        v0 = float(round(rng.uniform(*v0_kmh_range)))
+        if swd:
+            k = round(float(rng.uniform(*swd_factor_range)), 2)
+            cases.append(Case("sine_with_dwell", mu, v0, round(k * calibration["A_deg"], 1), k))
+        else:
+            f = float(rng.uniform(*step_fraction_range))
+            cases.append(Case("step_steer", mu, v0, round(f * calibration["step_deg"], 1)))
+    return cases
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -17,7 +17,13 @@ then over both. ``--bound-worst`` (rule v4, docs/study/shipping_bounded_worst_ru
 whose worst ratio exceeds 1 (the target, max |e_x| ≤ manual everywhere) ranks after every one
 that keeps it, whatever its wins; ``--rerank JSON`` applies a rule to the scores a ranking already
 wrote (they are deterministic) instead of re-running the candidates. v4 also reports the first
-ranked of v3 and of v4 on a fresh seeded set (`FRESH`), not chosen on.
+ranked of v3 and of v4 on a fresh seeded set (`FRESH`), not chosen on. ``--fresh-ood`` (rule v5,
+docs/study/shipping_fresh_ood_rule.txt, needs ``--bound-worst``): every candidate within v4's bound
+whose policy file exists also runs a fresh seeded set of out-of-distribution manoeuvres
+(`FRESH_OOD`: sine with dwell and step steer on μ and speeds beyond the training's) as deployed,
+behind both halves of its domain guard calibrated on each input, on both inputs against manual on
+the same inputs; among those, fewer spins where manual completes, then fewer cases above manual's
+max |e_x| rank first, then v4's keys.
 
 Usage: ``python scripts/ship_rank.py SWEEP_OR_POLICY… --controller-params paper
 [--json docs/study/shipping_paper.json]``
@@ -30,6 +36,7 @@ import json
 from pathlib import Path
 
 from edge_validation import runs_below
+from ood_validation import drawn_held_out_cases
 from sideslip_shield_study import condition_sets, drawn_set, row_counts
 from tqdm import tqdm
 from tuner_study import validate_tuner
@@ -37,15 +44,30 @@ from tuner_study import validate_tuner
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
+from tv_controller.sideslip_shield import shield_by_default
 from tv_controller.standard_loop import StandardInputLoop
-from tv_rl_tuner.domain_guard import calibrate_boxes, guard_as_deployed
+from tv_rl_tuner.domain_guard import (
+    GUARD_INPUTS,
+    calibrate_boxes,
+    guard_as_deployed,
+    training_distribution,
+)
 from tv_rl_tuner.evaluation.evaluate import versus_manual
+from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
 from tv_rl_tuner.tuners import DeployedPolicyTuner, PolicyTuner
+from tv_sim.params import load_params
 
 #: rule v4's bound on the worst max |e_x| ratio to manual: the target itself
 WORST_RATIO_BOUND = 1.0
 #: rule v4's fresh set (never used before it), reported for the firsts of v3 and v4
 FRESH = {"n": 40, "seed": 31_337, "mu_range": (0.40, 0.60), "v0_kmh_range": (80.0, 130.0)}
+
+
+#: rule v5's fresh out-of-distribution manoeuvres (drawn once, never used before it;
+#: `ood_validation.drawn_held_out_cases`)
+FRESH_OOD = {"n": 24, "seed": 60_601, "mu_range": (0.30, 1.00), "v0_kmh_range": (60.0, 120.0),
+             "swd_factor_range": (1.0, 5.0), "step_fraction_range": (0.4, 1.0),
+             "swd_share": 2.0 / 3.0}
 
 
 def rank_key(row: dict) -> tuple[float, float, float]:
@@ -63,13 +85,65 @@ def rank_key_unbounded_fallback(row: dict) -> tuple[float, float, float]:
     return (row["worst_ex_ratio"], -row["wins"], row["validation"]["mean_ex_ratio"])
 
 
-def rank(rows: list[dict], bound_worst: bool) -> list[dict]:
-    """``rows`` ranked by rule v3 (or v2: the same keys), or by v4 with ``bound_worst``."""
+def rank_key_fresh_ood(row: dict) -> tuple:
+    """Rule v5: v4's bound first, then candidates with fresh-OOD scores (a policy file that
+    still exists), fewer spins where manual completes, fewer cases above manual, then
+    `rank_key`."""
+    ood = row.get("fresh_ood")
+    return (row["worst_ex_ratio"] > WORST_RATIO_BOUND, ood is None,
+            ood["spins"] if ood else 0, ood["above_manual"] if ood else 0, *rank_key(row))
+
+
+def rank(rows: list[dict], bound_worst: bool, fresh_ood: bool = False) -> list[dict]:
+    """``rows`` ranked by rule v3 (or v2: the same keys), by v4 with ``bound_worst``, by v5
+    with ``fresh_ood`` as well (rows carrying `ood_score`'s under ``fresh_ood``)."""
     if not bound_worst:
         return sorted(rows, key=rank_key)
     if any(r["worst_ex_ratio"] <= WORST_RATIO_BOUND for r in rows):
-        return sorted(rows, key=rank_key_bounded)
+        return sorted(rows, key=rank_key_fresh_ood if fresh_ood else rank_key_bounded)
     return sorted(rows, key=rank_key_unbounded_fallback)
+
+
+def fresh_ood_cases() -> list:
+    """`FRESH_OOD`'s cases (the steering calibration of the paper vehicle)."""
+    return drawn_held_out_cases(steering_calibration(load_params("paper")), **FRESH_OOD)
+
+
+def ood_references(preset: str, cases: list) -> dict[str, list[dict]]:
+    """Per input (`GUARD_INPUTS`): the manual weights' metrics on every case."""
+    vp, cp = load_params("paper"), load_controller_params(preset)
+    loops = {"vehicle_state": ClosedLoop(vp, cp), "standard": StandardInputLoop(vp, cp)}
+    return {i: [run_case(c, "manual", loops[i], vp).metrics for c in cases] for i in GUARD_INPUTS}
+
+
+def ood_score(policy: Path, preset: str, cases: list, manual: dict[str, list[dict]]) -> dict:
+    """The policy as deployed on ``cases``: behind both halves of its domain guard (calibrated
+    on each input on the run's training distribution, `calibrate_boxes`' defaults) and the
+    preset's default sideslip shield, on both inputs; max |e_x| ratios to ``manual``
+    (`ood_references`), cases above manual, spins where manual completes."""
+    vp, cp = load_params("paper"), load_controller_params(preset)
+    tuner = DeployedPolicyTuner.from_checkpoint(policy)
+    dist = training_distribution(policy)
+    out: dict = {}
+    for inputs in GUARD_INPUTS:
+        boxes = calibrate_boxes(tuner, cp, preset_name=preset, inputs=inputs,
+                                mu_range=dist.get("mu_range"),
+                                v0_kmh_range=dist.get("v0_kmh_range"))
+        loop = StandardInputLoop(vp, cp) if inputs == "standard" else ClosedLoop(vp, cp)
+        loop.set_sideslip_shield(shield_by_default(preset))
+        guarded = guard_as_deployed(loop, tuner, boxes)
+        ratios, spins = [], 0
+        for case, m in zip(cases, manual[inputs], strict=True):
+            r = run_case(case, "DDPG", loop, vp, guarded).metrics
+            ratios.append(r["max_abs_ex"] / m["max_abs_ex"])
+            spins += int(bool(r["terminated"]) and not m["terminated"])
+        out[inputs] = {"ex_ratios": ratios, "above_manual": sum(x > 1.0 + 1e-9 for x in ratios),
+                       "spins": spins, "worst_ex_ratio": max(ratios),
+                       "periods_replaced": guarded.replaced, "periods": guarded.periods}
+    out["above_manual"] = sum(out[i]["above_manual"] for i in GUARD_INPUTS)
+    out["spins"] = sum(out[i]["spins"] for i in GUARD_INPUTS)
+    out["worst_ex_ratio"] = max(out[i]["worst_ex_ratio"] for i in GUARD_INPUTS)
+    return out
 
 
 def standard_references(preset: str, sets: dict) -> dict:
@@ -129,10 +203,15 @@ RANKING = {
     "v4": f"worst max|e_x| ratio over the validation sets and both inputs <= {WORST_RATIO_BOUND} "
           "first, then most wins on both inputs, then the lowest worst ratio, then the lowest "
           "standard mean ratio",
+    "v5": f"worst max|e_x| ratio over the validation sets and both inputs <= {WORST_RATIO_BOUND} "
+          "first, then (among those whose policy file exists) the fewest spins where manual "
+          "completes and then the fewest cases above manual's max|e_x| on the fresh "
+          "out-of-distribution manoeuvres behind the guard on both inputs, then v4's keys",
 }
 RULES = {"v2": "docs/study/shipping_worst_ratio_rule.txt",
          "v3": "docs/study/shipping_standard_inputs_rule.txt",
-         "v4": "docs/study/shipping_bounded_worst_rule.txt"}
+         "v4": "docs/study/shipping_bounded_worst_rule.txt",
+         "v5": "docs/study/shipping_fresh_ood_rule.txt"}
 
 
 def fresh_report(policies: list[str], preset: str) -> dict:
@@ -154,6 +233,10 @@ def main() -> int:
                     help="rule v4 (docs/study/shipping_bounded_worst_rule.txt, needs "
                          "--standard-inputs): candidates whose worst ratio exceeds "
                          f"{WORST_RATIO_BOUND} rank last")
+    ap.add_argument("--fresh-ood", action="store_true",
+                    help="rule v5 (docs/study/shipping_fresh_ood_rule.txt, needs --bound-worst): "
+                         "candidates within the bound are also ranked on the fresh "
+                         "out-of-distribution manoeuvres behind their guard")
     ap.add_argument("--rerank", type=Path, nargs="+", default=None, metavar="JSON",
                     help="rank the scores of earlier --json files (merged; a policy scored in "
                          "two counts once) instead of running candidates")
@@ -161,6 +244,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.bound_worst and not args.standard_inputs:
         ap.error("--bound-worst is rule v4, which scores on both inputs: add --standard-inputs")
+    if args.fresh_ood and not args.bound_worst:
+        ap.error("--fresh-ood is rule v5, which starts from v4's bound: add --bound-worst")
     sets = condition_sets()
     if args.rerank is not None:
         if args.candidates:
@@ -191,11 +276,25 @@ def main() -> int:
                     else None)
         scored = [score(p, args.controller_params, sets, standard)
                   for p in tqdm(policies, desc="candidates", unit="policy")]
-    rows = rank(scored, args.bound_worst)
+    if args.fresh_ood:
+        cases = fresh_ood_cases()
+        manual = ood_references(args.controller_params, cases)
+        within = [r for r in scored if r["worst_ex_ratio"] <= WORST_RATIO_BOUND]
+        for r in tqdm(within, desc="fresh OOD", unit="policy"):
+            gone = not Path(r["policy"]).is_file()
+            r["fresh_ood"] = None if gone else ood_score(Path(r["policy"]),
+                                                         args.controller_params, cases, manual)
+            if gone:
+                tqdm.write(f"{r['policy']}: the policy file is gone, not a v5 candidate")
+    rows = rank(scored, args.bound_worst, args.fresh_ood)
     n = sum(len(conds) for conds in sets.values())
     for i, r in enumerate(rows, 1):
+        ood = r.get("fresh_ood")
+        tail = "" if not ood else (f", fresh OOD {ood['above_manual']}/{2 * len(cases)} above "
+                                   f"manual, {ood['spins']} spins, worst "
+                                   f"{ood['worst_ex_ratio']:.3f}")
         print(f"{i:2d}. {r['wins']:2d}/{n} wins, worst ratio {r['worst_ex_ratio']:.3f}, "
-              f"standard mean {r['validation']['mean_ex_ratio']:.3f}  {r['policy']}")
+              f"standard mean {r['validation']['mean_ex_ratio']:.3f}{tail}  {r['policy']}")
     best = rows[0]
     guard = guard_keeps_wins(Path(best["policy"]), args.controller_params, sets,
                              best["tyre_force_wins"])
@@ -203,11 +302,14 @@ def main() -> int:
           f"{best['tyre_force_wins']} on tyre forces alone) "
           f"({guard['periods_replaced']} of {guard['periods']} periods manual): guard "
           f"{'adopted' if guard['adopted'] else 'not adopted'}")
-    rule = "v4" if args.bound_worst else "v3" if args.standard_inputs else "v2"
+    rule = "v5" if args.fresh_ood else "v4" if args.bound_worst else \
+        "v3" if args.standard_inputs else "v2"
     out = {"rule": RULES[rule], "ranking": RANKING[rule], "standard_inputs": args.standard_inputs,
            "controller_params": args.controller_params, "sets": list(sets), "ranked": rows,
            "first": best["policy"], "guard": guard}
-    if args.bound_worst:
+    if args.fresh_ood:
+        out["fresh_ood"] = {"set": FRESH_OOD, "cases": [c.__dict__ for c in cases]}
+    if args.bound_worst and not args.fresh_ood:
         v3_first = rank(rows, bound_worst=False)[0]["policy"]
         out["fresh"] = {"set": FRESH, "v3_first": v3_first, "v4_first": best["policy"],
                         "scores": fresh_report([v3_first, best["policy"]],
