@@ -130,6 +130,31 @@ def test_tv_train_training_range_is_drawn_from_and_recorded(tmp_path):
     assert all(0.4 <= c.mu <= 0.6 and 80 <= c.v0_kmh <= 130 for c in paper)
 
 
+def test_tv_train_action_range_bounds_the_applied_and_the_greedy_weights(tmp_path):
+    """--action-range 60,140 with a huge exploration σ (2000): every applied (noisy) W_df is
+    clipped to the range, so each episode's mean lies in it (with the paper's [40, 1000] the
+    clipped noise would hit 40 and 1000); the greedy policy maps onto it, as the deployed tuner
+    loads it, and config.json records it."""
+    from tv_rl_tuner.tuners import DeployedPolicyTuner
+
+    out = tmp_path / "narrow"
+    assert run_tv_train(out, "--action-range", "60,140", "--noise-sigma", "2000",
+                        "--select-every", "0") == 0
+    with open(out / "returns.csv", newline="") as fh:
+        means = np.array([[float(r[k]) for k in ("w_fl", "w_fr", "w_rl", "w_rr")]
+                          for r in csv.DictReader(fh)])
+    assert np.all((means >= 60.0) & (means <= 140.0)) and np.ptp(means) > 10.0
+    cfg = json.loads((out / "config.json").read_text())["ddpg"]
+    assert (cfg["action_low"], cfg["action_high"]) == (60.0, 140.0)
+    obs = np.array([[50.0, -2000.0, 300.0, 27.0, 0.1, 0.05, 0.1, 100.0, 2.0]] * 3)
+    obs[1, :3] *= -40.0
+    obs[2, 3:6] *= 5.0
+    w = DeployedPolicyTuner.from_checkpoint(out / "policy.pt").batch(obs)
+    assert np.all((w >= 60.0) & (w <= 140.0))
+    np.testing.assert_allclose(w, PolicyTuner.from_checkpoint(out / "policy.pt").batch(obs),
+                               rtol=0, atol=1e-3)
+
+
 def test_tv_train_init_warm_start(tmp_path):
     assert run_tv_train(tmp_path / "a") == 0
     assert run_tv_train(tmp_path / "b", "--init", str(tmp_path / "a" / "checkpoint.pt")) == 0
@@ -299,6 +324,11 @@ def test_learner_defaults_follow_the_objective():
         dataclasses.replace(relative, critic_loss="huber")
     with pytest.raises(SystemExit):
         config("--initial-action", "lots")
+    # the action range: the paper's [40, 1000] unless given (it maps the tanh, nothing else)
+    assert (paper.action_low, paper.action_high) == (relative.action_low, relative.action_high) \
+        == (40.0, 1000.0)
+    assert config("--controller-params", "paper", "--action-range", "40,160") == \
+        dataclasses.replace(driver, critic_loss="huber", action_low=40.0, action_high=160.0)
     # the discount: the paper's 0.99 for the paper's objective and presets not studied
     assert paper.gamma == relative.gamma == plain.gamma == 0.99
     assert config("--objective", "paper").gamma == 0.99
