@@ -69,8 +69,11 @@ def main() -> int:
     if rank is not None:
         ranking = rank.get("ranking", "most wins on the validation sets, then the lowest "
                                       "worst max|e_x| ratio, then the lowest standard mean ratio")
-        meta["chosen_by"] = (f"scripts/ship_rank.py ({rank['rule']}): {ranking} (validation "
-                             f"sets {', '.join(rank['sets'])} only, never the test table)")
+        seen = f"validation sets {', '.join(rank['sets'])}"
+        if "fresh_ood" in rank:
+            seen += " and the fresh out-of-distribution manoeuvres"
+        meta["chosen_by"] = (f"scripts/ship_rank.py ({rank['rule']}): {ranking} ({seen} only, "
+                             "never the test table)")
         meta["rank"] = {"place": rank["ranked"].index(row) + 1, "of": len(rank["ranked"]),
                         **{k: v for k, v in row.items() if k != "policy"}}
     (POLICY_DIR / f"ddpg_{args.preset}.json").write_text(json.dumps(meta, indent=1) + "\n")

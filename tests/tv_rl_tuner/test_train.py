@@ -315,20 +315,24 @@ def test_learner_defaults_follow_the_objective():
     driver = dataclasses.replace(relative, obs_scale=observation_scale("driver"))
     # and the critic loss: Huber with both presets (the session-15 and session-16 seed studies)
     assert config() == dataclasses.replace(driver, gamma=0.7, critic_loss="huber")
-    assert config("--controller-params", "paper") == dataclasses.replace(driver,
-                                                                         critic_loss="huber")
+    # and the action range: [40, 160] with the paper preset (the session-17 seed study)
+    assert config("--controller-params", "paper") == dataclasses.replace(
+        driver, critic_loss="huber", action_low=40.0, action_high=160.0)
     assert config("--offline", __file__) == dataclasses.replace(
         relative, obs_scale=observation_scale("no_pose"), gamma=0.7, critic_loss="huber")
     assert config("--objective", "paper") == paper
     assert config("--observation", "paper", "--controller-params", "paper") == \
-        dataclasses.replace(relative, critic_loss="huber")
+        dataclasses.replace(relative, critic_loss="huber", action_low=40.0, action_high=160.0)
+    assert config("--objective", "paper", "--controller-params", "paper") == paper
+    assert config("--offline", __file__, "--controller-params", "paper").action_high == 1000.0
     with pytest.raises(SystemExit):
         config("--initial-action", "lots")
     # the action range: the paper's [40, 1000] unless given (it maps the tanh, nothing else)
     assert (paper.action_low, paper.action_high) == (relative.action_low, relative.action_high) \
         == (40.0, 1000.0)
-    assert config("--controller-params", "paper", "--action-range", "40,160") == \
-        dataclasses.replace(driver, critic_loss="huber", action_low=40.0, action_high=160.0)
+    assert config("--controller-params", "paper", "--action-range", "40,300") == \
+        dataclasses.replace(driver, critic_loss="huber", action_low=40.0, action_high=300.0)
+    assert config("--action-range", "40,160").action_high == 160.0
     # the discount: the paper's 0.99 for the paper's objective and presets not studied
     assert paper.gamma == relative.gamma == plain.gamma == 0.99
     assert config("--objective", "paper").gamma == 0.99

@@ -137,11 +137,14 @@ def mu_range(args: argparse.Namespace) -> tuple[float, float]:
 def action_range(args: argparse.Namespace) -> tuple[float, float]:
     """The W_df range the actor's tanh output maps onto: ``--action-range``, else the seed
     study's default for the objective and preset (`tv_rl_tuner.training.online
-    .default_action_range`: the paper's [40, 1000] unless a study chose otherwise)."""
+    .default_action_range`: the paper's [40, 1000] unless a study chose otherwise); with
+    ``--offline`` the paper's (a recorded dataset's weights span the controller's bounds)."""
     from tv_rl_tuner.training.online import default_action_range
 
     if getattr(args, "action_range", None) is not None:
         return tuple(args.action_range)
+    if getattr(args, "offline", None) is not None:
+        return default_action_range("paper", args.controller_params)
     return default_action_range(args.objective, args.controller_params)
 
 
@@ -238,8 +241,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "beyond the paper's, chosen by the seed studies; else paper)")
     parser.add_argument("--action-range", type=range_arg, default=None, metavar="LO,HI",
                         help="the W_df range the actor's tanh output maps onto, inside the "
-                        "preset's W_df bounds (default 40,1000, the paper's; beyond the paper: "
-                        "docs/results.md)")
+                        "preset's W_df bounds (default 40,160 with --controller-params paper "
+                        "and an objective beyond the paper's, chosen by the seed study; else "
+                        "40,1000, the paper's; beyond the paper: docs/results.md)")
     parser.add_argument("--noise-sigma", type=nonnegative_float, default=None, metavar="W",
                         help="initial OU exploration σ in W_df units (default 30, the paper's)")
     parser.add_argument("--noise-decay", type=nonnegative_float, default=None, metavar="RATE",

@@ -145,9 +145,14 @@ def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
 
 
 #: The W_df range of the actor's tanh map per controller preset for the objectives beyond the
-#: paper's (``tv train --action-range``); presets not listed keep the paper's
-#: [`DDPGConfig.action_low`, `DDPGConfig.action_high`] = [40, 1000].
-STUDY_ACTION_RANGE: dict[str, tuple[float, float]] = {}
+#: paper's (``tv train --action-range``), from the session-17 seed study (docs/results.md,
+#: "Adopted (session 17): a W_df range centred on manual"; rule
+#: docs/study/action_range_paper_rule.txt): with ``paper`` [40, 160] (the manual 100 at the
+#: middle) over 20 seeds 61.5 [10 … 80] of the four validation sets' 80 wins against 60.5 [1 …
+#: 70] with the paper's [40, 1000] ([40, 300]: 54 [25 … 80]); paired 13 more, 7 fewer, within
+#: the spread. Presets not listed keep the paper's [`DDPGConfig.action_low`,
+#: `DDPGConfig.action_high`] = [40, 1000].
+STUDY_ACTION_RANGE: dict[str, tuple[float, float]] = {"paper": (40.0, 160.0)}
 
 
 def default_action_range(objective: str, preset: str) -> tuple[float, float]:
