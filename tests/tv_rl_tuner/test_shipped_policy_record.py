@@ -1,12 +1,14 @@
 """The shipped paper-preset policy (`tv_rl_tuner/policies/ddpg_paper.pt`) is what its record says:
-the line `scripts/ship_rank.py` chose it by (shipping rule v4: the worst max |e_x| ratio to manual
-over the 40 in-distribution validation conditions, on tyre forces and on standard inputs, at most
-1; then the wins on both inputs), recomputed here from closed-loop runs of the policy and of the
-manual weights on both inputs."""
+the line `scripts/ship_rank.py` chose it by (shipping rule v5: v4's bound, the worst max |e_x|
+ratio to manual over the 40 in-distribution validation conditions, on tyre forces and on standard
+inputs, at most 1; then no spin and no case above manual on the fresh out-of-distribution
+manoeuvres behind its guard; then the wins on both inputs), recomputed here from closed-loop runs
+of the policy and of the manual weights."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -14,10 +16,16 @@ from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_controller.standard_loop import StandardInputLoop
+from tv_rl_tuner.domain_guard import GuardBoxes, guard_as_deployed, guard_path
 from tv_rl_tuner.evaluation.evaluate import EvalCondition, validation_conditions, versus_manual
+from tv_rl_tuner.evaluation.handling import Case, run_case
 from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.training.returns import evaluation_conditions
-from tv_rl_tuner.tuners import PolicyTuner
+from tv_rl_tuner.tuners import DeployedPolicyTuner, PolicyTuner
+from tv_sim.params import load_params
+
+#: rule v5's ranking file: the fresh out-of-distribution cases it drew
+FRESH_OOD = Path(__file__).resolve().parents[2] / "docs/study/shipping_paper_fresh_ood.json"
 
 #: the low-μ validation set as the rule files define it (20 draws, seed 777)
 LOW_MU = [EvalCondition(mu, v0) for mu, v0 in
@@ -28,7 +36,7 @@ def test_shipped_paper_policy_record_recomputes_on_both_inputs() -> None:
     path = shipped_policy("paper")
     meta = json.loads(path.with_suffix(".json").read_text())
     rank = meta["rank"]
-    assert "shipping_bounded_worst_rule" in meta["chosen_by"]
+    assert "shipping_fresh_ood_rule" in meta["chosen_by"]
     assert rank["place"] == 1
     cp = load_controller_params("paper")
     tuner = PolicyTuner.from_checkpoint(path)
@@ -53,3 +61,25 @@ def test_shipped_paper_policy_record_recomputes_on_both_inputs() -> None:
     # the rule's bound: no in-distribution validation condition above manual's max |e_x|
     assert max(worst) == pytest.approx(rank["worst_ex_ratio"], rel=1e-9)
     assert max(worst) <= 1.0
+
+
+def test_shipped_paper_policy_fresh_ood_record_recomputes_behind_its_shipped_guard() -> None:
+    """Rule v5's out-of-distribution line of the shipped policy on tyre forces: behind both
+    halves of the guard file it ships with (the boxes the rule calibrated), its max |e_x| ratio
+    to manual on each of the fresh cases, none above manual and no spin where manual completes."""
+    path = shipped_policy("paper")
+    record = json.loads(path.with_suffix(".json").read_text())["rank"]["fresh_ood"]
+    cases = [Case(**c) for c in json.loads(FRESH_OOD.read_text())["fresh_ood"]["cases"]]
+    vp, cp = load_params("paper"), load_controller_params("paper")
+    loop, plain = ClosedLoop(vp, cp), ClosedLoop(vp, cp)
+    guarded = guard_as_deployed(loop, DeployedPolicyTuner.from_checkpoint(path),
+                                GuardBoxes.load(guard_path(path)))
+    ratios, spins = [], 0
+    for case in cases:
+        policy, manual = run_case(case, "DDPG", loop, vp, guarded).metrics, \
+            run_case(case, "manual", plain, vp).metrics
+        ratios.append(policy["max_abs_ex"] / manual["max_abs_ex"])
+        spins += int(bool(policy["terminated"]) and not manual["terminated"])
+    assert ratios == pytest.approx(record["vehicle_state"]["ex_ratios"], rel=1e-9)
+    assert spins == record["vehicle_state"]["spins"] == 0
+    assert max(ratios) <= 1.0 + 1e-9 and record["above_manual"] == 0
