@@ -78,6 +78,18 @@ def drawn_held_out_cases(calibration: dict[str, float], n: int, seed: int,
     return cases
 
 
+def ratios_to_manual(cases: list[Case], manual: list[dict], loop: ClosedLoop, vp: object,
+                     tuner: object) -> tuple[list[float], int]:
+    """``tuner`` on every case on ``loop``: its max |e_x| as a ratio to ``manual`` (the manual
+    weights' metrics on the same cases, `run_case`), and the spins where manual completes."""
+    ratios, spins = [], 0
+    for case, m in zip(cases, manual, strict=True):
+        r = run_case(case, "DDPG", loop, vp, tuner).metrics
+        ratios.append(r["max_abs_ex"] / m["max_abs_ex"])
+        spins += int(bool(r["terminated"]) and not m["terminated"])
+    return ratios, spins
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -89,7 +101,7 @@ def main() -> int:
     vp = load_params("paper")
     cases = held_out_cases(steering_calibration(vp))
     loops: dict[str, ClosedLoop] = {}
-    manuals: dict[tuple[str, Case], dict] = {}  # the same for every policy of a preset
+    manuals: dict[str, list[dict]] = {}  # the same for every policy of a preset
     out = []
     for run in tqdm(args.runs, desc="held-out manoeuvres", unit="run"):
         cfg_path = run / "config.json"
@@ -100,14 +112,9 @@ def main() -> int:
             loops[preset] = ClosedLoop(controller_params=load_controller_params(preset))
         loop = loops[preset]
         tuner = PolicyTuner.from_checkpoint(run / "policy.pt")
-        ratios, spins = [], 0
-        for case in cases:
-            if (preset, case) not in manuals:
-                manuals[preset, case] = run_case(case, "manual", loop, vp).metrics
-            manual = manuals[preset, case]
-            policy = run_case(case, "policy", loop, vp, tuner).metrics
-            ratios.append(policy["max_abs_ex"] / manual["max_abs_ex"])
-            spins += int(policy["terminated"] and not manual["terminated"])
+        if preset not in manuals:
+            manuals[preset] = [run_case(case, "manual", loop, vp).metrics for case in cases]
+        ratios, spins = ratios_to_manual(cases, manuals[preset], loop, vp, tuner)
         out.append({"run": str(run), "preset": preset, "ex_ratios": ratios,
                     "median_ex_ratio": statistics.median(ratios),
                     "worse_than_manual": sum(r > 1.0 for r in ratios), "n": len(ratios),

@@ -36,7 +36,7 @@ import json
 from pathlib import Path
 
 from edge_validation import runs_below
-from ood_validation import drawn_held_out_cases
+from ood_validation import drawn_held_out_cases, ratios_to_manual
 from sideslip_shield_study import condition_sets, drawn_set, row_counts
 from tqdm import tqdm
 from tuner_study import validate_tuner
@@ -70,6 +70,11 @@ FRESH_OOD = {"n": 24, "seed": 60_601, "mu_range": (0.30, 1.00), "v0_kmh_range": 
              "swd_share": 2.0 / 3.0}
 
 
+def within_bound(row: dict) -> bool:
+    """Whether a candidate keeps rule v4's bound: its worst ratio ≤ `WORST_RATIO_BOUND`."""
+    return row["worst_ex_ratio"] <= WORST_RATIO_BOUND
+
+
 def rank_key(row: dict) -> tuple[float, float, float]:
     """Most wins of the 40, then the lowest worst ratio, then the lowest standard mean ratio."""
     return (-row["wins"], row["worst_ex_ratio"], row["validation"]["mean_ex_ratio"])
@@ -77,7 +82,7 @@ def rank_key(row: dict) -> tuple[float, float, float]:
 
 def rank_key_bounded(row: dict) -> tuple[bool, float, float, float]:
     """Rule v4: the worst ratio within `WORST_RATIO_BOUND` first, then `rank_key`."""
-    return (row["worst_ex_ratio"] > WORST_RATIO_BOUND, *rank_key(row))
+    return (not within_bound(row), *rank_key(row))
 
 
 def rank_key_unbounded_fallback(row: dict) -> tuple[float, float, float]:
@@ -90,7 +95,7 @@ def rank_key_fresh_ood(row: dict) -> tuple:
     still exists), fewer spins where manual completes, fewer cases above manual, then
     `rank_key`."""
     ood = row.get("fresh_ood")
-    return (row["worst_ex_ratio"] > WORST_RATIO_BOUND, ood is None,
+    return (not within_bound(row), ood is None,
             ood["spins"] if ood else 0, ood["above_manual"] if ood else 0, *rank_key(row))
 
 
@@ -99,7 +104,7 @@ def rank(rows: list[dict], bound_worst: bool, fresh_ood: bool = False) -> list[d
     with ``fresh_ood`` as well (rows carrying `ood_score`'s under ``fresh_ood``)."""
     if not bound_worst:
         return sorted(rows, key=rank_key)
-    if any(r["worst_ex_ratio"] <= WORST_RATIO_BOUND for r in rows):
+    if any(within_bound(r) for r in rows):
         return sorted(rows, key=rank_key_fresh_ood if fresh_ood else rank_key_bounded)
     return sorted(rows, key=rank_key_unbounded_fallback)
 
@@ -132,11 +137,7 @@ def ood_score(policy: Path, preset: str, cases: list, manual: dict[str, list[dic
         loop = StandardInputLoop(vp, cp) if inputs == "standard" else ClosedLoop(vp, cp)
         loop.set_sideslip_shield(shield_by_default(preset))
         guarded = guard_as_deployed(loop, tuner, boxes)
-        ratios, spins = [], 0
-        for case, m in zip(cases, manual[inputs], strict=True):
-            r = run_case(case, "DDPG", loop, vp, guarded).metrics
-            ratios.append(r["max_abs_ex"] / m["max_abs_ex"])
-            spins += int(bool(r["terminated"]) and not m["terminated"])
+        ratios, spins = ratios_to_manual(cases, manual[inputs], loop, vp, guarded)
         out[inputs] = {"ex_ratios": ratios, "above_manual": sum(x > 1.0 + 1e-9 for x in ratios),
                        "spins": spins, "worst_ex_ratio": max(ratios),
                        "periods_replaced": guarded.replaced, "periods": guarded.periods}
@@ -279,7 +280,7 @@ def main() -> int:
     if args.fresh_ood:
         cases = fresh_ood_cases()
         manual = ood_references(args.controller_params, cases)
-        within = [r for r in scored if r["worst_ex_ratio"] <= WORST_RATIO_BOUND]
+        within = [r for r in scored if within_bound(r)]
         for r in tqdm(within, desc="fresh OOD", unit="policy"):
             gone = not Path(r["policy"]).is_file()
             r["fresh_ood"] = None if gone else ood_score(Path(r["policy"]),

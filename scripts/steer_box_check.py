@@ -26,7 +26,7 @@ import json
 import statistics
 from pathlib import Path
 
-from ood_validation import gentle_held_out_cases, held_out_cases
+from ood_validation import gentle_held_out_cases, held_out_cases, ratios_to_manual
 from sideslip_shield_study import condition_sets, row_counts
 from tqdm import tqdm
 
@@ -97,11 +97,7 @@ def main() -> int:
         loop = loop_class(vp, cp)
         loop.set_sideslip_shield(shield)
         tuner = guard_as_deployed(loop, policy, boxes)
-        ratios, spins = [], 0
-        for c, m in zip(cases, manual, strict=True):
-            r = run_case(c, "DDPG", loop, vp, tuner).metrics
-            ratios.append(r["max_abs_ex"] / m["max_abs_ex"])
-            spins += int(r["terminated"] and not m["terminated"])
+        ratios, spins = ratios_to_manual(cases, manual, loop, vp, tuner)
         row = {"steer_box": name, "entries": list(boxes.step.entries),
                "held_out_ex_ratio": ratios,
                "held_out_above_manual": sum(r > 1.0 + 1e-9 for r in ratios),

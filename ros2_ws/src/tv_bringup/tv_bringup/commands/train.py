@@ -161,22 +161,11 @@ def check_action_range(args: argparse.Namespace, cp: ControllerParams) -> str | 
     if not cp.w_df_min <= lo < hi <= cp.w_df_max:
         return (f"--action-range {lo:g},{hi:g} must satisfy {cp.w_df_min:g} <= LO < HI <= "
                 f"{cp.w_df_max:g} (the controller preset's W_df bounds)")
-    w0 = _config_initial_action(args)
+    w0 = _config(args).initial_action  # None: torch's default initialisation
     if w0 is not None and not lo < w0 < hi:
         return (f"--action-range {lo:g},{hi:g} must hold the actor's initial W_df {w0:g} "
                 "strictly inside (see --initial-action)")
     return None
-
-
-def _config_initial_action(args: argparse.Namespace) -> float | None:
-    """The actor's initial W_df of a fresh training (None: torch's default initialisation)."""
-    from tv_rl_tuner.training.online import default_config
-
-    if args.initial_action == RANDOM_INIT:
-        return None
-    if args.initial_action is not None:
-        return float(args.initial_action)
-    return default_config(args.objective).initial_action
 
 
 def initial_action(text: str) -> float | str:
