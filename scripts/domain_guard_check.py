@@ -30,7 +30,12 @@ from ood_validation import held_out_cases
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.domain_guard import GUARDED, GuardedTuner, calibrate_boxes, guard_as_deployed
+from tv_rl_tuner.domain_guard import (
+    GUARDED,
+    GuardedTuner,
+    calibrate_for_policy,
+    guard_as_deployed,
+)
 from tv_rl_tuner.evaluation.evaluate import beats_manual, validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
 from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
@@ -49,7 +54,7 @@ def main() -> int:
     policy = DeployedPolicyTuner.from_checkpoint(args.policy)
     cp = load_controller_params(args.controller_params)
     loop = ClosedLoop(controller_params=cp)
-    tight = calibrate_boxes(policy, cp, margin=0.0, runs=args.calibration)
+    tight = calibrate_for_policy(args.policy, policy, cp, margin=0.0, runs=args.calibration)
     vp = load_params("paper")
     cases = held_out_cases(steering_calibration(vp))
     manual_cases = [run_case(c, "manual", loop, vp).metrics["max_abs_ex"] for c in cases]

@@ -23,7 +23,7 @@ from tqdm import tqdm
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.domain_guard import calibrate_boxes, guard_as_deployed
+from tv_rl_tuner.domain_guard import calibrate_for_policy, guard_as_deployed
 from tv_rl_tuner.evaluation.evaluate import beats_manual, validation_conditions
 from tv_rl_tuner.evaluation.handling import run_case, run_suite, steering_calibration
 from tv_rl_tuner.tuners import DeployedPolicyTuner, schedule
@@ -65,8 +65,7 @@ def main() -> int:
         env = cfg.get("env") or {}
         cp = load_controller_params(preset)
         policy = DeployedPolicyTuner.from_checkpoint(run / "policy.pt")
-        boxes = calibrate_boxes(policy, cp, mu_range=env.get("mu_range"),
-                                v0_kmh_range=env.get("v0_kmh_range"), preset_name=preset)
+        boxes = calibrate_for_policy(run / "policy.pt", policy, cp, preset)
         loop, guarded_loop = ClosedLoop(vp, cp), ClosedLoop(vp, cp)
         manual = [run_case(c, "manual", loop, vp).metrics["max_abs_ex"] for c in cases]
         raw = [run_case(c, "ddpg", loop, vp, policy).metrics["max_abs_ex"] / m

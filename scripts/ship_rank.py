@@ -48,9 +48,8 @@ from tv_controller.sideslip_shield import shield_by_default
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.domain_guard import (
     GUARD_INPUTS,
-    calibrate_boxes,
+    calibrate_for_policy,
     guard_as_deployed,
-    training_distribution,
 )
 from tv_rl_tuner.evaluation.evaluate import versus_manual
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
@@ -128,12 +127,9 @@ def ood_score(policy: Path, preset: str, cases: list, manual: dict[str, list[dic
     (`ood_references`), cases above manual, spins where manual completes."""
     vp, cp = load_params("paper"), load_controller_params(preset)
     tuner = DeployedPolicyTuner.from_checkpoint(policy)
-    dist = training_distribution(policy)
     out: dict = {}
     for inputs in GUARD_INPUTS:
-        boxes = calibrate_boxes(tuner, cp, preset_name=preset, inputs=inputs,
-                                mu_range=dist.get("mu_range"),
-                                v0_kmh_range=dist.get("v0_kmh_range"))
+        boxes = calibrate_for_policy(policy, tuner, cp, preset, inputs=inputs)
         loop = StandardInputLoop(vp, cp) if inputs == "standard" else ClosedLoop(vp, cp)
         loop.set_sideslip_shield(shield_by_default(preset))
         guarded = guard_as_deployed(loop, tuner, boxes)
@@ -180,11 +176,11 @@ def score(policy: Path, preset: str, sets: dict, standard: dict | None = None) -
 
 
 def guard_keeps_wins(policy: Path, preset: str, sets: dict, wins: int) -> dict:
-    """Wins (tyre forces) behind the shipped-style domain guard (both halves), against ``wins``
-    without it."""
+    """Wins (tyre forces) behind the shipped-style domain guard (both halves, calibrated on the
+    run's training distribution as `ship_tuner.py` ships it), against ``wins`` without it."""
     cp = load_controller_params(preset)
     tuner = DeployedPolicyTuner.from_checkpoint(policy)
-    boxes = calibrate_boxes(tuner, cp, preset_name=preset)
+    boxes = calibrate_for_policy(policy, tuner, cp, preset)
     loop = ClosedLoop(controller_params=cp)
     guarded = guard_as_deployed(loop, tuner, boxes)
     per_set = {name: validate_tuner(guarded, preset, conds, loop) for name, conds in sets.items()}

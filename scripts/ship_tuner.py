@@ -19,7 +19,7 @@ import shutil
 from pathlib import Path
 
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.domain_guard import calibrate_boxes, guard_path
+from tv_rl_tuner.domain_guard import calibrate_for_policy, guard_path
 from tv_rl_tuner.shipped import POLICY_DIR, ga_path
 from tv_rl_tuner.tuners import DeployedPolicyTuner
 
@@ -80,12 +80,11 @@ def main() -> int:
     if args.ga is not None:
         shutil.copyfile(args.ga, ga_path(args.preset))
     shipped = POLICY_DIR / f"ddpg_{args.preset}.pt"
-    env = cfg.get("env") or {}
     tuner, cp = DeployedPolicyTuner.from_checkpoint(shipped), load_controller_params(args.preset)
     for inputs in ("vehicle_state", "standard") if args.standard_guard else ("vehicle_state",):
-        calibrate_boxes(tuner, cp, mu_range=env.get("mu_range"),
-                        v0_kmh_range=env.get("v0_kmh_range"), preset_name=args.preset,
-                        inputs=inputs).save(guard_path(shipped, inputs))
+        # on the training distribution the copy's own record holds (= the run's config.json)
+        calibrate_for_policy(shipped, tuner, cp, args.preset,
+                             inputs=inputs).save(guard_path(shipped, inputs))
     print(f"shipped {args.run} as {POLICY_DIR / f'ddpg_{args.preset}.pt'}")
     return 0
 

@@ -30,10 +30,9 @@ from tv_controller.sideslip_shield import shield_flag
 from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.domain_guard import (
     GuardBoxes,
-    calibrate_boxes,
+    calibrate_for_policy,
     guard_as_deployed,
     guard_path,
-    training_distribution,
 )
 from tv_rl_tuner.evaluation.evaluate import make_grid, versus_manual
 from tv_rl_tuner.shipped import shipped_policy
@@ -56,10 +55,7 @@ def main() -> int:
     policy = DeployedPolicyTuner.from_checkpoint(path)
     cp = load_controller_params(args.controller_params)
     if args.standard_boxes:
-        dist = training_distribution(path)
-        boxes = calibrate_boxes(policy, cp, mu_range=dist.get("mu_range"),
-                                v0_kmh_range=dist.get("v0_kmh_range"),
-                                preset_name=args.controller_params, inputs="standard")
+        boxes = calibrate_for_policy(path, policy, cp, args.controller_params, inputs="standard")
     else:
         boxes = GuardBoxes.load(guard_path(path))
     plain = StandardInputLoop(controller_params=cp)  # the manual weights

@@ -39,7 +39,7 @@ from tv_controller.standard_loop import StandardInputLoop
 from tv_rl_tuner.domain_guard import (
     GUARD_INPUTS,
     GuardBoxes,
-    calibrate_boxes,
+    calibrate_for_policy,
     guard_as_deployed,
     guard_path,
 )
@@ -75,8 +75,8 @@ def main() -> int:
     policy = DeployedPolicyTuner.from_checkpoint(path)
     cp = load_controller_params(preset)
     shield = shield_by_default(preset)
-    full = calibrate_boxes(policy, cp, steer_box="angle_rate", preset_name=preset,
-                           inputs=args.inputs)
+    full = calibrate_for_policy(path, policy, cp, preset, steer_box="angle_rate",
+                                inputs=args.inputs)
     shipped = guard_path(path, args.inputs)
     same = (shipped.is_file()
             and GuardBoxes.load(shipped).step.to_dict() == projected(full, "none").step.to_dict())

@@ -29,8 +29,10 @@ from tv_rl_tuner.domain_guard import (
     GuardedTuner,
     ObservationBox,
     calibrate_boxes,
+    calibrate_for_policy,
     guard_path,
     step_values,
+    training_distribution,
 )
 from tv_rl_tuner.evaluation.handling import Case, run_case, steering_calibration
 from tv_rl_tuner.shipped import shipped_policy
@@ -341,12 +343,10 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
     rows = json.loads((tmp_path / "h.json").read_text())["rows"]
     # the envelope preset runs its policy behind the sideslip shield by default
     assert {r["variant"] for r in rows} >= {"ddpg_guarded_shielded", "envelope"}
-    # a tv train run folder: its config.json gives the preset and the training distribution
+    # a policy trained on a narrow range: its record gives the preset and the distribution
     run = tmp_path / "run"
-    run.mkdir()
-    (run / "policy.pt").write_bytes(policy.read_bytes())
-    (run / "config.json").write_text(json.dumps({"controller_params": "envelope", "env": {
-        "mu_range": [0.55, 0.6], "v0_kmh_range": [120.0, 130.0]}}))
+    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--mu-range", "0.55,0.6",
+                    "--v0-range", "120,130", "--out", str(run), "--quiet"]) == 0
     assert tv_main(["guard", str(run / "policy.pt"), "--runs", "5", "--margin", "0"]) == 0
     narrow = GuardBoxes.load(run / "policy.guard.json")
     vx, mu_hat = GUARDED_INDEX.index(3), STEP_ENTRIES.index("mu_hat")
@@ -441,19 +441,58 @@ def test_tv_train_guard_writes_what_tv_guard_writes(tmp_path):
 
 def test_guard_calibrated_on_the_fly_uses_the_runs_training_distribution(tmp_path):
     """``tv handling --guard`` without a guard file calibrates as ``tv guard`` would: on the
-    training distribution of the run folder's config.json, not on the paper's."""
+    training distribution of the run (a narrow one here), not on the paper's."""
     from tv_bringup.arguments import guard_boxes, load_policy
 
     run = tmp_path / "run"
-    run.mkdir()
-    (run / "policy.pt").write_bytes(shipped_policy("envelope").read_bytes())
-    (run / "config.json").write_text(json.dumps({"controller_params": "envelope", "env": {
-        "mu_range": [0.55, 0.6], "v0_kmh_range": [120.0, 130.0]}}))
+    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--mu-range", "0.55,0.6",
+                    "--v0-range", "120,130", "--out", str(run), "--quiet"]) == 0
     cp = load_controller_params("envelope")
-    on_the_fly = guard_boxes(run / "policy.pt", load_policy(run / "policy.pt", cp), cp,
-                             "envelope")
+    policy = load_policy(run / "policy.pt", cp)
+    on_the_fly = guard_boxes(run / "policy.pt", policy, cp, "envelope")
     assert tv_main(["guard", str(run / "policy.pt")]) == 0
     assert on_the_fly.to_dict() == GuardBoxes.load(run / "policy.guard.json").to_dict()
+    paper_range = calibrate_boxes(policy, cp, preset_name="envelope")
+    assert on_the_fly.step.to_dict() != paper_range.step.to_dict()
+
+
+def test_training_distribution_travels_with_the_policy_file(tmp_path):
+    """A copied policy (a shipped one has no run folder) keeps its training distribution: it is
+    read from the checkpoint's own record, and the run's config.json is only the fallback of a
+    checkpoint without one; an unreadable policy file is a ValueError that names it."""
+    copy = tmp_path / "p.pt"
+    copy.write_bytes(shipped_policy("paper").read_bytes())  # trained on mu U[0.4, 0.7]
+    assert training_distribution(copy) == {"controller_params": "paper", "mu_range": [0.4, 0.7],
+                                           "v0_kmh_range": [80.0, 130.0]}
+    (tmp_path / "config.json").write_text(json.dumps({"controller_params": "envelope", "env": {
+        "mu_range": [0.55, 0.6]}}))
+    assert training_distribution(copy)["mu_range"] == [0.4, 0.7]
+    assert training_distribution(tmp_path / "none.pt") == {
+        "controller_params": "envelope", "mu_range": [0.55, 0.6], "v0_kmh_range": None}
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="bad.pt"):
+        training_distribution(tmp_path / "bad.pt")
+
+
+@pytest.mark.parametrize("preset", ["paper", "envelope"])
+def test_shipped_guard_files_are_what_tv_guard_makes_of_the_shipped_policy(tmp_path, preset):
+    """The shipped ``ddpg_<preset>.guard.json`` is what `calibrate_for_policy` (``tv guard``)
+    gives for the shipped policy today, on its own training distribution (the paper preset's
+    was trained on mu U[0.4, 0.7], the envelope's on the paper's U[0.4, 0.6]): the boxes that
+    studies calibrate in-process are the ones the nodes load. To 1e-4 relative: a file made on
+    another CPU rounds the closed loop's last bits differently (docs/results.md, "Training");
+    the paper's range instead of the policy's moves the paper preset's bounds by up to 13 %."""
+    path = shipped_policy(preset)
+    cp = load_controller_params(preset)
+    boxes = calibrate_for_policy(path, DeployedPolicyTuner.from_checkpoint(path), cp, preset)
+    boxes.save(tmp_path / "g.json")
+    made, shipped = (GuardBoxes.load(p).to_dict() for p in (tmp_path / "g.json", guard_path(path)))
+    for half in ("period", "step"):
+        assert made[half]["entries"] == shipped[half]["entries"]
+        for side in ("low", "high"):
+            np.testing.assert_allclose(made[half][side], shipped[half][side], rtol=1e-4)
+    assert {k: v for k, v in made.items() if k not in ("period", "step")} == {
+        k: v for k, v in shipped.items() if k not in ("period", "step")}
 
 
 @pytest.mark.parametrize("half", ["period", "step"])

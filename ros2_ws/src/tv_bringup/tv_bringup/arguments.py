@@ -266,7 +266,7 @@ def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
     import sys
 
     from tv_bringup.errors import CliError
-    from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_boxes, guard_path
+    from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_for_policy, guard_path
 
     path = guard_path(policy_path)
     if path.is_file():
@@ -281,6 +281,7 @@ def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
     else:
         print(f"no {path}: calibrating the domain guard now (tv guard {policy_path} stores it)",
               file=sys.stderr)
-    env = training_env(policy_path)
-    return calibrate_boxes(tuner, controller_params, mu_range=env.get("mu_range"),
-                           v0_kmh_range=env.get("v0_kmh_range"), preset_name=preset_name)
+    try:
+        return calibrate_for_policy(policy_path, tuner, controller_params, preset_name)
+    except ValueError as exc:  # a policy file or config.json that cannot be read
+        raise CliError(str(exc)) from exc

@@ -48,7 +48,8 @@ from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
 
 __all__ = ["DEFAULT_STEER_BOX", "GUARDED", "GUARDED_INDEX", "GUARD_INPUTS", "STEP_BOX_ENTRIES",
            "ObservationBox", "GuardBoxes",
-           "GuardedTuner", "calibrate_boxes", "deployed_guard_path", "guard_path", "step_values"]
+           "GuardedTuner", "calibrate_boxes", "calibrate_for_policy", "deployed_guard_path",
+           "guard_path", "step_values", "training_distribution"]
 
 #: widening of the boxes on each side, as a share of the span; chosen on the held-out manoeuvres
 #: and validation conditions (scripts/domain_guard_check.py): 0.1 replaces no validation
@@ -145,21 +146,47 @@ def deployed_guard_path(policy_path: Path, inputs: str = "vehicle_state") -> Pat
 
 
 def training_distribution(policy_path: Path) -> dict[str, Any]:
-    """What the ``tv train`` run's ``config.json`` beside a policy says of its training
-    distribution (``mu_range``, ``v0_kmh_range``; None: the paper's) and controller preset
-    (``controller_params``), which calibration needs; {} without one. ValueError for a
-    config.json that is not JSON."""
-    path = Path(policy_path).parent / "config.json"
+    """The training distribution (``mu_range``, ``v0_kmh_range``; None: the paper's) and
+    controller preset (``controller_params``) of a ``tv train`` policy, which calibration needs:
+    from the checkpoint's own record (``extra["env"]``, which travels with the file: a shipped
+    copy has no run folder), else from the run's ``config.json`` beside it (older checkpoints);
+    {} without either. ValueError for a policy file or config.json that cannot be read."""
+    from tv_rl_tuner.rl.numpy_actor import PolicyFileError, read_torch_checkpoint
+
+    policy_path = Path(policy_path)
+    if policy_path.is_file():
+        try:
+            extra = read_torch_checkpoint(policy_path).get("extra") or {}
+        except PolicyFileError as exc:
+            raise ValueError(str(exc)) from exc
+        env = extra.get("env") if isinstance(extra, dict) else None
+        if isinstance(env, dict) and "mu_range" in env:
+            return _distribution(extra.get("controller_params"), env)
+    path = policy_path.parent / "config.json"
     if not path.is_file():
         return {}
     try:
         cfg = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: not a tv train config.json ({exc})") from exc
-    env = cfg.get("env") or {}
-    # a config.json without the key is older than it, from when tv train's default was paper
-    return {"controller_params": cfg.get("controller_params") or "paper",
+    return _distribution(cfg.get("controller_params"), cfg.get("env") or {})
+
+
+def _distribution(controller_params: Any, env: dict[str, Any]) -> dict[str, Any]:
+    # a record without the preset is older than it, from when tv train's default was paper
+    return {"controller_params": controller_params or "paper",
             "mu_range": env.get("mu_range"), "v0_kmh_range": env.get("v0_kmh_range")}
+
+
+def calibrate_for_policy(policy_path: Path, tuner: Tuner, controller_params: Any = None,
+                         preset_name: str = "", **kwargs: Any) -> GuardBoxes:
+    """`calibrate_boxes` of the policy at ``policy_path`` (loaded as ``tuner``) on its own
+    training distribution (`training_distribution`), as ``tv guard`` does; ``kwargs`` go to
+    `calibrate_boxes` (margin, runs, inputs, steer_box, vehicle_params, ...)."""
+    dist = training_distribution(policy_path)
+    return calibrate_boxes(tuner, controller_params, mu_range=dist.get("mu_range"),
+                           v0_kmh_range=dist.get("v0_kmh_range"), preset_name=preset_name,
+                           **kwargs)
 
 
 def step_values(trace: Any, entries: tuple[str, ...] = STEP_ENTRIES,

@@ -263,12 +263,7 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
         ``POLICY.guard.json`` (with ``inputs:=standard`` ``POLICY.standard.guard.json`` if there
         is one), else calibrated now on the policy's training distribution (its
         run's config.json, as ``tv guard`` does; 4–7 s, loads numba)."""
-        from tv_rl_tuner.domain_guard import (
-            GuardBoxes,
-            calibrate_boxes,
-            deployed_guard_path,
-            training_distribution,
-        )
+        from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_for_policy, deployed_guard_path
 
         policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])
         path = Path(cfg["domain_guard_box"]) if cfg["domain_guard_box"] \
@@ -281,10 +276,8 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
                     f"tuner runs {cfg['preset']!r}: its box may not be what the policy meets")
             return boxes.period
         self.get_logger().info(f"no {path}: calibrating the domain guard (tv guard stores it)")
-        env = training_distribution(policy)
-        return calibrate_boxes(self.tuner, cparams, mu_range=env.get("mu_range"),
-                               v0_kmh_range=env.get("v0_kmh_range"),
-                               vehicle_params=load_params(cfg["vehicle"])).period
+        return calibrate_for_policy(policy, self.tuner, cparams,
+                                    vehicle_params=load_params(cfg["vehicle"])).period
 
     def observation(self, st: VehicleState, di: DriverInput | None,
                     update: bool = False) -> np.ndarray:
