@@ -26,6 +26,7 @@ import json
 import statistics
 from pathlib import Path
 
+import numpy as np
 from ood_validation import gentle_held_out_cases, held_out_cases, ratios_to_manual
 from sideslip_shield_study import condition_sets, row_counts
 from tqdm import tqdm
@@ -59,6 +60,14 @@ def projected(boxes: GuardBoxes, steer_box: str) -> GuardBoxes:
                       boxes.controller_params, boxes.inputs)
 
 
+def same_boxes(a: GuardBoxes, b: GuardBoxes, rtol: float = 1e-4) -> bool:
+    """Whether two guards bound the same entries at the same values (to ``rtol``: a file made on
+    another CPU rounds the closed loop's last bits differently)."""
+    return all(x.entries == y.entries and np.allclose(x.low, y.low, rtol=rtol, atol=0.0)
+               and np.allclose(x.high, y.high, rtol=rtol, atol=0.0)
+               for x, y in ((a.period, b.period), (a.step, b.step)))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -78,8 +87,7 @@ def main() -> int:
     full = calibrate_for_policy(path, policy, cp, preset, steer_box="angle_rate",
                                 inputs=args.inputs)
     shipped = guard_path(path, args.inputs)
-    same = (shipped.is_file()
-            and GuardBoxes.load(shipped).step.to_dict() == projected(full, "none").step.to_dict())
+    same = shipped.is_file() and same_boxes(GuardBoxes.load(shipped), full)
     vp = load_params("paper")
     cal = steering_calibration(vp)
     cases = held_out_cases(cal) + gentle_held_out_cases(cal)
@@ -90,7 +98,7 @@ def main() -> int:
                    for name, conds in sets.items()}
     out = {"policy": str(path), "controller_params": preset, "inputs": args.inputs,
            "sideslip_shield": shield,
-           "shipped_guard_equals_variant_none": same, "cases": [c.__dict__ for c in cases],
+           "shipped_guard_equals_variant_angle_rate": same, "cases": [c.__dict__ for c in cases],
            "step_box": full.step.to_dict(), "variants": []}
     for name in tqdm(STEP_BOX_ENTRIES, desc="variants", unit="variant"):
         boxes = projected(full, name)

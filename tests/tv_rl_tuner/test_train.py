@@ -13,9 +13,9 @@ from tv_bringup.cli import main as tv_main
 from tv_bringup.commands import train as train_cli
 from tv_bringup.commands.bench import load_benchmark
 from tv_rl_tuner.env.environment import TorqueVectoringEnv
-from tv_rl_tuner.env.spaces import W_MAX, W_MIN, observation_scale
+from tv_rl_tuner.env.spaces import OBS_SCALE, W_MAX, W_MIN, observation_scale
 from tv_rl_tuner.evaluation.evaluate import validation_conditions
-from tv_rl_tuner.rl.checkpoint import CheckpointError, load_actor, load_checkpoint
+from tv_rl_tuner.rl.checkpoint import CheckpointError, load_actor, load_checkpoint, read_extra
 from tv_rl_tuner.training import online as train_mod
 from tv_rl_tuner.training.artefacts import write_outputs
 from tv_rl_tuner.training.offline import DATASET_KEYS, train_offline
@@ -146,6 +146,13 @@ def test_tv_train_action_range_bounds_the_applied_and_the_greedy_weights(tmp_pat
     assert np.all((means >= 60.0) & (means <= 140.0)) and np.ptp(means) > 10.0
     cfg = json.loads((out / "config.json").read_text())["ddpg"]
     assert (cfg["action_low"], cfg["action_high"]) == (60.0, 140.0)
+    # the checkpoint's own record of its scalings: this actor's, not the paper's defaults
+    scaling = read_extra(out / "policy.pt")["scaling"]
+    assert (scaling["action_low"], scaling["action_high"]) == (60.0, 140.0)
+    assert scaling["obs_scale"] == cfg["obs_scale"] != list(OBS_SCALE)  # driver observation
+    slots = (5, 7, 8)  # psi, X, Y's place
+    assert [scaling["obs_names"][i] for i in slots] == ["delta", "T_ff", "dT_ff"]
+    assert [scaling["obs_units"][i] for i in slots] == ["rad", "N*m", "N*m/s"]
     obs = np.array([[50.0, -2000.0, 300.0, 27.0, 0.1, 0.05, 0.1, 100.0, 2.0]] * 3)
     obs[1, :3] *= -40.0
     obs[2, 3:6] *= 5.0

@@ -42,6 +42,7 @@ OBS_DIM = len(OBS_NAMES)
 MASKED_SCALE = 1e300
 POSE = ("psi", "X", "Y")
 DRIVER_SCALE = {"delta": 0.02, "T_ff": 300.0, "dT_ff": 300.0}
+DRIVER_UNITS = {"delta": "rad", "T_ff": "N*m", "dT_ff": "N*m/s"}
 OBSERVATIONS = {
     "paper": OBS_SCALE,
     "no_pose": tuple(MASKED_SCALE if name in POSE else scale
@@ -118,14 +119,20 @@ def scale_observation(
     return ((obs - np.asarray(offset)) / np.asarray(scale)).astype(np.float32)
 
 
-def scaling_description() -> dict[str, object]:
-    """Plain-python record of both scalings, e.g. for a checkpoint's ``extra``."""
+def scaling_description(obs_scale: ArrayLike = OBS_SCALE, obs_offset: ArrayLike = OBS_OFFSET,
+                        action_low: float = W_MIN,
+                        action_high: float = W_MAX) -> dict[str, object]:
+    """Plain-python record of an actor's scalings, e.g. for a checkpoint's ``extra``: the names
+    and units of the observation layout that ``obs_scale`` reads (`layout_of`), both scalings
+    and the W_df range the actor's tanh maps onto (defaults: the paper's)."""
+    names = layout_names(layout_of(obs_scale))
     return {
-        "obs_names": list(OBS_NAMES),
-        "obs_units": list(OBS_UNITS),
-        "obs_scale": list(OBS_SCALE),
-        "obs_offset": list(OBS_OFFSET),
+        "obs_names": list(names),
+        "obs_units": [DRIVER_UNITS.get(name, unit)
+                      for name, unit in zip(names, OBS_UNITS, strict=True)],
+        "obs_scale": [float(x) for x in np.asarray(obs_scale, dtype=np.float64)],
+        "obs_offset": [float(x) for x in np.asarray(obs_offset, dtype=np.float64)],
         "action": "W_df diagonal = mid + half * tanh_output",
-        "action_low": W_MIN,
-        "action_high": W_MAX,
+        "action_low": float(action_low),
+        "action_high": float(action_high),
     }

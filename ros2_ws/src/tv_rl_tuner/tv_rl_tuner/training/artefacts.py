@@ -46,6 +46,7 @@ def checkpoint_extra(result: TrainResult, threads: int, **more: Any) -> dict[str
     """The ``extra`` dict of the checkpoints (plain python only); ``reward_weights`` are the
     environment's error weights (w_x, w_y, w_Mz) of the reward, (10, 5, 5) = the paper's."""
     returns = result.returns
+    c = result.agent.config
     return {
         "git_revision": git_revision(),
         "git_dirty": git_dirty(),
@@ -55,7 +56,7 @@ def checkpoint_extra(result: TrainResult, threads: int, **more: Any) -> dict[str
         "interrupted": result.interrupted,
         "threads": threads,
         "agent_steps": result.agent_steps,
-        "scaling": scaling_description(),
+        "scaling": scaling_description(c.obs_scale, c.obs_offset, c.action_low, c.action_high),
         "env": result.env_settings,
         "reward_weights": result.env_settings.get("reward_weights"),
         "timing": result.timing.as_dict(),
