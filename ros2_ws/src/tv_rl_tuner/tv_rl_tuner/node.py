@@ -261,8 +261,9 @@ class TunerNode(ManagedTunerMixin, StandardTunerMixin, LifecycleNodeMixin, Node)
     def _guard_box(self, cfg: dict, cparams: object) -> object:
         """The tuner's domain-guard box: from ``domain_guard_box``, else the policy's
         ``POLICY.guard.json`` (with ``inputs:=standard`` ``POLICY.standard.guard.json`` if there
-        is one), else calibrated now on the policy's training distribution (its
-        run's config.json, as ``tv guard`` does; 4–7 s, loads numba)."""
+        is one), else calibrated now on the policy's training distribution (the checkpoint's
+        own record, `domain_guard.training_distribution`, as ``tv guard`` does; 4–7 s, loads
+        numba)."""
         from tv_rl_tuner.domain_guard import GuardBoxes, calibrate_for_policy, deployed_guard_path
 
         policy = Path(cfg["policy_path"]) if cfg["policy_path"] else shipped_policy(cfg["preset"])

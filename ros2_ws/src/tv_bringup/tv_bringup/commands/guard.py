@@ -8,8 +8,9 @@ control step (the controller's). Stored as
 the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. With ``--inputs
 standard`` the runs read standard inputs (odometry + IMU) and the boxes go to
 ``POLICY.standard.guard.json``, which ``tv launch --inputs standard --domain-guard`` prefers.
-A ``tv train`` run folder's ``config.json`` beside the policy gives the training distribution
-(``--mu-range``, ``--v0-range``) and the default controller preset.
+The policy's own record (the ``tv train`` checkpoint's ``extra``, which a copied or shipped
+policy keeps; for older checkpoints the run folder's ``config.json`` beside it) gives the
+training distribution (``--mu-range``, ``--v0-range``) and the default controller preset.
 
 Example::
 
@@ -40,8 +41,8 @@ from tv_bringup.errors import CliError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("policy", type=input_file, metavar="CKPT", help="DDPG checkpoint")
     parser.add_argument("--controller-params", type=nonempty, default=None, metavar="NAME",
-                        help="controller preset the policy runs with (default: the run's, from "
-                        "config.json beside the policy, else envelope)")
+                        help="controller preset the policy runs with (default: the one it was "
+                        "trained with, from its checkpoint's record, else envelope)")
     parser.add_argument("--runs", type=positive_int, default=None,
                         help="calibration runs (default 200)")
     parser.add_argument("--margin", type=float, default=None,
