@@ -459,7 +459,8 @@ def test_guard_calibrated_on_the_fly_uses_the_runs_training_distribution(tmp_pat
 def test_training_distribution_travels_with_the_policy_file(tmp_path):
     """A copied policy (a shipped one has no run folder) keeps its training distribution: it is
     read from the checkpoint's own record, and the run's config.json is only the fallback of a
-    checkpoint without one; an unreadable policy file is a ValueError that names it."""
+    checkpoint without one (an unreadable policy file counts as one: its loader says what is
+    wrong with it)."""
     copy = tmp_path / "p.pt"
     copy.write_bytes(shipped_policy("paper").read_bytes())  # trained on mu U[0.4, 0.7]
     assert training_distribution(copy) == {"controller_params": "paper", "mu_range": [0.4, 0.7],
@@ -470,8 +471,7 @@ def test_training_distribution_travels_with_the_policy_file(tmp_path):
     assert training_distribution(tmp_path / "none.pt") == {
         "controller_params": "envelope", "mu_range": [0.55, 0.6], "v0_kmh_range": None}
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match="bad.pt"):
-        training_distribution(tmp_path / "bad.pt")
+    assert training_distribution(tmp_path / "bad.pt")["mu_range"] == [0.55, 0.6]
 
 
 @pytest.mark.parametrize("preset", ["paper", "envelope"])

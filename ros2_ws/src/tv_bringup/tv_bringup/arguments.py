@@ -283,5 +283,5 @@ def guard_boxes(policy_path: Path, tuner: object, controller_params: object,
               file=sys.stderr)
     try:
         return calibrate_for_policy(policy_path, tuner, controller_params, preset_name)
-    except ValueError as exc:  # a policy file or config.json that cannot be read
+    except ValueError as exc:  # a config.json that is not JSON
         raise CliError(str(exc)) from exc

@@ -150,16 +150,17 @@ def training_distribution(policy_path: Path) -> dict[str, Any]:
     controller preset (``controller_params``) of a ``tv train`` policy, which calibration needs:
     from the checkpoint's own record (``extra["env"]``, which travels with the file: a shipped
     copy has no run folder), else from the run's ``config.json`` beside it (older checkpoints);
-    {} without either. ValueError for a policy file or config.json that cannot be read."""
+    {} without either. ValueError for a config.json that is not JSON; a policy file that cannot
+    be read counts as one without a record (loading it says what is wrong with it)."""
     from tv_rl_tuner.rl.numpy_actor import PolicyFileError, read_torch_checkpoint
 
     policy_path = Path(policy_path)
-    if policy_path.is_file():
-        try:
-            extra = read_torch_checkpoint(policy_path).get("extra") or {}
-        except PolicyFileError as exc:
-            raise ValueError(str(exc)) from exc
-        env = extra.get("env") if isinstance(extra, dict) else None
+    try:
+        extra = read_torch_checkpoint(policy_path).get("extra") or {}
+    except PolicyFileError:
+        extra = {}
+    if isinstance(extra, dict):
+        env = extra.get("env")
         if isinstance(env, dict) and "mu_range" in env:
             return _distribution(extra.get("controller_params"), env)
     path = policy_path.parent / "config.json"
