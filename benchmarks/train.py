@@ -89,7 +89,9 @@ def eval_env(objective: str):
 
 def training_env(objective: str, prefetch: bool = True) -> dict[str, Any]:
     """``tv train``'s environment settings for ``objective`` (both learners train on it);
-    ``prefetch``: the reference runs in a worker thread (`TorqueVectoringEnv`)."""
+    ``prefetch``: the reference runs in a worker thread (`TorqueVectoringEnv`). The action cost
+    is the generic 0.1 the benchmark has always used (the paper preset's ``tv train`` default is
+    1 since session 18; the cost is one multiplication per period and leaves the timing alone)."""
     from tv_rl_tuner.env.spaces import observation_layout
     from tv_rl_tuner.training.online import default_action_cost
 

@@ -299,6 +299,22 @@ def test_bench_train_json_smoke(tmp_path, capsys):
         assert "speedup_vs_sb3" in data
 
 
+@pytest.mark.parametrize(("flags", "cost"), [
+    ((), 0.1),  # envelope, the default preset: the first seed study's
+    (("--controller-params", "paper"), 1.0),  # its own study (session 18)
+    (("--controller-params", "paper", "--action-cost", "0.3"), 0.3),
+    (("--controller-params", "paper", "--objective", "paper"), 0.0),  # the paper's reward
+])
+def test_tv_train_action_cost_follows_the_preset_and_is_recorded(tmp_path, flags, cost):
+    """The learner's action cost: 0.1 by default, 1 with the ``paper`` preset, 0 with the
+    paper's objective, as given otherwise; the run's config.json and the policy's own record
+    (the environment it trained in) both say which."""
+    out = tmp_path / "run"
+    assert run_tv_train(out, *flags) == 0
+    assert json.loads((out / "config.json").read_text())["env"]["action_cost"] == cost
+    assert read_extra(out / "policy.pt")["env"]["action_cost"] == cost
+
+
 def test_learner_defaults_follow_the_objective():
     """The default objective trains with the seed study's settings, ``paper`` with the paper's
     (DDPGConfig's own defaults); ``tv train`` flags override either, ``random`` = torch init."""

@@ -33,7 +33,8 @@ paper's μ ~ U[0.4, 0.6], v0 ~ U[80, 130] km/h (SPEC §5), except μ ~ U[0.4, 0.
 For the objectives beyond the paper's (default ``relative``) the learner settings default to the
 seed study's (docs/results.md): the actor started at the manual W_df, σ decay 1e-4, and an action
 cost ``--action-cost 0.1`` (each period's reward loses 0.1 · mean ln(W/W_manual)²; a learner
-term, not part of the objective that ``tv eval`` and the GA report). ``--objective paper`` keeps
+term, not part of the objective that ``tv eval`` and the GA report; 1 with the ``paper`` preset
+since its own study in session 18). ``--objective paper`` keeps
 the paper's settings, bit for bit.
 """
 
@@ -214,8 +215,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(default 100,10,0; docs/design.md)")
     parser.add_argument("--action-cost", type=nonnegative_float, default=None, metavar="LAMBDA",
                         help="the learner's action regularisation: each period's reward loses "
-                        "LAMBDA * mean ln(W/W_manual)^2 (default 0.1, chosen by the seed study; "
-                        "with --objective paper: 0 and nothing else allowed)")
+                        "LAMBDA * mean ln(W/W_manual)^2 (default 0.1, with --controller-params "
+                        "paper 1, chosen by seed studies; with --objective paper: 0 and nothing "
+                        "else allowed)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -378,7 +380,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     env_kwargs["prefetch_reference"] = args.reference_prefetch
     env_kwargs["observation_layout"] = observation_layout(args.observation)
     env_kwargs["objective"] = args.objective
-    env_kwargs["action_cost"] = default_action_cost(args.objective) \
+    env_kwargs["action_cost"] = default_action_cost(args.objective, args.controller_params) \
         if args.action_cost is None else args.action_cost
     if args.objective_terms is not None:
         from tv_rl_tuner.env.objective import make_objective

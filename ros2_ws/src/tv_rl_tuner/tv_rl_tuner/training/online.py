@@ -66,6 +66,12 @@ STUDY_SETTINGS: dict[str, Any] = {"initial_action": 100.0, "noise_sigma_decay": 
 #: seed study (docs/results.md: over 10 seeds 18.5 [0 … 20] validation wins and mean max |e_x|
 #: ratio 0.956 against 17 [4 … 20] and 0.986 without).
 STUDY_ACTION_COST = 0.1
+#: Per controller preset where a later seed study chose otherwise (docs/results.md, "Adopted
+#: (session 18): a larger action cost"; rule docs/study/action_cost_paper_rule.txt): with
+#: ``paper`` λ_a = 1 over 20 seeds 64.5 [18 … 80] of the four validation sets' 80 wins and a
+#: median worst max |e_x| ratio of 1.13, against 64.5 [11 … 80] and 1.36 with 0.3 and 61.5
+#: [10 … 80] and 1.68 with 0.1 (paired against 0.1: 8 more, 10 fewer, within the spread).
+STUDY_ACTION_COST_BY_PRESET: dict[str, float] = {"paper": 1.0}
 
 
 #: The observation of ``tv train`` per controller preset for the objectives beyond the paper's,
@@ -139,9 +145,13 @@ def default_critic_loss(objective: str, preset: str) -> str:
     return paper if objective == "paper" else STUDY_CRITIC_LOSS.get(str(preset), paper)
 
 
-def default_action_cost(objective: str = DEFAULT_OBJECTIVE) -> float:
-    """``tv train``'s action cost for ``objective``: 0 for ``paper``, else `STUDY_ACTION_COST`."""
-    return 0.0 if objective == "paper" else STUDY_ACTION_COST
+def default_action_cost(objective: str = DEFAULT_OBJECTIVE, preset: str = "") -> float:
+    """``tv train``'s action cost for ``objective`` and controller ``preset`` (a name or a YAML
+    path; "" none): 0 for the ``paper`` objective, else `STUDY_ACTION_COST_BY_PRESET`'s for the
+    preset, else `STUDY_ACTION_COST`."""
+    if objective == "paper":
+        return 0.0
+    return STUDY_ACTION_COST_BY_PRESET.get(str(preset), STUDY_ACTION_COST)
 
 
 #: The W_df range of the actor's tanh map per controller preset for the objectives beyond the
