@@ -461,8 +461,11 @@ def test_training_distribution_travels_with_the_policy_file(tmp_path):
     read from the checkpoint's own record, and the run's config.json is only the fallback of a
     checkpoint without one (an unreadable policy file counts as one: its loader says what is
     wrong with it)."""
+    run = tmp_path / "run"
+    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--controller-params", "paper",
+                    "--mu-range", "0.4,0.7", "--out", str(run), "--quiet"]) == 0
     copy = tmp_path / "p.pt"
-    copy.write_bytes(shipped_policy("paper").read_bytes())  # trained on mu U[0.4, 0.7]
+    copy.write_bytes((run / "policy.pt").read_bytes())
     assert training_distribution(copy) == {"controller_params": "paper", "mu_range": [0.4, 0.7],
                                            "v0_kmh_range": [80.0, 130.0]}
     (tmp_path / "config.json").write_text(json.dumps({"controller_params": "envelope", "env": {
@@ -477,11 +480,11 @@ def test_training_distribution_travels_with_the_policy_file(tmp_path):
 @pytest.mark.parametrize("preset", ["paper", "envelope"])
 def test_shipped_guard_files_are_what_tv_guard_makes_of_the_shipped_policy(tmp_path, preset):
     """The shipped ``ddpg_<preset>.guard.json`` is what `calibrate_for_policy` (``tv guard``)
-    gives for the shipped policy today, on its own training distribution (the paper preset's
-    was trained on mu U[0.4, 0.7], the envelope's on the paper's U[0.4, 0.6]): the boxes that
+    gives for the shipped policy today, on its own training distribution: the boxes that
     studies calibrate in-process are the ones the nodes load. To 1e-4 relative: a file made on
     another CPU rounds the closed loop's last bits differently (docs/results.md, "Training");
-    the paper's range instead of the policy's moves the paper preset's bounds by up to 13 %."""
+    another range moves the bounds by percents (session 17's paper policy, trained on μ
+    U[0.4, 0.7]: up to 13 % against the paper's U[0.4, 0.6])."""
     path = shipped_policy(preset)
     cp = load_controller_params(preset)
     boxes = calibrate_for_policy(path, DeployedPolicyTuner.from_checkpoint(path), cp, preset)

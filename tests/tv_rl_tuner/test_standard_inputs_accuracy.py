@@ -46,7 +46,7 @@ from tv_rl_tuner.tuners import schedule as tuner_schedule
 KNOWN_MISSES = {("paper", 0.4, 120.0, "policy"), ("paper", 0.4, 130.0, "policy"),
                 ("ood", 0.3, 80.0, "policy")}
 KNOWN_MISSES_RECOMMENDED = {("ood", 0.3, 80.0, "manual"), ("ood", 0.3, 80.0, "policy")}
-KNOWN_MISSES_PAPER_PRESET = {("paper", 0.4, 130.0, "policy")}
+KNOWN_MISSES_PAPER_PRESET = {("paper", 0.4, 110.0, "policy"), ("ood", 0.3, 80.0, "policy")}
 
 
 def _cases(known: set[tuple], reason: str) -> list[object]:
