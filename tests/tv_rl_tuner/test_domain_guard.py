@@ -43,6 +43,13 @@ from tv_sim.params import load_params
 from tv_sim.vehicle import S_R, S_TACT, S_VX, S_VY, initial_state, tyre_forces_nb
 
 
+def tiny_run(out, *flags: str) -> int:
+    """``tv train`` for two 1 s episodes into ``out`` with ``flags``: a real policy file and its
+    record, in about a second."""
+    return tv_main(["train", "--episodes", "2", "--duration", "1", "--out", str(out), "--quiet",
+                    *flags])
+
+
 def test_box_bounds_margin_and_contains():
     obs = np.zeros((3, 9))
     obs[:, 0] = [-10.0, 0.0, 30.0]  # e_x spans 40 N
@@ -345,8 +352,7 @@ def test_tv_guard_writes_the_file_tv_handling_reads(tmp_path, capsys):
     assert {r["variant"] for r in rows} >= {"ddpg_guarded_shielded", "envelope"}
     # a policy trained on a narrow range: its record gives the preset and the distribution
     run = tmp_path / "run"
-    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--mu-range", "0.55,0.6",
-                    "--v0-range", "120,130", "--out", str(run), "--quiet"]) == 0
+    assert tiny_run(run, "--mu-range", "0.55,0.6", "--v0-range", "120,130") == 0
     assert tv_main(["guard", str(run / "policy.pt"), "--runs", "5", "--margin", "0"]) == 0
     narrow = GuardBoxes.load(run / "policy.guard.json")
     vx, mu_hat = GUARDED_INDEX.index(3), STEP_ENTRIES.index("mu_hat")
@@ -430,8 +436,7 @@ def test_tv_train_guard_writes_what_tv_guard_writes(tmp_path):
     """``tv train --guard``: the run folder gets ``policy.guard.json``, byte for byte the file
     ``tv guard`` makes of the same policy (same runs, margin, training distribution, preset)."""
     out = tmp_path / "run"
-    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--mu-range", "0.5,0.6",
-                    "--out", str(out), "--guard", "--quiet"]) == 0
+    assert tiny_run(out, "--mu-range", "0.5,0.6", "--guard") == 0
     written = out / "policy.guard.json"
     boxes = GuardBoxes.load(written)
     assert boxes.made_for("envelope") and boxes.runs == 200
@@ -445,8 +450,7 @@ def test_guard_calibrated_on_the_fly_uses_the_runs_training_distribution(tmp_pat
     from tv_bringup.arguments import guard_boxes, load_policy
 
     run = tmp_path / "run"
-    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--mu-range", "0.55,0.6",
-                    "--v0-range", "120,130", "--out", str(run), "--quiet"]) == 0
+    assert tiny_run(run, "--mu-range", "0.55,0.6", "--v0-range", "120,130") == 0
     cp = load_controller_params("envelope")
     policy = load_policy(run / "policy.pt", cp)
     on_the_fly = guard_boxes(run / "policy.pt", policy, cp, "envelope")
@@ -462,8 +466,7 @@ def test_training_distribution_travels_with_the_policy_file(tmp_path):
     checkpoint without one (an unreadable policy file counts as one: its loader says what is
     wrong with it)."""
     run = tmp_path / "run"
-    assert tv_main(["train", "--episodes", "2", "--duration", "1", "--controller-params", "paper",
-                    "--mu-range", "0.4,0.7", "--out", str(run), "--quiet"]) == 0
+    assert tiny_run(run, "--controller-params", "paper", "--mu-range", "0.4,0.7") == 0
     copy = tmp_path / "p.pt"
     copy.write_bytes((run / "policy.pt").read_bytes())
     assert training_distribution(copy) == {"controller_params": "paper", "mu_range": [0.4, 0.7],
