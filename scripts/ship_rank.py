@@ -35,7 +35,7 @@ import argparse
 import json
 from pathlib import Path
 
-from edge_validation import runs_below
+from edge_validation import all_sets, runs_below
 from ood_validation import drawn_held_out_cases, ratios_to_manual
 from sideslip_shield_study import condition_sets, drawn_set, row_counts
 from tqdm import tqdm
@@ -204,11 +204,14 @@ RANKING = {
           "first, then (among those whose policy file exists) the fewest spins where manual "
           "completes and then the fewest cases above manual's max|e_x| on the fresh "
           "out-of-distribution manoeuvres behind the guard on both inputs, then v4's keys",
+    "v6": "v5's keys over the four validation sets (standard, low mu, high mu, low speed: 80 "
+          "conditions) instead of the first two",
 }
 RULES = {"v2": "docs/study/shipping_worst_ratio_rule.txt",
          "v3": "docs/study/shipping_standard_inputs_rule.txt",
          "v4": "docs/study/shipping_bounded_worst_rule.txt",
-         "v5": "docs/study/shipping_fresh_ood_rule.txt"}
+         "v5": "docs/study/shipping_fresh_ood_rule.txt",
+         "v6": "docs/study/shipping_all_sets_rule.txt"}
 
 
 def fresh_report(policies: list[str], preset: str) -> dict:
@@ -234,6 +237,10 @@ def main() -> int:
                     help="rule v5 (docs/study/shipping_fresh_ood_rule.txt, needs --bound-worst): "
                          "candidates within the bound are also ranked on the fresh "
                          "out-of-distribution manoeuvres behind their guard")
+    ap.add_argument("--all-sets", action="store_true",
+                    help="rule v6 (docs/study/shipping_all_sets_rule.txt, needs --fresh-ood to "
+                         "rank; scoring alone needs --bound-worst): all four validation sets, "
+                         "80 conditions")
     ap.add_argument("--rerank", type=Path, nargs="+", default=None, metavar="JSON",
                     help="rank the scores of earlier --json files (merged; a policy scored in "
                          "two counts once) instead of running candidates")
@@ -243,7 +250,9 @@ def main() -> int:
         ap.error("--bound-worst is rule v4, which scores on both inputs: add --standard-inputs")
     if args.fresh_ood and not args.bound_worst:
         ap.error("--fresh-ood is rule v5, which starts from v4's bound: add --bound-worst")
-    sets = condition_sets()
+    if args.all_sets and not args.bound_worst:
+        ap.error("--all-sets is rule v6, which starts from v4's bound: add --bound-worst")
+    sets = all_sets() if args.all_sets else condition_sets()
     if args.rerank is not None:
         if args.candidates:
             ap.error("give candidates or --rerank, not both")
@@ -299,14 +308,14 @@ def main() -> int:
           f"{best['tyre_force_wins']} on tyre forces alone) "
           f"({guard['periods_replaced']} of {guard['periods']} periods manual): guard "
           f"{'adopted' if guard['adopted'] else 'not adopted'}")
-    rule = "v5" if args.fresh_ood else "v4" if args.bound_worst else \
+    rule = "v6" if args.all_sets else "v5" if args.fresh_ood else "v4" if args.bound_worst else \
         "v3" if args.standard_inputs else "v2"
     out = {"rule": RULES[rule], "ranking": RANKING[rule], "standard_inputs": args.standard_inputs,
            "controller_params": args.controller_params, "sets": list(sets), "ranked": rows,
            "first": best["policy"], "guard": guard}
     if args.fresh_ood:
         out["fresh_ood"] = {"set": FRESH_OOD, "cases": [c.__dict__ for c in cases]}
-    if args.bound_worst and not args.fresh_ood:
+    if args.bound_worst and not args.fresh_ood and not args.all_sets:
         v3_first = rank(rows, bound_worst=False)[0]["policy"]
         out["fresh"] = {"set": FRESH, "v3_first": v3_first, "v4_first": best["policy"],
                         "scores": fresh_report([v3_first, best["policy"]],
