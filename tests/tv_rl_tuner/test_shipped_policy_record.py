@@ -1,9 +1,9 @@
 """The shipped paper-preset policy (`tv_rl_tuner/policies/ddpg_paper.pt`) is what its record says:
-the line `scripts/ship_rank.py` chose it by (shipping rule v5: v4's bound, the worst max |e_x|
-ratio to manual over the 40 in-distribution validation conditions, on tyre forces and on standard
-inputs, at most 1; then no spin and no case above manual on the fresh out-of-distribution
-manoeuvres behind its guard; then the wins on both inputs), recomputed here from closed-loop runs
-of the policy and of the manual weights."""
+the line `scripts/ship_rank.py` chose it by (shipping rule v5 or v6: v4's bound, the worst max
+|e_x| ratio to manual over the validation conditions the rule reads — two sets for v5, four for
+v6 — on tyre forces and on standard inputs, at most 1; then no spin and no case above manual on
+the fresh out-of-distribution manoeuvres behind its guard; then the wins on both inputs),
+recomputed here from closed-loop runs of the policy and of the manual weights."""
 
 from __future__ import annotations
 
@@ -27,21 +27,34 @@ from tv_sim.params import load_params
 #: rule v5's ranking file: the fresh out-of-distribution cases it drew
 FRESH_OOD = Path(__file__).resolve().parents[2] / "docs/study/shipping_paper_fresh_ood.json"
 
-#: the low-μ validation set as the rule files define it (20 draws, seed 777)
-LOW_MU = [EvalCondition(mu, v0) for mu, v0 in
-          evaluation_conditions(20, 777, (0.40, 0.45), (80.0, 130.0))]
+
+def drawn(seed: int, mu_range: tuple[float, float], v0_range: tuple[float, float]) -> list:
+    """A validation set as the rule files define it: 20 draws of (μ, v0 km/h)."""
+    return [EvalCondition(mu, v0) for mu, v0 in evaluation_conditions(20, seed, mu_range,
+                                                                      v0_range)]
+
+
+#: the validation sets by the names the ranking records them under (the rule files' seeds)
+SETS = {"validation": validation_conditions,
+        "validation_low_mu": lambda: drawn(777, (0.40, 0.45), (80.0, 130.0)),
+        "validation_high_mu": lambda: drawn(778, (0.60, 0.70), (80.0, 130.0)),
+        "validation_low_speed": lambda: drawn(779, (0.40, 0.60), (70.0, 80.0))}
 
 
 def test_shipped_paper_policy_record_recomputes_on_both_inputs() -> None:
     path = shipped_policy("paper")
     meta = json.loads(path.with_suffix(".json").read_text())
     rank = meta["rank"]
-    assert "shipping_fresh_ood_rule" in meta["chosen_by"]
+    rule_sets = {"shipping_fresh_ood_rule": ["validation", "validation_low_mu"],
+                 "shipping_all_sets_rule": list(SETS)}
+    names = next(v for k, v in rule_sets.items() if k in meta["chosen_by"])
     assert rank["place"] == 1
+    assert [k for k in SETS if k in rank] == names
     cp = load_controller_params("paper")
     tuner = PolicyTuner.from_checkpoint(path)
     worst, both_wins = [], 0
-    for name, conds in (("validation", validation_conditions()), ("validation_low_mu", LOW_MU)):
+    for name in names:
+        conds = SETS[name]()
         per_inputs = []
         for loop in (ClosedLoop(controller_params=cp), StandardInputLoop(controller_params=cp)):
             manual = [loop.run(c.mu, kmh_to_mps(c.v0_kmh), c.scenario)[1] for c in conds]

@@ -24,9 +24,11 @@ more on standard inputs, 19 vetoes against 20 — its decision compares two pred
 the two inputs start the model from slightly different states), strict xfails too: 26 of 28 with
 it. The ``paper`` preset (no shield) with its shipped (``relative``-objective) policy: 28 of 28
 with the policy shipped until session 12; 26 of 28 with the ones since (they read the driver's
-inputs): session 13's missed at μ 0.4, 120 and 130 km/h, today's (session 14) at μ 0.4, 70 and
-80 km/h, below its training speeds, where its weights flip with small changes of the
-observation as the reproduction policy's do (docs/design.md), strict xfails.
+inputs): session 13's missed at μ 0.4, 120 and 130 km/h, session 14's at μ 0.4, 70 and 80 km/h,
+below its training speeds, where its weights flip with small changes of the observation as the
+reproduction policy's do (docs/design.md); today's (session 19) at μ 0.4 / 100 km/h (+6.4 %,
+still far below manual) and in the OOD case (+11.1 %, spinning on both inputs as manual does),
+strict xfails.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from tv_rl_tuner.tuners import schedule as tuner_schedule
 KNOWN_MISSES = {("paper", 0.4, 120.0, "policy"), ("paper", 0.4, 130.0, "policy"),
                 ("ood", 0.3, 80.0, "policy")}
 KNOWN_MISSES_RECOMMENDED = {("ood", 0.3, 80.0, "manual"), ("ood", 0.3, 80.0, "policy")}
-KNOWN_MISSES_PAPER_PRESET = {("paper", 0.4, 110.0, "policy"), ("ood", 0.3, 80.0, "policy")}
+KNOWN_MISSES_PAPER_PRESET = {("paper", 0.4, 100.0, "policy"), ("ood", 0.3, 80.0, "policy")}
 
 
 def _cases(known: set[tuple], reason: str) -> list[object]:
