@@ -47,7 +47,8 @@ def test_shipped_paper_policy_record_recomputes_on_both_inputs() -> None:
     rank = meta["rank"]
     rule_sets = {"shipping_fresh_ood_rule": ["validation", "validation_low_mu"],
                  "shipping_all_sets_rule": list(SETS)}
-    names = next(v for k, v in rule_sets.items() if k in meta["chosen_by"])
+    names = next((v for k, v in rule_sets.items() if k in meta["chosen_by"]), None)
+    assert names is not None, f"chosen by a rule this test does not know: {meta['chosen_by']}"
     assert rank["place"] == 1
     assert [k for k in SETS if k in rank] == names
     cp = load_controller_params("paper")
