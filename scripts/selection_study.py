@@ -11,8 +11,9 @@ behind the sideslip shield where the run's preset deploys behind it (``--select-
 ``OUT/seed-S/policy.pt``, so `edge_validation.py OUT` measures the variant on the validation
 sets. A variant: ``--episodes`` (the candidate episodes, e.g. ``250,350,450,550,650``, tv train's
 default), ``--conditions`` (20, tv train's), ``--low-mu N`` (N more from the low-μ end of the
-training distribution, `low_mu_selection_conditions`) and ``--key``. Every score goes to
-``OUT/scores.json``.
+training distribution, `low_mu_selection_conditions`), ``--mu-range LO,HI`` / ``--v0-range LO,HI``
+(draw the selection conditions from these ranges instead of the run's training distribution,
+docs/study/selection_range_paper_rule.txt) and ``--key``. Every score goes to ``OUT/scores.json``.
 
 Usage: ``python scripts/selection_study.py SWEEP --episodes 250,300,...,650 --conditions 20
 --out runs/sel/B``
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from tqdm import tqdm
@@ -52,21 +54,34 @@ def episodes_arg(text: str) -> list[int]:
     return episodes
 
 
+def range_arg(text: str) -> tuple[float, float]:
+    """``LO,HI``: two finite numbers, 0 < LO < HI."""
+    try:
+        lo, hi = (float(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI, got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise argparse.ArgumentTypeError(f"expected finite 0 < LO < HI, got {text!r}")
+    return (lo, hi)
+
+
 def run_dirs(folder: Path) -> list[Path]:
     """The runs at or below ``folder`` that kept their candidates."""
     return sorted({p.parent.parent for p in folder.rglob("candidates/policy-ep*.pt")})
 
 
 def select(run: Path, episodes: list[int], n_conditions: int, mode: str, key: str = "wins",
-           low_mu: int = 0) -> dict:
-    """Score the run's candidates ``episodes`` and pick one (`selection_key` ``key``)."""
+           low_mu: int = 0, mu_range: tuple[float, float] | None = None,
+           v0_range: tuple[float, float] | None = None) -> dict:
+    """Score the run's candidates ``episodes`` and pick one (`selection_key` ``key``); the
+    selection conditions from ``mu_range`` × ``v0_range`` (km/h; None: the run's own)."""
     config = json.loads((run / "config.json").read_text())
     preset = config["controller_params"]
     env = config["env"]
     loop = ClosedLoop(controller_params=load_controller_params(preset))
     loop.set_sideslip_shield(shield_on(mode, preset))
-    conds = selection_conditions(tuple(env["mu_range"]), tuple(env["v0_kmh_range"]),
-                                 n=n_conditions)
+    conds = selection_conditions(mu_range or tuple(env["mu_range"]),
+                                 v0_range or tuple(env["v0_kmh_range"]), n=n_conditions)
     if low_mu:
         conds += low_mu_selection_conditions(tuple(env["mu_range"]), tuple(env["v0_kmh_range"]),
                                              n=low_mu)
@@ -91,6 +106,10 @@ def main() -> int:
     ap.add_argument("--conditions", type=int, default=20, help="selection conditions (20)")
     ap.add_argument("--low-mu", type=int, default=0,
                     help="selection conditions added from the low-mu end (0)")
+    ap.add_argument("--mu-range", type=range_arg, default=None, metavar="LO,HI",
+                    help="draw the selection conditions from this mu range (default: the run's)")
+    ap.add_argument("--v0-range", type=range_arg, default=None, metavar="LO,HI",
+                    help="... and this v0 range in km/h (default: the run's)")
     ap.add_argument("--key", choices=SELECTION_KEYS, default="wins",
                     help="how candidates are ranked (wins: tv train's)")
     ap.add_argument("--select-shield", choices=SHIELD_MODES, default="auto",
@@ -111,14 +130,15 @@ def main() -> int:
     results = []
     for run in tqdm(runs, desc=str(args.out), unit="run"):
         r = select(run, args.episodes, args.conditions, args.select_shield, args.key,
-                   args.low_mu)
+                   args.low_mu, args.mu_range, args.v0_range)
         link = args.out / run.name / "policy.pt"
         link.parent.mkdir(parents=True, exist_ok=True)
         link.unlink(missing_ok=True)
         link.symlink_to(candidate_path(run, r["chosen_episode"]).resolve())
         results.append(r)
     summary = {"episodes": args.episodes, "conditions": args.conditions,
-               "low_mu": args.low_mu, "key": args.key,
+               "low_mu": args.low_mu, "key": args.key, "mu_range": args.mu_range,
+               "v0_kmh_range": args.v0_range,
                "select_shield": args.select_shield, "runs": results}
     (args.out / "scores.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"{args.out}: {len(results)} runs, chosen episodes "
