@@ -19,10 +19,12 @@ from tv_rl_tuner.training.artefacts import write_outputs
 from tv_rl_tuner.training.online import default_config, train
 from tv_rl_tuner.training.selection import (
     SELECTION_KEYS,
+    STUDY_SELECT_MU_RANGE,
     CheckpointSelector,
     Score,
     candidates,
     default_select_every,
+    default_select_mu_range,
     low_mu_selection_conditions,
     make_selector,
     selection_conditions,
@@ -197,7 +199,7 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     assert "--select-every/--select-from/--keep-candidates apply to online training only" in err
     assert len(err.strip().splitlines()) == 1
     for flags in (("--select-key", "bounded_worst"), ("--select-low-mu", "5"),
-                  ("--low-mu-fraction", "0.25")):
+                  ("--low-mu-fraction", "0.25"), ("--select-mu-range", "0.4,0.7")):
         assert tv_main(["train", "--offline", str(data), *flags,
                         "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err
@@ -260,6 +262,36 @@ def test_selector_key_and_low_mu_conditions_from_tv_train(tmp_path):
     assert all(s.n == 23 for s in scores)
     best = max(scores, key=lambda s: selection_key(s, "bounded_worst"))
     assert meta["chosen_episode"] == best.episode
+
+
+def test_selection_mu_range_default_is_the_study_s_only_where_it_was_measured():
+    assert default_select_mu_range("paper", (0.4, 0.6)) == STUDY_SELECT_MU_RANGE["paper"]
+    for preset, training in (("paper", (0.4, 0.7)), ("paper", (0.3, 0.5)),
+                             ("envelope", (0.4, 0.6)), (None, (0.4, 0.6))):
+        assert default_select_mu_range(preset, training) == training
+    env = TorqueVectoringEnv(controller_params=load_controller_params("paper"),
+                             prefetch_reference=False)
+    assert make_selector(env, 50).conditions == selection_conditions(env.mu_range,
+                                                                     env.v0_kmh_range)
+    high = make_selector(env, 50, mu_range=(0.6, 0.7)).conditions
+    assert len(high) == 20 and all(0.6 <= c.mu <= 0.7 and 80 <= c.v0_kmh <= 130 for c in high)
+    with pytest.raises(ValueError, match="mu_range"):
+        make_selector(env, 50, mu_range=(0.7, 0.4))
+
+
+def test_tv_train_paper_preset_selects_on_the_study_s_mu_range(tmp_path):
+    """``tv train --controller-params paper``: the selection conditions come from μ U[0.4, 0.7]
+    (recorded), some above the training range's 0.6; ``--select-mu-range 0.4,0.6`` puts them
+    back in the training range."""
+    base = ["train", "--controller-params", "paper", "--episodes", "2", "--seed", "3",
+            "--quiet", "--duration", "1.0", "--select-every", "1", "--select-from", "2"]
+    for flags, lo, hi in (((), 0.4, 0.7), (("--select-mu-range", "0.4,0.6"), 0.4, 0.6)):
+        out = tmp_path / f"r{hi}"
+        assert tv_main([*base, *flags, "--out", str(out)]) == 0
+        config = json.loads((out / "config.json").read_text())
+        assert config["select_mu_range"] == [lo, hi] and config["env"]["mu_range"] == [0.4, 0.6]
+        mus = [c["mu"] for c in config["selection"]["conditions"]]
+        assert all(lo <= m <= hi for m in mus) and (max(mus) > 0.6) is (hi > 0.6)
 
 
 def test_selector_behind_the_shield_scores_the_shielded_runs():

@@ -282,6 +282,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--select-low-mu", type=nonnegative_int, default=0, metavar="N",
                         help="score the candidates on N more conditions from the low-mu end of "
                         "the training distribution (mu within 0.05 of its low end; default 0)")
+    parser.add_argument("--select-mu-range", type=range_arg, default=None, metavar="LO,HI",
+                        help="draw the 20 selection conditions' mu from this range (default "
+                        "0.4,0.7 with --controller-params paper and the paper's training range, "
+                        "chosen by the seed study, docs/study/selection_range_paper_rule.txt; "
+                        "else --mu-range)")
     parser.add_argument("--no-reference-prefetch", dest="reference_prefetch",
                         action="store_false",
                         help="compute each episode's manual reference run (relative objective) "
@@ -323,9 +328,10 @@ def main(args: argparse.Namespace) -> int:
               "training only", file=sys.stderr)
         return 2
     if args.offline is not None and (args.select_key != "wins" or args.select_low_mu
-                                     or args.low_mu_fraction):
-        print("tv train: --select-key/--select-low-mu/--low-mu-fraction apply to online "
-              "training only", file=sys.stderr)
+                                     or args.low_mu_fraction
+                                     or args.select_mu_range is not None):
+        print("tv train: --select-key/--select-low-mu/--select-mu-range/--low-mu-fraction "
+              "apply to online training only", file=sys.stderr)
         return 2
     if args.objective_terms is not None and args.objective != "relative":
         print("tv train: --objective-terms applies to --objective relative only", file=sys.stderr)
@@ -366,6 +372,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     from tv_rl_tuner.training.selection import (
         STUDY_SELECT_FROM,
         default_select_every,
+        default_select_mu_range,
         make_selector,
     )
 
@@ -405,9 +412,12 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     every = default_select_every(args.objective, args.controller_params) \
         if args.select_every is None \
         else args.select_every
+    if args.select_mu_range is None:
+        args.select_mu_range = default_select_mu_range(args.controller_params, args.mu_range)
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
                              shield_on(args.select_shield, args.controller_params),
-                             args.keep_candidates, args.select_key, args.select_low_mu)
+                             args.keep_candidates, args.select_key, args.select_low_mu,
+                             args.select_mu_range)
     if selector is None and args.keep_candidates:
         print("tv train: --keep-candidates needs the checkpoint selection (--select-every > 0; "
               "off by default with --objective paper)", file=sys.stderr)
@@ -430,6 +440,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     init = str(args.init) if args.init is not None else None
     paths = write_outputs(args.out, result, threads=args.threads, init=init,
                           controller_params=args.controller_params,
+                          select_mu_range=list(args.select_mu_range) if selector else None,
                           command="tv train " + " ".join(sys.argv[2:]) if sys.argv else "")
     t = result.timing
     n = len(result.records)

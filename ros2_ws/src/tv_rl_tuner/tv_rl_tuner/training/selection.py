@@ -262,23 +262,46 @@ def default_select_every(objective: str, preset: str | None = None) -> int:
     return STUDY_SELECT_EVERY_PRESET.get(str(preset), STUDY_SELECT_EVERY)
 
 
+#: The μ range the selection conditions are drawn from, per controller preset, where a study chose
+#: other than the training distribution (session 19, docs/study/selection_range_paper_rule.txt;
+#: re-selection of 20 runs' kept candidates): with ``paper`` and its training range μ U[0.4, 0.6]
+#: the 20 conditions come from μ U[0.4, 0.7], the test table's μ range: median 64.5 [21 … 80] of
+#: the four validation sets' 80 wins and a median worst max |e_x| ratio of 1.011, against 64.5
+#: [18 … 80] and 1.129 when drawn from the training range.
+STUDY_SELECT_MU_RANGE: dict[str, tuple[float, float]] = {"paper": (0.4, 0.7)}
+
+
+def default_select_mu_range(preset: str | None,
+                            training_mu_range: tuple[float, float]) -> tuple[float, float]:
+    """``tv train --select-mu-range``'s default: `STUDY_SELECT_MU_RANGE`'s for ``preset`` when
+    the run trains on the paper's μ range (what the study measured), else the training range."""
+    study = STUDY_SELECT_MU_RANGE.get(str(preset))
+    training = (float(training_mu_range[0]), float(training_mu_range[1]))
+    return study if study is not None and training == tuple(MU_RANGE) else training
+
+
 def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
                   shielded: bool = False, keep_all: bool = False, key: str = "wins",
-                  low_mu: int = 0) -> CheckpointSelector | None:
+                  low_mu: int = 0,
+                  mu_range: tuple[float, float] | None = None) -> CheckpointSelector | None:
     """The selector of a run on training environment ``env`` (its vehicle, controller,
     simulator settings and training distribution), scoring behind the sideslip shield if
     ``shielded``, keeping every candidate if ``keep_all``, ranking by ``key``
-    (`selection_key`) on the `SELECTION_N` selection conditions and ``low_mu`` more from the
-    low-μ end (`low_mu_selection_conditions`); None if ``every`` is 0."""
+    (`selection_key`) on the `SELECTION_N` selection conditions — μ from ``mu_range`` (None:
+    the training range), v0 from the training range — and ``low_mu`` more from the training
+    range's low-μ end (`low_mu_selection_conditions`); None if ``every`` is 0."""
     check_key(key)
     if low_mu < 0:
         raise ValueError(f"selection: low_mu must be >= 0, got {low_mu}")
+    if mu_range is not None and not 0.0 < mu_range[0] < mu_range[1]:
+        raise ValueError(f"selection: mu_range must be 0 < LO < HI, got {mu_range}")
     if every == 0:
         candidates(1, every, start)  # checks the schedule
         return None
     loop = ClosedLoop(env.loop.vehicle_params, env.controller_params, env.sim_config)
     loop.set_sideslip_shield(shielded)
-    conditions = selection_conditions(env.mu_range, env.v0_kmh_range)
+    conditions = selection_conditions(env.mu_range if mu_range is None else tuple(mu_range),
+                                      env.v0_kmh_range)
     if low_mu:
         conditions += low_mu_selection_conditions(env.mu_range, env.v0_kmh_range, low_mu)
     return CheckpointSelector(loop, conditions, every, start, keep_all, key)
