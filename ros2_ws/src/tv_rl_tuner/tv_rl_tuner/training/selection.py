@@ -6,7 +6,9 @@ A DDPG run does not end at its best policy: over 650 episodes its greedy actor w
 share of conditions from one snapshot to the next (docs/results.md, "Checkpoint selection").
 `CheckpointSelector` scores the actor at the *candidate* episodes (`candidates`: from ``start``
 every ``every`` episodes, and the last) on the **selection conditions** — 20 draws from the
-training distribution with their own seed (`SELECTION_SEED`), disjoint from the validation
+training distribution (μ from another range with ``tv train --select-mu-range``; the paper
+preset's default since session 19, `STUDY_SELECT_MU_RANGE`) with their own seed
+(`SELECTION_SEED`), disjoint from the validation
 conditions that choose learner settings and shipped policies and from the test table — and
 keeps the best by the rule used throughout: the most wins without a trade (max |e_x|, max |β|
 and RMS e_y each ≤ manual, no termination: `evaluate.beats_manual`), then the lowest mean max
