@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 from tqdm import tqdm
 
+from tv_bringup.arguments import range_arg
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_controller.sideslip_shield import SHIELD_MODES, shield_on
@@ -52,17 +52,6 @@ def episodes_arg(text: str) -> list[int]:
     if not episodes or episodes[0] < 1:
         raise argparse.ArgumentTypeError("expected at least one episode >= 1")
     return episodes
-
-
-def range_arg(text: str) -> tuple[float, float]:
-    """``LO,HI``: two finite numbers, 0 < LO < HI."""
-    try:
-        lo, hi = (float(t) for t in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LO,HI, got {text!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise argparse.ArgumentTypeError(f"expected finite 0 < LO < HI, got {text!r}")
-    return (lo, hi)
 
 
 def run_dirs(folder: Path) -> list[Path]:
@@ -119,6 +108,9 @@ def main() -> int:
     args = ap.parse_args()
     if args.conditions < 1 or args.low_mu < 0:
         ap.error("--conditions must be >= 1 and --low-mu >= 0")
+    for flag, given in (("--mu-range", args.mu_range), ("--v0-range", args.v0_range)):
+        if given is not None and not 0 < given[0] < given[1]:
+            ap.error(f"{flag} must be 0 < LO < HI, got {given[0]:g},{given[1]:g}")
     runs = [r for folder in args.folders for r in run_dirs(folder)]
     if not runs:
         ap.error("no run with candidates/ below " + ", ".join(map(str, args.folders)))
