@@ -52,16 +52,23 @@ def launch(cond: EvalCondition, weights: str, inputs: str, workdir: Path, policy
            "--controller-params", preset,
            "--scenario", cond.scenario, "--mu", str(cond.mu), "--v0", str(cond.v0_kmh),
            "--weights", weights, "--inputs", inputs, "--summary-json", str(out / "summary.json"),
-           "--log-dir", str(out / "logs"), *(["--policy", str(policy)] if weights == "policy"
-                                             else [])]
+           "--log-dir", str(out / "logs"),  # the policy alone (tv launch's guard default off)
+           *(["--policy", str(policy), "--no-domain-guard"] if weights == "policy" else [])]
+    s = launch_summary(cmd, out)
+    return {"max_abs_ex": s["max_abs_ex"], "max_abs_beta_deg": s["max_abs_beta_deg"],
+            "terminated": s["terminated"], "t_end": s["t_end"], "wall_s": s["wall_s"]}
+
+
+def launch_summary(cmd: list[str], out: Path) -> dict:
+    """Run one ``tv launch`` command whose ``--summary-json`` is ``out/summary.json``: its
+    summary; RuntimeError (with the output's tail) if it failed or lost a state."""
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stdout[-2000:]}{res.stderr[-2000:]}")
     s = json.loads((out / "summary.json").read_text())
     if s.get("lost_states"):
         raise RuntimeError(f"{out}: {s['lost_states']} lost states")
-    return {"max_abs_ex": s["max_abs_ex"], "max_abs_beta_deg": s["max_abs_beta_deg"],
-            "terminated": s["terminated"], "t_end": s["t_end"], "wall_s": s["wall_s"]}
+    return s
 
 
 def in_process(loop: object, cond: EvalCondition, schedule: object) -> dict:

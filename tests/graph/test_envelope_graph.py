@@ -30,7 +30,8 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
            "--scenario", "sine_with_dwell", "--manoeuvre-arg", "amplitude_deg=120",
            "--mu", "0.5", "--v0", "80", "--duration", "5", "--controller-params", "envelope",
-           "--weights", "policy", "--no-sideslip-shield", "--trace", str(trace),
+           "--weights", "policy", "--no-sideslip-shield", "--no-domain-guard", "--trace",
+           str(trace),
            "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
@@ -50,11 +51,12 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
 
 
 def _launch_guarded(tmp_path: Path, *args: str) -> tuple[dict, dict]:
-    """``tv launch --domain-guard`` (lockstep, envelope, the shipped policy) with ``args``: the
+    """``tv launch --weights policy`` (lockstep, envelope, the shipped policy, which has its
+    guard file: behind the guard by default, no ``--domain-guard`` given) with ``args``: the
     recorded arrays and the summary."""
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep", *args,
-           "--controller-params", "envelope", "--weights", "policy", "--domain-guard",
+           "--controller-params", "envelope", "--weights", "policy",
            "--no-sideslip-shield", "--trace", str(trace), "--summary-json", str(summary),
            "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -105,7 +107,10 @@ def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: 
     back to the manual weights' max |e_x| (the policy alone: ~3× manual's)."""
     from tv_controller.standard_loop import StandardInputLoop
 
-    graph, _ = _launch_guarded(tmp_path, "--inputs", "standard", "--scenario", "step_steer",
+    # explicit: on standard inputs the default is off for this policy (no
+    # POLICY.standard.guard.json), and --domain-guard falls back to its POLICY.guard.json
+    graph, _ = _launch_guarded(tmp_path, "--domain-guard", "--inputs", "standard", "--scenario",
+                               "step_steer",
                                "--manoeuvre-arg", "amplitude_deg=32", "--mu", "0.5", "--v0",
                                "100", "--duration", "3")
     loop, guard, policy = _guarded(StandardInputLoop)
@@ -129,16 +134,16 @@ def test_sideslip_shield_lockstep_graph_equals_in_process_loop(tmp_path: Path, i
     shield by default: the node predicts each period from the state it has (the VehicleState;
     on standard inputs the odometry and the wheel model's T̂_act) and its own correction and
     friction estimate, and puts the same periods on the manual W_df as the in-process loop with
-    the shield (`ClosedLoop` / `StandardInputLoop`), also behind the domain guard (what `make
-    run` runs), on the paper manoeuvre at μ 0.4, where the policy alone exceeds manual's
-    max |β|."""
+    the shield (`ClosedLoop` / `StandardInputLoop`), also behind the domain guard (on by
+    default: the shipped policy has its guard file; what `make run` runs), on the paper
+    manoeuvre at μ 0.4, where the policy alone exceeds manual's max |β|."""
     from tv_controller.standard_loop import StandardInputLoop
     from tv_rl_tuner.tuners import MANUAL_W_DF
 
     trace, summary = tmp_path / "trace.npz", tmp_path / "summary.json"
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
            "--mu", "0.4", "--v0", "100", "--duration", "6", "--controller-params", "envelope",
-           "--weights", "policy", "--inputs", inputs, *(["--domain-guard"] if guarded else []),
+           "--weights", "policy", "--inputs", inputs, *([] if guarded else ["--no-domain-guard"]),
            "--trace", str(trace), "--summary-json", str(summary),
            "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)

@@ -49,7 +49,8 @@ def _assert_same(graph: dict, schedule: object):
 @pytest.mark.parametrize("weights", ["manual", "random", "policy"])
 def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> None:
     seed = 7
-    graph, summary = _launch(tmp_path, "--weights", weights, "--seed", str(seed))
+    graph, summary = _launch(tmp_path, "--weights", weights, "--seed", str(seed),
+                             *(["--no-domain-guard"] if weights == "policy" else []))
     if weights == "manual":
         schedule = np.full((30, 4), 100.0)
     elif weights == "random":  # the tuner draws once per agent period, from step 0
@@ -72,7 +73,7 @@ def test_lockstep_graph_equals_in_process_loop(tmp_path: Path, weights: str) -> 
 def test_composed_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     """``tv launch --composed`` (sim, controller and tuner in one process, one executor) runs
     the same nodes: the same trajectory, bit for bit, with weights that change every period."""
-    graph, summary = _launch(tmp_path, "--weights", "policy", "--composed")
+    graph, summary = _launch(tmp_path, "--weights", "policy", "--composed", "--no-domain-guard")
     policy = DeployedPolicyTuner.from_checkpoint(shipped_policy("paper"))
     metrics = _assert_same(graph, tuner_schedule(policy))
     assert summary["completed"] and summary["lost_states"] == 0

@@ -25,7 +25,7 @@ POLL_PERIOD = 0.05  # s between two looks at the children
 
 
 def domain_guard_file(args: argparse.Namespace) -> Path:
-    """The guard file (`tv guard`) of the policy ``tv launch --domain-guard`` runs: with
+    """The guard file (`tv guard`) of the policy ``tv launch`` runs behind its guard: with
     ``--inputs standard`` the one calibrated on standard inputs if the policy has one
     (``POLICY.standard.guard.json``), else ``POLICY.guard.json``."""
     from tv_controller.params import RECOMMENDED_PRESET
@@ -35,6 +35,26 @@ def domain_guard_file(args: argparse.Namespace) -> Path:
     preset = getattr(args, "controller_params", RECOMMENDED_PRESET)
     return deployed_guard_path(Path(args.policy or shipped_policy(preset)),
                                getattr(args, "inputs", "vehicle_state"))
+
+
+def launch_guard(args: argparse.Namespace) -> bool:
+    """Whether ``tv launch`` runs the policy behind its domain guard: ``--domain-guard`` /
+    ``--no-domain-guard``, else on for ``--weights policy`` when the policy has a guard file
+    calibrated on the inputs in use beside it (``POLICY.guard.json`` on tyre forces,
+    ``POLICY.standard.guard.json`` on standard inputs; the shipped ``paper`` policy has both,
+    the ``envelope`` one the first), else off: a guard is deployed where it was made for."""
+    from tv_controller.params import RECOMMENDED_PRESET
+    from tv_rl_tuner.domain_guard import guard_path
+    from tv_rl_tuner.shipped import shipped_policy
+
+    flag = getattr(args, "domain_guard", None)
+    if flag is not None:
+        return bool(flag)
+    if getattr(args, "weights", "") != "policy":
+        return False
+    preset = getattr(args, "controller_params", None) or RECOMMENDED_PRESET
+    policy = Path(getattr(args, "policy", None) or shipped_policy(preset))
+    return guard_path(policy, getattr(args, "inputs", "vehicle_state")).is_file()
 
 
 def launch_shield(args: argparse.Namespace) -> bool:
@@ -163,7 +183,7 @@ def build_children(args: argparse.Namespace, log_dir: Path) -> list[Child]:
         tuner_params["ga_path"] = str(args.ga.resolve())
     # wait_for_sim: the controller subscribes to the state once the sim hears its answers
     ctrl_params = {**common, "wait_for_weights": lockstep, "wait_for_sim": True}
-    if getattr(args, "domain_guard", False):  # both halves, from the policy's guard file
+    if launch_guard(args):  # both halves, from the policy's guard file
         tuner_params["domain_guard"] = True
         tuner_params["domain_guard_box"] = ctrl_params["domain_guard_box"] = \
             str(domain_guard_file(args).resolve())

@@ -41,6 +41,7 @@ from tv_bringup.supervisor import (
     build_children,
     domain_guard_file,
     graph_environment,
+    launch_guard,
     launch_shield,
     shutdown_failures,
     stop_all,
@@ -84,13 +85,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where W_df comes from (default: %(default)s)")
     parser.add_argument("--policy", type=input_file, default=None,
                         help="DDPG checkpoint for --weights policy (default: the shipped policy)")
-    parser.add_argument("--domain-guard", action="store_true",
+    parser.add_argument("--domain-guard", action=argparse.BooleanOptionalAction, default=None,
                         help="with --weights policy: the manual W_df in agent periods whose "
                         "observation leaves the box the policy meets on its training "
                         "distribution (tuner), and for the rest of a period from a control step "
                         "outside the box of its steps (controller); the boxes from the "
                         "policy's POLICY.guard.json ('tv guard'); beyond the paper, "
-                        "docs/results.md")
+                        "docs/results.md (default: on for --weights policy when the policy has "
+                        "a guard file for the inputs in use beside it, as the shipped ones do; "
+                        "--no-domain-guard runs the policy alone)")
     parser.add_argument("--sideslip-shield", action=argparse.BooleanOptionalAction,
                         default=None,
                         help="the controller's sideslip shield: a period whose one-period model "
@@ -150,7 +153,7 @@ def check_inputs(args: argparse.Namespace) -> str | None:
             read_ga_result(args.ga)
         except GAResultError as exc:
             return str(exc)
-    if getattr(args, "domain_guard", False) and args.weights != "policy":
+    if getattr(args, "domain_guard", None) and args.weights != "policy":
         return "--domain-guard applies to --weights policy"
     if args.weights == "policy":
         from tv_rl_tuner.shipped import shipped_policy
@@ -158,9 +161,26 @@ def check_inputs(args: argparse.Namespace) -> str | None:
         path = args.policy or shipped_policy(args.controller_params)
         if not Path(path).is_file():
             return f"policy checkpoint not found: {path} (train one with 'tv train')"
-        if getattr(args, "domain_guard", False):
+        if launch_guard(args):
             return _check_guard_file(args, Path(path))
     return None
+
+
+def unguarded_note(args: argparse.Namespace) -> str | None:
+    """The line ``tv launch`` prints when ``--weights policy`` runs the policy alone by default
+    (no guard file for the inputs beside it, no ``--domain-guard``/``--no-domain-guard``)."""
+    if args.weights != "policy" or getattr(args, "domain_guard", None) is not None \
+            or launch_guard(args):
+        return None
+    from tv_rl_tuner.domain_guard import guard_path
+    from tv_rl_tuner.shipped import shipped_policy
+
+    path = args.policy or shipped_policy(args.controller_params)
+    inputs = getattr(args, "inputs", "vehicle_state")
+    return (f"tv launch: the policy runs alone: no {guard_path(Path(path), inputs)} beside it "
+            f"('tv guard {path} --controller-params {args.controller_params}"
+            f"{' --inputs standard' if inputs == 'standard' else ''}' makes one; "
+            "--no-domain-guard says so without this line)")
 
 
 def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
@@ -170,16 +190,18 @@ def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
 
     path = domain_guard_file(args)
     make = f"tv guard {policy} --controller-params {args.controller_params}"
+    alone = "" if getattr(args, "domain_guard", None) else " (or --no-domain-guard: the " \
+        "policy alone)"
     if not path.is_file():
         return f"--domain-guard: no {path} beside the policy: make it with '{make}'"
     try:
         boxes = GuardBoxes.load(path)
     except ValueError as exc:
-        return f"--domain-guard: {exc}"
+        return f"--domain-guard: {exc}{alone}"
     if not boxes.made_for(args.controller_params):
         return (f"--domain-guard: {path} was made for controller preset "
                 f"{boxes.controller_params!r}, not {args.controller_params!r}: remake it with "
-                f"'{make}'")
+                f"'{make}'{alone}")
     if getattr(args, "inputs", "vehicle_state") != boxes.inputs:
         print(f"tv launch: --domain-guard on {args.inputs} inputs with {path}, calibrated on "
               f"{boxes.inputs} ('{make} --inputs {args.inputs}' makes the matching one; "
@@ -251,7 +273,7 @@ def summarise(data: dict[str, np.ndarray], args: argparse.Namespace, wall: float
            "inputs": getattr(args, "inputs", "vehicle_state"),
            "control_steps": m.pop("control_steps"), "lost_states": m.pop("lost_states"),
            "wall_s": round(wall, 3), **m}
-    if getattr(args, "domain_guard", False) or launch_shield(args):
+    if launch_guard(args) or launch_shield(args):
         # how much of the run the guard and/or the shield gave to manual
         manual = np.asarray(controller.parameters.get("manual_w_df", [100.0] * 4), dtype=float)
         out["manual_w_df_steps"] = int(np.all(data["w_df"] == manual, axis=1).sum())
@@ -279,6 +301,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"tv launch: {problem}", file=sys.stderr)
         return 2
     setup = check_graph(args)  # CliError (exit 2, one line) before any process starts
+    note = unguarded_note(args)
+    if note:
+        print(note, file=sys.stderr)
     latency = contextlib.ExitStack()
     if args.cpu_latency is not None:
         try:
