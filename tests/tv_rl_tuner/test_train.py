@@ -465,11 +465,13 @@ def test_tv_train_critic_loss_huber_is_recorded_and_changes_the_learning(tmp_pat
     """``--critic-loss huber``: config.json and the checkpoint record it. While every TD error
     is below δ (1 learner unit; these short episodes' rewards are ~1e-2) it is the squared loss:
     the same run. With rewards scaled by 1e4 the errors pass δ and the critic learns otherwise
-    (other TD losses) than with the squared loss."""
+    (other TD losses) than with the squared loss, unless ``--huber-delta`` puts δ above them."""
     losses = {}
     for name, extra in (("mse", ("--critic-loss", "mse")), ("huber", ("--critic-loss", "huber")),
                         ("mse_big", ("--critic-loss", "mse", "--reward-scale", "1e4")),
-                        ("huber_big", ("--critic-loss", "huber", "--reward-scale", "1e4"))):
+                        ("huber_big", ("--critic-loss", "huber", "--reward-scale", "1e4")),
+                        ("huber_big_wide", ("--critic-loss", "huber", "--reward-scale", "1e4",
+                                            "--huber-delta", "1e9"))):
         out = tmp_path / name
         assert run_tv_train(out, "--episodes", "40", "--duration", "1", "--select-every", "0",
                             *extra) == 0
@@ -483,6 +485,11 @@ def test_tv_train_critic_loss_huber_is_recorded_and_changes_the_learning(tmp_pat
     np.testing.assert_allclose([losses["huber"][i] for i in learnt],
                                [losses["mse"][i] for i in learnt], rtol=1e-6)
     assert all(losses["huber_big"][i] < losses["mse_big"][i] for i in learnt)
+    # --huber-delta: recorded; with δ above every TD error the Huber loss is the squared one
+    config = json.loads((tmp_path / "huber_big_wide" / "config.json").read_text())["ddpg"]
+    assert config["huber_delta"] == 1e9
+    np.testing.assert_allclose([losses["huber_big_wide"][i] for i in learnt],
+                               [losses["mse_big"][i] for i in learnt], rtol=1e-6)
 
 
 def test_critic_loss_default_follows_the_seed_study(tmp_path):

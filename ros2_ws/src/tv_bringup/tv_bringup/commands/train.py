@@ -94,7 +94,9 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
                                    ("noise_sigma_decay", args.noise_decay),
-                                   ("initial_action", args.initial_action)) if v is not None}
+                                   ("initial_action", args.initial_action),
+                                   ("huber_delta", getattr(args, "huber_delta", None)))
+                 if v is not None}
     overrides["critic_loss"] = default_critic_loss(args.objective, args.controller_params) \
         if args.critic_loss is None else args.critic_loss
     overrides["gamma"] = default_gamma(args.objective, args.controller_params) \
@@ -246,6 +248,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "docs/results.md) (default huber with the envelope and paper presets "
                         "and an objective beyond the paper's, chosen by the seed studies; else "
                         "mse; with --init the checkpoint's unless given)")
+    parser.add_argument("--huber-delta", type=positive_float, default=None, metavar="D",
+                        help="the Huber loss's δ in the learner's reward units: quadratic for "
+                        "TD errors up to D, linear beyond (default 1; with --critic-loss huber "
+                        "only; beyond the paper)")
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
                         help="the critic's discount per agent period, in [0, 1] (default 0.7 "
                         "with --controller-params envelope and an objective beyond the paper's, "
@@ -340,6 +346,14 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --reward-weights does not apply to --offline (the rewards come from the "
               "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
+    if getattr(args, "huber_delta", None) is not None and args.init is None:
+        from tv_rl_tuner.training.online import default_critic_loss
+
+        loss = args.critic_loss or default_critic_loss(args.objective, args.controller_params)
+        if loss != "huber":
+            print(f"tv train: --huber-delta applies to the Huber critic loss (this run's is "
+                  f"{loss}: add --critic-loss huber)", file=sys.stderr)
+            return 2
     cp = controller_params(args.controller_params)
     why = check_action_range(args, cp)
     if why is not None:
@@ -379,7 +393,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     agent = None
     if args.init is not None:
         agent = _with_gamma(_reseeded(load_agent(args.init), args.seed), args.gamma,
-                            args.critic_loss)
+                            args.critic_loss, getattr(args, "huber_delta", None))
         if not getattr(args, "observation_given", True):  # resume in the actor's own variant
             args.observation = observation_name(agent.config.obs_scale) or "paper"
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
@@ -492,10 +506,13 @@ def _reseeded(agent, seed: int):
     return fresh
 
 
-def _with_gamma(agent, gamma: float | None, critic_loss: str | None = None):
-    """``agent`` learning with discount ``gamma`` and critic loss ``critic_loss`` from now on
-    (``--gamma``, ``--critic-loss`` with ``--init``; the checkpoint's own when None)."""
-    changes = {k: v for k, v in (("gamma", gamma), ("critic_loss", critic_loss)) if v is not None}
+def _with_gamma(agent, gamma: float | None, critic_loss: str | None = None,
+                huber_delta: float | None = None):
+    """``agent`` learning with discount ``gamma``, critic loss ``critic_loss`` and Huber δ
+    ``huber_delta`` from now on (``--gamma``, ``--critic-loss``, ``--huber-delta`` with
+    ``--init``; the checkpoint's own when None)."""
+    changes = {k: v for k, v in (("gamma", gamma), ("critic_loss", critic_loss),
+                                 ("huber_delta", huber_delta)) if v is not None}
     if changes:
         agent.config = dataclasses.replace(agent.config, **changes)
     return agent
@@ -506,7 +523,8 @@ def _offline(args: argparse.Namespace) -> int:
     from tv_rl_tuner.training.artefacts import git_revision, write_json
     from tv_rl_tuner.training.offline import load_agent, load_dataset, train_offline
 
-    agent = _with_gamma(load_agent(args.init), args.gamma, args.critic_loss) \
+    agent = _with_gamma(load_agent(args.init), args.gamma, args.critic_loss,
+                        getattr(args, "huber_delta", None)) \
         if args.init is not None else None
     try:
         with reading(args.offline, "--offline"):
