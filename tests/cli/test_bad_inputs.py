@@ -198,6 +198,7 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["ga", "--out", out + ".json", "--controller-params", "nosuch"], CP_NOSUCH),
         # tv eval
         (["eval", "--policy", str(f.corrupt)], "not a tv checkpoint: " + str(f.corrupt)),
+        (["eval", "--no-policy", "--domain-guard"], "--domain-guard needs a policy"),
         (["eval", "--policy", str(f.notmcap)], "not a tv checkpoint"),
         (["eval", "--policy", str(f.wrong_shape)], "observation dim 5, expected 9"),
         (["eval", "--policy", str(f.wrong_bounds)], "trained for W_df in [20, 900]"),

@@ -273,3 +273,39 @@ def test_shield_defaults_per_preset():
     assert shield_flag(None, "envelope") and not shield_flag(None, "envelope", applies=False)
     assert shield_flag(True, "paper") and not shield_flag(False, "envelope")
     assert not shield_flag(None, "paper")
+
+
+@pytest.mark.parametrize(("flags", "record"), [(["--domain-guard"], "deployed_paper.json"),
+                                               ([], "deployed_paper_alone.json")])
+def test_tv_eval_domain_guard_equals_what_the_graph_deploys(tmp_path, flags, record):
+    """``tv eval --controller-params paper --domain-guard`` runs the shipped policy behind both
+    halves of its guard in-process; on the 13 test conditions and the OOD case its max |e_x|,
+    max |β| and RMS e_y equal those the lockstep node graph gave with ``tv launch``'s defaults
+    (`scripts/deployed_check.py`, ``docs/study/deployed_paper.json``: behind the guard, as the
+    policy has its file), and without the flag those of the policy alone (``--no-domain-guard``,
+    ``deployed_paper_alone.json``). If the shipped policy changes, rerun deployed_check.py."""
+    from pathlib import Path
+
+    from tv_bringup.cli import main as tv
+
+    out = tmp_path / "eval.json"
+    assert tv(["eval", "--controller-params", "paper", "--no-ga", *flags,
+               "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["domain_guard"] == (["DDPG"] if flags else [])
+    rows = {(r["mu"], r["v0_kmh"], r["scenario"]): r for r in doc["conditions"]
+            if r["tuner"] == "DDPG"}
+    study = Path(__file__).resolve().parents[2] / "docs/study" / record
+    graph = json.loads(study.read_text())["rows"]["test"]
+    assert len(graph) == 14
+    for g in graph:
+        r = rows[(g["mu"], g["v0_kmh"], g["kind"])]
+        for key in ("max_abs_ex", "max_abs_beta_deg", "rms_ey"):
+            # tv eval runs the torch actor, the tuner node the numpy one: their weights agree
+            # to ~1e-7 (test_numpy_actor.py), the metrics here to ~1e-6
+            assert r[key] == pytest.approx(g[key], rel=1e-5), (g["case"], key)
+        assert r["terminated"] == g["terminated"]
+    # the guard acted on this table (μ 0.4 / 130 km/h): the two files differ there
+    guarded = json.loads((study.parent / "deployed_paper.json").read_text())["rows"]["test"]
+    alone = json.loads((study.parent / "deployed_paper_alone.json").read_text())["rows"]["test"]
+    assert any(a["max_abs_ex"] != b["max_abs_ex"] for a, b in zip(guarded, alone, strict=True))

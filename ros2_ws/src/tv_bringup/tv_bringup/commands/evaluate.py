@@ -21,12 +21,13 @@ from pathlib import Path
 from tv_bringup.arguments import (
     add_controller_params,
     controller_params,
+    guard_boxes,
     input_file,
     load_policy,
     output_dir,
     output_file,
 )
-from tv_bringup.errors import reading
+from tv_bringup.errors import CliError, reading
 from tv_rl_tuner.evaluation.evaluate import GRIDS, evaluate, format_tables
 from tv_rl_tuner.shipped import SHIPPED_POLICY, shipped_ga, shipped_policy
 from tv_rl_tuner.tuners import ManualTuner, Tuner, load_ga_result
@@ -56,6 +57,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "larger peak |β| with the policy's W_df than with the manual one runs on "
                         "the manual W_df; default: on with the envelope preset, off with paper)")
     add_controller_params(parser, "of every run")
+    parser.add_argument("--domain-guard", action="store_true",
+                        help="run DDPG behind its domain guard, both halves, as tv launch "
+                        "--weights policy deploys a policy with a guard file (POLICY.guard.json; "
+                        "calibrated now if there is none; beyond the paper, docs/design.md); "
+                        "default: the policy alone, as the paper evaluates it")
     parser.add_argument("--grid", choices=GRIDS, default="paper",
                         help="paper: all SPEC §7 conditions; tiny: one μ and one v0 (tests)")
 
@@ -95,13 +101,23 @@ def main(args: argparse.Namespace) -> int:
 
     shield = shield_flag(args.sideslip_shield, args.controller_params)
     shielded = [t.name for t in tuners if t.name == "DDPG"] if shield else []
+    guards = {}
+    if args.domain_guard:
+        policy = next((t for t in tuners if t.name == "DDPG"), None)
+        if policy is None:
+            raise CliError("--domain-guard needs a policy (not --no-policy)")
+        guards["DDPG"] = guard_boxes(args.policy or shipped_policy(args.controller_params),
+                                     policy, cp, args.controller_params)
     ev = evaluate(tuners, args.grid, loop=ClosedLoop(controller_params=cp),
-                  objective=args.objective, shielded=shielded)
+                  objective=args.objective, shielded=shielded, guards=guards)
     wall = time.perf_counter() - t0
     print(format_tables(ev))
     if shielded:
         print("DDPG ran behind the controller's sideslip shield (the default with "
               f"{args.controller_params}; --no-sideslip-shield: the policy alone)",
+              file=sys.stderr)
+    if guards:
+        print("DDPG ran behind its domain guard (--domain-guard), as tv launch deploys it",
               file=sys.stderr)
     print(f"\n{len(ev.runs)} runs ({', '.join(ev.tuners)}) in {wall:.1f} s", file=sys.stderr)
     if args.json is not None:
@@ -110,6 +126,7 @@ def main(args: argparse.Namespace) -> int:
             "grid": args.grid,
             "controller_params": args.controller_params,
             "sideslip_shield": shielded,
+            "domain_guard": list(guards),
             "tuners": [t.describe() for t in tuners],
             "git_revision": _git_revision(),
             "wall_time_s": wall,

@@ -15,7 +15,7 @@ objective's reference is the manual run of the same condition, `tv_rl_tuner.env.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,6 +23,7 @@ import numpy as np
 
 from tv_common.units import kmh_to_mps
 from tv_controller.closed_loop import ClosedLoop, Metrics, Trace
+from tv_rl_tuner.domain_guard import guard_as_deployed
 from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, Reference, make_objective, trace_periods
 from tv_rl_tuner.tuners import Tuner, schedule
 from tv_sim.manoeuvres import SCENARIOS
@@ -201,26 +202,37 @@ class Evaluation:
 
 def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
              loop: ClosedLoop | None = None, objective: str = DEFAULT_OBJECTIVE,
-             shielded: Sequence[str] = (), shield_horizon: int = 1) -> Evaluation:
+             shielded: Sequence[str] = (), shield_horizon: int = 1,
+             guards: Mapping[str, Any] | None = None) -> Evaluation:
     """Run every tuner and no TV on every condition of the grid; each run's episode value under
     ``objective`` (the ``relative`` objective's reference: the manual run of the condition).
     The tuners named in ``shielded`` run behind the sideslip shield
-    (`ClosedLoop.set_sideslip_shield`, beyond the paper) with ``shield_horizon``."""
+    (`ClosedLoop.set_sideslip_shield`, beyond the paper) with ``shield_horizon``; a tuner named
+    in ``guards`` behind both halves of its domain guard (`domain_guard.GuardBoxes`, as
+    `domain_guard.guard_as_deployed` deploys them; beyond the paper)."""
     grid = make_grid(grid) if isinstance(grid, str) else grid
     names = [t.name for t in tuners]
+    guards = dict(guards or {})
     if len(set(names + [NO_TV])) != len(names) + 1:
         raise ValueError(f"tuner names must be unique and not {NO_TV!r}, got {names}")
     loop = loop or ClosedLoop()
-    unknown = set(shielded) - set(names)
-    if unknown:
-        raise ValueError(f"shielded tuners {sorted(unknown)} are not among {names}")
+    for what, named in (("shielded", shielded), ("guarded", guards)):
+        unknown = set(named) - set(names)
+        if unknown:
+            raise ValueError(f"{what} tuners {sorted(unknown)} are not among {names}")
     no_tv = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
                        tv_enabled=False)
-    shield_loop = None
-    if shielded:
-        shield_loop = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
-                                 controller_vehicle_params=loop.controller_vehicle_params)
-        shield_loop.set_sideslip_shield(horizon=shield_horizon)
+    own: dict[str, tuple[ClosedLoop, Tuner]] = {}  # tuners on a loop of their own
+    for t in tuners:
+        if t.name in shielded or t.name in guards:
+            tl = ClosedLoop(loop.vehicle_params, loop.controller_params, loop.sim_config,
+                            controller_vehicle_params=loop.controller_vehicle_params)
+            if t.name in shielded:
+                tl.set_sideslip_shield(horizon=shield_horizon)
+            if t.name in guards:
+                own[t.name] = (tl, guard_as_deployed(tl, t, guards[t.name]))
+            else:
+                own[t.name] = (tl, t)
     obj = make_objective(objective)
     ev = Evaluation(grid, [*names, NO_TV])
     per = loop.steps_per_agent
@@ -230,8 +242,7 @@ def evaluate(tuners: Sequence[Tuner], grid: Grid | str = "paper",
         if obj.needs_reference:
             ref = Reference.from_periods(*trace_periods(
                 loop.run(cond.mu, v0, cond.scenario, w_df=None)[0], per))
-        runs = [(t.name, *run_tuner(shield_loop if t.name in shielded else loop, t, cond))
-                for t in tuners]
+        runs = [(t.name, *run_tuner(*own.get(t.name, (loop, t)), cond)) for t in tuners]
         runs.append((NO_TV, *no_tv.run(cond.mu, v0, cond.scenario)))
         for name, trace, metrics in runs:
             value = obj.episode_objective(trace_periods(trace, per)[0], ref)
