@@ -180,7 +180,7 @@ def unguarded_note(args: argparse.Namespace) -> str | None:
     return (f"tv launch: the policy runs alone: no {guard_path(Path(path), inputs)} beside it "
             f"('tv guard {path} --controller-params {args.controller_params}"
             f"{' --inputs standard' if inputs == 'standard' else ''}' makes one; "
-            "--no-domain-guard says so without this line)")
+            "--no-domain-guard: the same run without this line)")
 
 
 def _check_guard_file(args: argparse.Namespace, policy: Path) -> str | None:
