@@ -339,13 +339,17 @@ def test_learner_defaults_follow_the_objective():
     # and the critic loss: Huber with both presets (the session-15 and session-16 seed studies)
     assert config() == dataclasses.replace(driver, gamma=0.7, critic_loss="huber")
     # and the action range: [40, 160] with the paper preset (the session-17 seed study)
+    # and the Huber δ: 3 with the paper preset (the session-20 seed study)
     assert config("--controller-params", "paper") == dataclasses.replace(
-        driver, critic_loss="huber", action_low=40.0, action_high=160.0)
+        driver, critic_loss="huber", huber_delta=3.0, action_low=40.0, action_high=160.0)
+    assert config("--controller-params", "paper", "--huber-delta", "1").huber_delta == 1.0
+    assert config("--controller-params", "paper", "--critic-loss", "mse").huber_delta == 1.0
     assert config("--offline", __file__) == dataclasses.replace(
         relative, obs_scale=observation_scale("no_pose"), gamma=0.7, critic_loss="huber")
     assert config("--objective", "paper") == paper
     assert config("--observation", "paper", "--controller-params", "paper") == \
-        dataclasses.replace(relative, critic_loss="huber", action_low=40.0, action_high=160.0)
+        dataclasses.replace(relative, critic_loss="huber", huber_delta=3.0, action_low=40.0,
+                            action_high=160.0)
     assert config("--objective", "paper", "--controller-params", "paper") == paper
     assert config("--offline", __file__, "--controller-params", "paper").action_high == 1000.0
     with pytest.raises(SystemExit):
@@ -354,7 +358,8 @@ def test_learner_defaults_follow_the_objective():
     assert (paper.action_low, paper.action_high) == (relative.action_low, relative.action_high) \
         == (40.0, 1000.0)
     assert config("--controller-params", "paper", "--action-range", "40,300") == \
-        dataclasses.replace(driver, critic_loss="huber", action_low=40.0, action_high=300.0)
+        dataclasses.replace(driver, critic_loss="huber", huber_delta=3.0, action_low=40.0,
+                            action_high=300.0)
     assert config("--action-range", "40,160").action_high == 160.0
     # the discount: the paper's 0.99 for the paper's objective and presets not studied
     assert paper.gamma == relative.gamma == plain.gamma == 0.99
@@ -503,6 +508,13 @@ def test_critic_loss_default_follows_the_seed_study(tmp_path):
     assert default_critic_loss("relative", "envelope") == "huber"
     assert default_critic_loss("paper", "envelope") == "mse"
     assert default_critic_loss("relative", "paper_16k") == "mse"
+    from tv_rl_tuner.training.online import default_huber_delta
+
+    # the Huber δ: 3 with the paper preset (session 20), 1 otherwise and with the paper's
+    # objective (which uses the squared loss anyway)
+    assert default_huber_delta("relative", "paper") == 3.0
+    assert default_huber_delta("relative", "envelope") == 1.0
+    assert default_huber_delta("paper", "paper") == 1.0
     for name, extra, loss in (("p", ("--controller-params", "paper"), "huber"),
                               ("pp", ("--controller-params", "paper", "--objective", "paper"),
                                "mse"),
@@ -510,4 +522,6 @@ def test_critic_loss_default_follows_the_seed_study(tmp_path):
                                "mse")):
         out = tmp_path / name
         assert run_tv_train(out, "--episodes", "1", "--select-every", "0", *extra) == 0
-        assert json.loads((out / "config.json").read_text())["ddpg"]["critic_loss"] == loss
+        ddpg = json.loads((out / "config.json").read_text())["ddpg"]
+        assert ddpg["critic_loss"] == loss
+        assert ddpg["huber_delta"] == (3.0 if name == "p" else 1.0)

@@ -89,7 +89,12 @@ SELECT_SHIELD = "auto"
 
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
-    from tv_rl_tuner.training.online import default_config, default_critic_loss, default_gamma
+    from tv_rl_tuner.training.online import (
+        default_config,
+        default_critic_loss,
+        default_gamma,
+        default_huber_delta,
+    )
 
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
@@ -99,6 +104,9 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
                  if v is not None}
     overrides["critic_loss"] = default_critic_loss(args.objective, args.controller_params) \
         if args.critic_loss is None else args.critic_loss
+    if overrides["critic_loss"] == "huber":  # the seed study's δ unless --huber-delta
+        overrides.setdefault("huber_delta",
+                             default_huber_delta(args.objective, args.controller_params))
     overrides["gamma"] = default_gamma(args.objective, args.controller_params) \
         if args.gamma is None else args.gamma
     if overrides.get("initial_action") == RANDOM_INIT:
@@ -244,14 +252,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "with --objective paper: 1e-3, the paper's)")
     parser.add_argument("--critic-loss", choices=("mse", "huber"), default=None,
                         help="the critic's loss on the TD error: mse (0.5 e², the paper's) or "
-                        "huber (δ 1 in the learner's reward units; beyond the paper, "
+                        "huber (δ: --huber-delta, in the learner's reward units; beyond the paper, "
                         "docs/results.md) (default huber with the envelope and paper presets "
                         "and an objective beyond the paper's, chosen by the seed studies; else "
                         "mse; with --init the checkpoint's unless given)")
     parser.add_argument("--huber-delta", type=positive_float, default=None, metavar="D",
                         help="the Huber loss's δ in the learner's reward units: quadratic for "
-                        "TD errors up to D, linear beyond (default 1; with --critic-loss huber "
-                        "only; beyond the paper)")
+                        "TD errors up to D, linear beyond (default 3 with --controller-params "
+                        "paper and an objective beyond the paper's, chosen by the seed study; "
+                        "else 1; with the Huber loss only; beyond the paper)")
     parser.add_argument("--gamma", type=probability, default=None, metavar="G",
                         help="the critic's discount per agent period, in [0, 1] (default 0.7 "
                         "with --controller-params envelope and an objective beyond the paper's, "

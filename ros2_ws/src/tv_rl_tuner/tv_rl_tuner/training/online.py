@@ -145,6 +145,22 @@ def default_critic_loss(objective: str, preset: str) -> str:
     return paper if objective == "paper" else STUDY_CRITIC_LOSS.get(str(preset), paper)
 
 
+#: The Huber loss's δ per controller preset for the objectives beyond the paper's (``tv train
+#: --huber-delta``), from the session-20 seed study (docs/results.md, "Adopted (session 20): the
+#: Huber δ 3 on the paper preset"; rule docs/study/huber_delta_paper_rule.txt): with ``paper``
+#: over 20 seeds 66.5 [26 … 79] of the four validation sets' 80 wins against 64.5 [21 … 80] with
+#: δ 1 (paired 11 more, 8 fewer), δ 10 57 [31 … 78]. Other presets keep `DDPGConfig.huber_delta`.
+STUDY_HUBER_DELTA: dict[str, float] = {"paper": 3.0}
+
+
+def default_huber_delta(objective: str, preset: str) -> float:
+    """``tv train``'s Huber δ for ``objective`` and controller ``preset`` (a name or a YAML
+    path): `DDPGConfig.huber_delta` (1) for the paper's objective and presets not studied, else
+    `STUDY_HUBER_DELTA`'s."""
+    plain = DDPGConfig.huber_delta
+    return plain if objective == "paper" else STUDY_HUBER_DELTA.get(str(preset), plain)
+
+
 def default_action_cost(objective: str = DEFAULT_OBJECTIVE, preset: str = "") -> float:
     """``tv train``'s action cost for ``objective`` and controller ``preset`` (a name or a YAML
     path; "" none): 0 for the ``paper`` objective, else `STUDY_ACTION_COST_BY_PRESET`'s for the
