@@ -139,7 +139,7 @@ def guard_path(policy_path: Path, inputs: str = "vehicle_state") -> Path:
 
 def deployed_guard_path(policy_path: Path, inputs: str = "vehicle_state") -> Path:
     """The guard file a policy runs with on ``inputs``: the one calibrated on those inputs if
-    the policy has it, else ``<policy>.guard.json`` (`tv launch --domain-guard`, the tuner
+    the policy has it, else ``<policy>.guard.json`` (`tv launch` behind the guard, the tuner
     node)."""
     own = guard_path(policy_path, inputs)
     return own if own.is_file() else guard_path(policy_path)

@@ -4,10 +4,11 @@ The guard's two boxes (`tv_rl_tuner.domain_guard`) are what the policy meets, gr
 seeded runs of its training distribution: its observations at the agent periods (the tuner's
 box) and the controller's error, state and the driver's steering (``--steer-box``) at every
 control step (the controller's). Stored as
-``POLICY.guard.json``, where ``tv launch --domain-guard``, the tuner node (``domain_guard``),
+``POLICY.guard.json``, where ``tv launch --weights policy`` (which then runs the guard by
+default), the tuner node (``domain_guard``),
 the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. With ``--inputs
 standard`` the runs read standard inputs (odometry + IMU) and the boxes go to
-``POLICY.standard.guard.json``, which ``tv launch --inputs standard --domain-guard`` prefers.
+``POLICY.standard.guard.json``, which ``tv launch --inputs standard`` runs and prefers.
 The policy's own record (the ``tv train`` checkpoint's ``extra``, which a copied or shipped
 policy keeps; for older checkpoints the run folder's ``config.json`` beside it) gives the
 training distribution (``--mu-range``, ``--v0-range``) and the default controller preset.

@@ -319,7 +319,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--guard", action="store_true",
                         help="also write the policy's domain guard, policy.guard.json beside it "
                         "(as 'tv guard' does: 200 greedy runs on the training distribution, "
-                        "4-7 s; for tv launch --domain-guard; beyond the paper)")
+                        "4-7 s; tv launch --weights policy then runs the policy behind it; "
+                        "beyond the paper)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
