@@ -7,7 +7,9 @@ sideslip shield where the preset runs it — on
 
 - the paper's 13 distinct test conditions and SPEC §7's OOD case (reported, not chosen on),
 - the 14 held-out manoeuvres of `ood_validation.py` (sine with dwell and step steer at 100 km/h,
-  the six of session 10 and the eight gentle ones of session 15), not trained on.
+  the six of session 10 and the eight gentle ones of session 15), not trained on;
+- with ``--fresh-ood`` also shipping rule v5's 24 drawn manoeuvres (`ship_rank.FRESH_OOD`: μ
+  0.3–1.0, 60–120 km/h, sine with dwell and step steer), not trained on either.
 
 Each case is one lockstep ``tv launch`` (``--summary-json``); the manual run is the in-process
 baseline ``tv launch`` prints beside it (the same scenario, vehicle and preset; the lockstep
@@ -16,7 +18,7 @@ RMS e_y as ratios to manual, spins where manual completes, and the control steps
 the shield gave to manual. ``--no-domain-guard`` measures the policy alone the same way.
 
 Usage: ``python scripts/deployed_check.py --controller-params paper [--no-domain-guard]
-[--json docs/study/deployed_paper.json]``
+[--fresh-ood] [--json docs/study/deployed_paper.json]``
 """
 
 from __future__ import annotations
@@ -100,6 +102,8 @@ def main() -> int:
                     help="the preset whose shipped policy runs (default: %(default)s)")
     ap.add_argument("--domain-guard", action=argparse.BooleanOptionalAction, default=None,
                     help="passed to tv launch (default: neither, tv launch's default)")
+    ap.add_argument("--fresh-ood", action="store_true",
+                    help="also shipping rule v5's 24 drawn out-of-distribution manoeuvres")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     vp = load_params("paper")
@@ -107,6 +111,10 @@ def main() -> int:
     test = make_grid("paper").conditions()  # the 13 distinct, then the OOD case
     sets = {"test": [Case(c.scenario, c.mu, c.v0_kmh) for c in test],
             "held_out": held_out_cases(cal) + gentle_held_out_cases(cal)}
+    if args.fresh_ood:
+        from ship_rank import fresh_ood_cases
+
+        sets["fresh_ood"] = fresh_ood_cases()
     rows: dict[str, list[dict]] = {}
     with tempfile.TemporaryDirectory(prefix="deployed-") as tmp:
         for name, cases in sets.items():
@@ -117,7 +125,7 @@ def main() -> int:
            "domain_guard": args.domain_guard, "calibration": cal,
            "summary": {"test_conditions": counts(in_distribution),
                        "ood_case": counts([r for r in rows["test"] if r["kind"] == "ood"]),
-                       "held_out": counts(rows["held_out"])},
+                       **{name: counts(rows[name]) for name in sets if name != "test"}},
            "rows": rows}
     print(json.dumps(doc["summary"], indent=1))
     if args.json is not None:

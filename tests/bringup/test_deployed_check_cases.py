@@ -22,13 +22,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
 
 from deployed_check import launch_options  # noqa: E402  (a script module)
 from ood_validation import gentle_held_out_cases, held_out_cases  # noqa: E402
+from ship_rank import fresh_ood_cases  # noqa: E402
 
 
 def test_launched_cases_are_the_in_process_cases() -> None:
     vp = load_params("paper")
     cal = steering_calibration(vp)
-    cases = held_out_cases(cal) + gentle_held_out_cases(cal) + [Case("paper", 0.45, 110.0),
-                                                                 Case("ood", 0.3, 80.0)]
+    cases = held_out_cases(cal) + gentle_held_out_cases(cal) + fresh_ood_cases() + [
+        Case("paper", 0.45, 110.0), Case("ood", 0.3, 80.0)]
     t = np.linspace(0.0, 5.0, 501)
     for case in cases:
         parser = argparse.ArgumentParser()

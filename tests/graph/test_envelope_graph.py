@@ -30,9 +30,9 @@ def test_envelope_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "tv_bringup.cli", "launch", "--mode", "lockstep",
            "--scenario", "sine_with_dwell", "--manoeuvre-arg", "amplitude_deg=120",
            "--mu", "0.5", "--v0", "80", "--duration", "5", "--controller-params", "envelope",
-           "--weights", "policy", "--no-sideslip-shield", "--no-domain-guard", "--trace",
-           str(trace),
-           "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs")]
+           "--weights", "policy", "--no-sideslip-shield", "--no-domain-guard",
+           "--trace", str(trace), "--summary-json", str(summary),
+           "--log-dir", str(tmp_path / "logs")]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     graph = dict(np.load(trace))
@@ -109,10 +109,9 @@ def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: 
 
     # explicit: on standard inputs the default is off for this policy (no
     # POLICY.standard.guard.json), and --domain-guard falls back to its POLICY.guard.json
-    graph, _ = _launch_guarded(tmp_path, "--domain-guard", "--inputs", "standard", "--scenario",
-                               "step_steer",
-                               "--manoeuvre-arg", "amplitude_deg=32", "--mu", "0.5", "--v0",
-                               "100", "--duration", "3")
+    graph, _ = _launch_guarded(tmp_path, "--domain-guard", "--inputs", "standard",
+                               "--scenario", "step_steer", "--manoeuvre-arg", "amplitude_deg=32",
+                               "--mu", "0.5", "--v0", "100", "--duration", "3")
     loop, guard, policy = _guarded(StandardInputLoop)
     man = make_manoeuvre("step_steer", amplitude_deg=32.0)
     ref, guarded = loop.run(0.5, kmh_to_mps(100), man, w_df=lambda _j, obs: guard(obs),
