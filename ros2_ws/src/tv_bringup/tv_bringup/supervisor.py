@@ -24,17 +24,24 @@ STOP_TIMEOUT = 5.0  # s a child gets to exit after SIGINT before SIGKILL
 POLL_PERIOD = 0.05  # s between two looks at the children
 
 
+def launch_policy(args: argparse.Namespace) -> Path:
+    """The checkpoint ``tv launch --weights policy`` runs: ``--policy``, else the shipped policy
+    of the controller preset (the recommended one when none is given, as the tuner node's
+    ``preset`` default)."""
+    from tv_controller.params import RECOMMENDED_PRESET
+    from tv_rl_tuner.shipped import shipped_policy
+
+    preset = getattr(args, "controller_params", None) or RECOMMENDED_PRESET
+    return Path(getattr(args, "policy", None) or shipped_policy(preset))
+
+
 def domain_guard_file(args: argparse.Namespace) -> Path:
     """The guard file (`tv guard`) of the policy ``tv launch`` runs behind its guard: with
     ``--inputs standard`` the one calibrated on standard inputs if the policy has one
     (``POLICY.standard.guard.json``), else ``POLICY.guard.json``."""
-    from tv_controller.params import RECOMMENDED_PRESET
     from tv_rl_tuner.domain_guard import deployed_guard_path
-    from tv_rl_tuner.shipped import shipped_policy
 
-    preset = getattr(args, "controller_params", RECOMMENDED_PRESET)
-    return deployed_guard_path(Path(args.policy or shipped_policy(preset)),
-                               getattr(args, "inputs", "vehicle_state"))
+    return deployed_guard_path(launch_policy(args), getattr(args, "inputs", "vehicle_state"))
 
 
 def launch_guard(args: argparse.Namespace) -> bool:
@@ -43,18 +50,14 @@ def launch_guard(args: argparse.Namespace) -> bool:
     calibrated on the inputs in use beside it (``POLICY.guard.json`` on tyre forces,
     ``POLICY.standard.guard.json`` on standard inputs; the shipped ``paper`` policy has both,
     the ``envelope`` one the first), else off: a guard is deployed where it was made for."""
-    from tv_controller.params import RECOMMENDED_PRESET
     from tv_rl_tuner.domain_guard import guard_path
-    from tv_rl_tuner.shipped import shipped_policy
 
     flag = getattr(args, "domain_guard", None)
     if flag is not None:
         return bool(flag)
     if getattr(args, "weights", "") != "policy":
         return False
-    preset = getattr(args, "controller_params", None) or RECOMMENDED_PRESET
-    policy = Path(getattr(args, "policy", None) or shipped_policy(preset))
-    return guard_path(policy, getattr(args, "inputs", "vehicle_state")).is_file()
+    return guard_path(launch_policy(args), getattr(args, "inputs", "vehicle_state")).is_file()
 
 
 def launch_shield(args: argparse.Namespace) -> bool:

@@ -42,6 +42,7 @@ from tv_bringup.supervisor import (
     domain_guard_file,
     graph_environment,
     launch_guard,
+    launch_policy,
     launch_shield,
     shutdown_failures,
     stop_all,
@@ -156,13 +157,11 @@ def check_inputs(args: argparse.Namespace) -> str | None:
     if getattr(args, "domain_guard", None) and args.weights != "policy":
         return "--domain-guard applies to --weights policy"
     if args.weights == "policy":
-        from tv_rl_tuner.shipped import shipped_policy
-
-        path = args.policy or shipped_policy(args.controller_params)
-        if not Path(path).is_file():
+        path = launch_policy(args)
+        if not path.is_file():
             return f"policy checkpoint not found: {path} (train one with 'tv train')"
         if launch_guard(args):
-            return _check_guard_file(args, Path(path))
+            return _check_guard_file(args, path)
     return None
 
 
@@ -173,11 +172,10 @@ def unguarded_note(args: argparse.Namespace) -> str | None:
             or launch_guard(args):
         return None
     from tv_rl_tuner.domain_guard import guard_path
-    from tv_rl_tuner.shipped import shipped_policy
 
-    path = args.policy or shipped_policy(args.controller_params)
+    path = launch_policy(args)
     inputs = getattr(args, "inputs", "vehicle_state")
-    return (f"tv launch: the policy runs alone: no {guard_path(Path(path), inputs)} beside it "
+    return (f"tv launch: the policy runs alone: no {guard_path(path, inputs)} beside it "
             f"('tv guard {path} --controller-params {args.controller_params}"
             f"{' --inputs standard' if inputs == 'standard' else ''}' makes one; "
             "--no-domain-guard: the same run without this line)")
@@ -223,11 +221,10 @@ def check_graph(args: argparse.Namespace) -> dict:
         raise CliError(str(exc)) from exc
     if args.weights == "policy":  # as the tuner node will load it (numpy, no torch)
         from tv_rl_tuner.rl.numpy_actor import PolicyFileError
-        from tv_rl_tuner.shipped import shipped_policy
         from tv_rl_tuner.tuners import DeployedPolicyTuner
 
         cp = setup["controller"]
-        path = args.policy or shipped_policy(args.controller_params)
+        path = launch_policy(args)
         try:
             DeployedPolicyTuner.from_checkpoint(path, (cp.w_df_min, cp.w_df_max))
         except PolicyFileError as exc:
