@@ -89,12 +89,7 @@ SELECT_SHIELD = "auto"
 
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
-    from tv_rl_tuner.training.online import (
-        default_config,
-        default_critic_loss,
-        default_gamma,
-        default_huber_delta,
-    )
+    from tv_rl_tuner.training.online import default_config, default_gamma, default_huber_delta
 
     overrides = {k: v for k, v in (("reward_scale", args.reward_scale),
                                    ("noise_sigma", args.noise_sigma),
@@ -102,8 +97,7 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
                                    ("initial_action", args.initial_action),
                                    ("huber_delta", getattr(args, "huber_delta", None)))
                  if v is not None}
-    overrides["critic_loss"] = default_critic_loss(args.objective, args.controller_params) \
-        if args.critic_loss is None else args.critic_loss
+    overrides["critic_loss"] = critic_loss(args)
     if overrides["critic_loss"] == "huber":  # the seed study's δ unless --huber-delta
         overrides.setdefault("huber_delta",
                              default_huber_delta(args.objective, args.controller_params))
@@ -117,6 +111,16 @@ def _config(args: argparse.Namespace) -> DDPGConfig:
 
 
 RANDOM_INIT = "random"
+
+
+def critic_loss(args: argparse.Namespace) -> str:
+    """``--critic-loss``, else the seed studies' for the run's objective and preset
+    (`tv_rl_tuner.training.online.default_critic_loss`)."""
+    from tv_rl_tuner.training.online import default_critic_loss
+
+    if args.critic_loss is not None:
+        return args.critic_loss
+    return default_critic_loss(args.objective, args.controller_params)
 
 
 def observation(args: argparse.Namespace) -> str:
@@ -357,9 +361,7 @@ def main(args: argparse.Namespace) -> int:
               "dataset: use 'tv bag dataset --reward-weights')", file=sys.stderr)
         return 2
     if getattr(args, "huber_delta", None) is not None and args.init is None:
-        from tv_rl_tuner.training.online import default_critic_loss
-
-        loss = args.critic_loss or default_critic_loss(args.objective, args.controller_params)
+        loss = critic_loss(args)
         if loss != "huber":
             print(f"tv train: --huber-delta applies to the Huber critic loss (this run's is "
                   f"{loss}: add --critic-loss huber)", file=sys.stderr)
