@@ -2,7 +2,8 @@
 """The issue-13 targets of every seed of a setting on the paper's 14 test conditions (evaluation
 only: the settings and the shipped policy were chosen on validation conditions,
 scripts/tuner_study.py). Per seed: DDPG max |e_x| ≤ manual (count of 14), mean ratio, max |β| ≤
-manual, RMS e_y ≤ manual, wins without a trade, spins where manual completes; then the median.
+manual, RMS e_y ≤ manual, wins without a trade, spins where manual completes, and where max |β|
+is above manual's by how many degrees; then the median.
 
 Usage: ``python scripts/seed_table.py RUN_DIR [RUN_DIR …] --controller-params NAME [--json P]``
 """
@@ -42,15 +43,36 @@ def targets(rows: list[dict]) -> dict:
     return out
 
 
-def policy_targets(tuner, loop: ClosedLoop, shielded: bool = False,
-                   shield_horizon: int = 1, ga=None) -> dict:
-    """`targets` of ``tuner`` against the manual W_df of ``loop``'s controller preset on the test
-    table (`evaluate` on ``loop``; the tuner behind the sideslip shield with ``shield_horizon``
-    if ``shielded``); with ``ga`` (a GA tuner) also the objective ≤ GA counts."""
+def beta_excess(rows: list[dict]) -> dict[str, float]:
+    """Where DDPG's max |β| is above manual's on the test table (OOD excluded), from `tv eval`
+    rows: ``"μ/v0"`` → the excess in degrees."""
+    by = {}
+    for r in rows:
+        by.setdefault((r["mu"], r["v0_kmh"], r["scenario"]), {})[r["tuner"]] = r
+    out = {}
+    for (mu, v0, scenario), t in by.items():
+        d = t["DDPG"]["max_abs_beta_deg"] - t["manual"]["max_abs_beta_deg"]
+        if scenario == "paper" and d > 0:
+            out[f"{mu:g}/{v0:g}"] = d
+    return out
+
+
+def policy_rows(tuner, loop: ClosedLoop, shielded: bool = False, shield_horizon: int = 1,
+                ga=None) -> list[dict]:
+    """The test-table rows of ``tuner``, the manual W_df of ``loop``'s controller preset (and
+    ``ga``, a GA tuner, if given): `evaluate` on ``loop``, the tuner behind the sideslip shield
+    with ``shield_horizon`` if ``shielded``."""
     tuners = [tuner, ManualTuner(loop.controller_params.w_df_manual)] + ([ga] if ga else [])
     ev = evaluate(tuners, "paper", loop=loop, shielded=[tuner.name] if shielded else [],
                   shield_horizon=shield_horizon)
-    return targets(ev.rows())
+    return ev.rows()
+
+
+def policy_targets(tuner, loop: ClosedLoop, shielded: bool = False,
+                   shield_horizon: int = 1, ga=None) -> dict:
+    """`targets` of ``tuner`` against the manual W_df of ``loop``'s controller preset on the test
+    table (`policy_rows`); with ``ga`` (a GA tuner) also the objective ≤ GA counts."""
+    return targets(policy_rows(tuner, loop, shielded, shield_horizon, ga))
 
 
 def main() -> int:
@@ -63,12 +85,17 @@ def main() -> int:
     loop = ClosedLoop(controller_params=load_controller_params(args.controller_params))
     out = []
     for run in args.runs:
-        t = policy_targets(PolicyTuner.from_checkpoint(run / "policy.pt"), loop)
-        out.append({"run": str(run), **t})
+        rows = policy_rows(PolicyTuner.from_checkpoint(run / "policy.pt"), loop)
+        t = targets(rows)
+        excess = beta_excess(rows)
+        out.append({"run": str(run), **t, "beta_above_manual_deg": excess})
         print(f"{run}: e_x ≤ manual {t['ex_le_manual']}/{t['n']}, mean ratio "
               f"{t['mean_ex_ratio']:.3f}, β ≤ manual {t['beta_le_manual']}, RMS e_y ≤ manual "
-              f"{t['ey_le_manual']}, wins {t['wins']}, spins {t['spins_where_manual_completes']}")
-    med = {k: statistics.median(o[k] for o in out) for k in out[0] if k not in ("run", "n")}
+              f"{t['ey_le_manual']}, wins {t['wins']}, spins {t['spins_where_manual_completes']}"
+              + (f"; β above manual at {', '.join(f'{c} +{d:.3f}°' for c, d in excess.items())}"
+                 if excess else ""))
+    med = {k: statistics.median(o[k] for o in out) for k in out[0]
+           if k not in ("run", "n", "beta_above_manual_deg")}
     print("median over seeds:", {k: round(v, 3) for k, v in med.items()})
     if args.json is not None:
         args.json.write_text(json.dumps({"controller_params": args.controller_params,
