@@ -71,6 +71,56 @@ def test_objective_terms_by_hand():
         parse_objective_terms("100,10,1")
 
 
+def test_so_far_beta_hinge_by_hand():
+    """``beta_hinge="so_far"``: period j's threshold is the manual run's peak over periods 0 … j
+    (here 0.02, then 0.03, then 0.03 again after a lower period), still divided by B = 0.03; the
+    episode hinge is the objective's own and charges only above B."""
+    ref = Reference([_stats(100.0, 1.0e6, 0.02), _stats(200.0, 1.0e6, 0.03),
+                     _stats(150.0, 1.0e6, 0.01)],
+                    max_abs_ex=200.0, max_abs_beta=0.03, mean_sq_ey=1.0e6)
+    assert [ref.beta_peak_so_far(j) for j in (0, 1, 2, 7)] == [0.02, 0.03, 0.03, 0.03]
+    obj = make_objective("relative", terms=(100.0, 10.0, 0.1))
+    p = _stats(100.0, 1.0e6, 0.025)  # above 0.9 · 0.02 = 0.018, below 0.9 · 0.03 = 0.027
+    assert obj.period_cost(p, 0, ref, "so_far") == pytest.approx(
+        0.25 + 100.0 * (0.025 - 0.018) / 0.03, rel=1e-12)
+    assert obj.period_cost(p, 0, ref) == obj.period_cost(p, 0, ref, "episode") == 0.25
+    for j in (1, 2):  # from the manual peak's period on, both hinges are the same
+        assert obj.period_cost(p, j, ref, "so_far") == obj.period_cost(p, j, ref) == 0.25
+    q = _stats(100.0, 1.0e6, 0.033)
+    assert obj.period_cost(q, 2, ref, "so_far") == pytest.approx(
+        0.25 + 100.0 * (0.033 - 0.027) / 0.03, rel=1e-12)
+    assert obj.period_reward(p, 0, ref, "so_far") == -obj.period_cost(p, 0, ref, "so_far")
+    with pytest.raises(ValueError, match="unknown beta hinge"):
+        obj.period_cost(p, 0, ref, "peak")
+
+
+def test_so_far_hinge_shapes_the_learner_reward_only():
+    """The environment's ``beta_hinge`` changes the reward it returns, never the trajectory; an
+    independent manual run gives the thresholds; the paper's objective refuses it."""
+    cond = {"mu": 0.42, "v0_kmh": 118.0}
+    w = np.array([40.0, 40.0, 160.0, 40.0])
+    envs = [TorqueVectoringEnv(objective="relative", beta_hinge=h) for h in ("episode", "so_far")]
+    for env in envs:
+        env.reset(options=cond)
+    ref = reference_run(ClosedLoop(), 0.42, kmh_to_mps(118.0), "paper", envs[0].duration)
+    obj, differ, done, j = make_objective("relative"), 0, False, 0
+    while not done:
+        (o1, r1, t1, u1, i1), (o2, r2, t2, u2, _) = (env.step(w) for env in envs)
+        assert np.array_equal(o1, o2) and (t1, u1) == (t2, u2)
+        stats = PeriodStats(i1["mean_sq_error"], i1["max_abs_error"], i1["max_abs_beta"], t1)
+        assert r1 == pytest.approx(-obj.period_cost(stats, j, ref), rel=1e-12, abs=1e-12)
+        assert r2 == pytest.approx(-obj.period_cost(stats, j, ref, "so_far"), rel=1e-12,
+                                   abs=1e-12)
+        assert r2 <= r1
+        differ += r2 < r1
+        done, j = t1 or u1, j + 1
+    assert differ > 0  # this schedule's sideslip rises above manual's before manual peaks
+    with pytest.raises(ValueError, match="beyond the paper"):
+        TorqueVectoringEnv(objective="paper", beta_hinge="so_far")
+    with pytest.raises(ValueError, match="unknown beta hinge"):
+        TorqueVectoringEnv(objective="relative", beta_hinge="nope")
+
+
 def test_unknown_objective_is_refused():
     with pytest.raises(ValueError, match="unknown objective"):
         make_objective("nope")

@@ -315,6 +315,29 @@ def test_tv_train_action_cost_follows_the_preset_and_is_recorded(tmp_path, flags
     assert read_extra(out / "policy.pt")["env"]["action_cost"] == cost
 
 
+def test_tv_train_beta_hinge_is_recorded_and_refused_with_the_paper_objective(tmp_path, capsys):
+    """``--beta-hinge so_far`` reaches the environment (the returns differ from the default's on
+    the same seed) and config.json and the policy record it; ``--objective paper`` refuses it
+    with one line."""
+    returns = {}
+    for hinge in ("episode", "so_far"):
+        out = tmp_path / hinge
+        assert run_tv_train(out, "--controller-params", "paper", "--beta-hinge", hinge,
+                             "--duration", "8") == 0
+        assert json.loads((out / "config.json").read_text())["env"]["beta_hinge"] == hinge
+        assert read_extra(out / "policy.pt")["env"]["beta_hinge"] == hinge
+        with open(out / "returns.csv", newline="") as fh:
+            returns[hinge] = [float(r["return"]) for r in csv.DictReader(fh)]
+    default = tmp_path / "default"
+    assert run_tv_train(default, "--controller-params", "paper") == 0
+    assert json.loads((default / "config.json").read_text())["env"]["beta_hinge"] == "episode"
+    assert returns["so_far"] != returns["episode"]
+    capsys.readouterr()
+    assert run_tv_train(tmp_path / "p", "--objective", "paper", "--beta-hinge", "so_far") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["tv train: --beta-hinge applies to the objectives beyond the paper's"]
+
+
 def test_learner_defaults_follow_the_objective():
     """The default objective trains with the seed study's settings, ``paper`` with the paper's
     (DDPGConfig's own defaults); ``tv train`` flags override either, ``random`` = torch init."""

@@ -61,7 +61,7 @@ from tv_bringup.arguments import (
     range_arg,
 )
 from tv_bringup.errors import CliError, reading
-from tv_rl_tuner.env.objective import DEFAULT_OBJECTIVE, OBJECTIVES
+from tv_rl_tuner.env.objective import BETA_HINGES, DEFAULT_OBJECTIVE, OBJECTIVES
 from tv_rl_tuner.env.spaces import (
     OBSERVATIONS,
     layout_of,
@@ -232,6 +232,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "LAMBDA * mean ln(W/W_manual)^2 (default 0.1, with --controller-params "
                         "paper 1, chosen by seed studies; with --objective paper: 0 and nothing "
                         "else allowed)")
+    parser.add_argument("--beta-hinge", choices=BETA_HINGES, default=None,
+                        help="the threshold of the learner reward's sideslip hinge: the manual "
+                        "run's max |beta| over the whole episode (episode, the objective's own) "
+                        "or up to the end of each period (so_far: a rise above manual's "
+                        "sideslip is charged when it happens) (default episode; beyond the "
+                        "paper; not with --objective paper)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -342,6 +348,10 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --action-cost applies to the objectives beyond the paper's",
               file=sys.stderr)
         return 2
+    if getattr(args, "beta_hinge", None) not in (None, "episode") and args.objective == "paper":
+        print("tv train: --beta-hinge applies to the objectives beyond the paper's",
+              file=sys.stderr)
+        return 2
     if args.offline is not None and (args.select_every or args.select_from is not None
                                      or args.keep_candidates):
         print("tv train: --select-every/--select-from/--keep-candidates apply to online "
@@ -392,6 +402,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     from tv_rl_tuner.training.online import (
         check_observation_match,
         default_action_cost,
+        default_beta_hinge,
         make_env,
         train,
     )
@@ -415,6 +426,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     env_kwargs["objective"] = args.objective
     env_kwargs["action_cost"] = default_action_cost(args.objective, args.controller_params) \
         if args.action_cost is None else args.action_cost
+    env_kwargs["beta_hinge"] = default_beta_hinge(args.objective, args.controller_params) \
+        if getattr(args, "beta_hinge", None) is None else args.beta_hinge
     if args.objective_terms is not None:
         from tv_rl_tuner.env.objective import make_objective
 

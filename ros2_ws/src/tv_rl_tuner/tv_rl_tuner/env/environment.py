@@ -48,6 +48,7 @@ from tv_rl_tuner.env.objective import (
     Objective,
     PeriodStats,
     Reference,
+    check_beta_hinge,
     make_objective,
     reference_of,
     reference_run,
@@ -112,7 +113,7 @@ class _Common:
     def _init_common(self, vehicle_params, controller_params, sim_config, scenario, mu_range,
                      v0_kmh_range, duration, reward_weights=ERROR_WEIGHTS,
                      objective: str | Objective = DEFAULT_OBJECTIVE,
-                     action_cost: float = 0.0) -> None:
+                     action_cost: float = 0.0, beta_hinge: str = "episode") -> None:
         self.reward_weights = check_error_weights(reward_weights)
         self.objective = objective if isinstance(objective, Objective) else \
             make_objective(objective, self.reward_weights)
@@ -123,6 +124,9 @@ class _Common:
             raise ValueError(f"action_cost must be a finite number >= 0, got {action_cost}")
         if self.action_cost and self.objective.name == "paper":
             raise ValueError("action_cost applies to the objectives beyond the paper's only")
+        self.beta_hinge = check_beta_hinge(beta_hinge)
+        if self.beta_hinge != "episode" and self.objective.name == "paper":
+            raise ValueError("beta_hinge applies to the objectives beyond the paper's only")
         self.controller_params = controller_params or ControllerParams()
         self._w_manual = np.asarray(self.controller_params.w_df_manual, dtype=np.float64)
         self.sim_config = sim_config or SimConfig()
@@ -190,6 +194,10 @@ class TorqueVectoringEnv(_Common, gym.Env):
             with ``paper``): every period's reward loses λ_a · mean_i ln(W_i / W_manual,i)², so
             weights away from manual must pay for themselves; 0 = none (the env's default).
             The objective itself (`tv eval`, the GA) does not contain it.
+        beta_hinge: the β hinge's threshold in the learner's reward (beyond the paper; not with
+            ``paper``): ``episode`` (default) the manual run's max |β| over the episode, as the
+            objective; ``so_far`` its peak up to the end of the period
+            (`tv_rl_tuner.env.objective.BETA_HINGES`).
         prefetch_reference: after a reset without ``mu``/``v0_kmh`` options, start the manual
             reference run of the next such episode (its conditions drawn from a copy of
             ``np_random``) in a worker thread while this episode runs (``relative`` only; the
@@ -217,13 +225,15 @@ class TorqueVectoringEnv(_Common, gym.Env):
         reward_weights: ArrayLike = ERROR_WEIGHTS,
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
+        beta_hinge: str = "episode",
         prefetch_reference: bool = True,
         observation_layout: str = "pose",
         low_mu_fraction: float = 0.0,
     ) -> None:
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration, reward_weights, objective, action_cost)
+                          v0_kmh_range, duration, reward_weights, objective, action_cost,
+                          beta_hinge)
         self._set_low_mu_fraction(low_mu_fraction)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
         self.loop.set_observation_layout(observation_layout)
@@ -301,7 +311,8 @@ class TorqueVectoringEnv(_Common, gym.Env):
         else:
             stats = PeriodStats(res.mean_sq_error, res.max_abs_error, res.max_abs_beta,
                                 bool(res.terminated))
-            r = self._shaped(self.objective.period_reward(stats, int(res.agent_step), self.ref),
+            r = self._shaped(self.objective.period_reward(stats, int(res.agent_step), self.ref,
+                                                       self.beta_hinge),
                              action)
             terms = {"reward": r, "cost": -r}
         terminated, truncated = bool(res.terminated), bool(res.truncated)
@@ -356,6 +367,7 @@ class BatchTorqueVectoringEnv(_Common):
         reward_weights: ArrayLike = ERROR_WEIGHTS,
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
+        beta_hinge: str = "episode",
         observation_layout: str = "pose",
         low_mu_fraction: float = 0.0,
     ) -> None:
@@ -363,7 +375,8 @@ class BatchTorqueVectoringEnv(_Common):
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
-                          v0_kmh_range, duration, reward_weights, objective, action_cost)
+                          v0_kmh_range, duration, reward_weights, objective, action_cost,
+                          beta_hinge)
         self._set_low_mu_fraction(low_mu_fraction)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
@@ -422,7 +435,8 @@ class BatchTorqueVectoringEnv(_Common):
                 stats = PeriodStats(res.mean_sq_error[i], res.max_abs_error[i],
                                     float(res.max_abs_beta[i]), bool(terminated[i]))
                 rew[i] = self._shaped(
-                    self.objective.period_reward(stats, int(res.agent_step), self.refs[i]), w[i])
+                    self.objective.period_reward(stats, int(res.agent_step), self.refs[i],
+                                                 self.beta_hinge), w[i])
             terms = {"reward": rew, "cost": -rew}
         self.active = active & ~terminated & ~truncated
         info = self._info_base()

@@ -30,6 +30,15 @@ period; it then charged period-to-period noise and ranked policies that beat man
 three metrics below manual — docs/results.md). The paper's reward is 99.9 % ē_y², a term W_df
 barely moves, which is why a policy trained on it trades e_x for a sliver of e_y. At the manual
 weights c_j is the e_x term alone.
+
+``BETA_HINGES`` (beyond the paper; the learner's reward only, `TorqueVectoringEnv` ``beta_hinge``):
+``episode`` is the hinge above, on the manual run's max |β| over the whole episode B; ``so_far``
+puts the manual run's peak up to the end of period j, B_j = max_{k ≤ j} max_k |β_ref|, in B's
+place in the threshold (still divided by B): ``max(0, max_j |β| − (1 − m) B_j) / B``. The last
+period's threshold is B, so a run that never exceeds B_j keeps max |β| ≤ (1 − m) B as well, and a
+rise above manual's sideslip is charged in the period it happens, not only once the run passes
+manual's final peak. `Objective.episode_objective` (what `tv eval` and the GA report) always
+uses ``episode``.
 """
 
 from __future__ import annotations
@@ -53,6 +62,7 @@ EY_WEIGHT = 10.0  # λ_y
 BETA_MARGIN = 0.0  # m
 RELATIVE_TERMS = (HINGE_WEIGHT, EY_WEIGHT, BETA_MARGIN)
 TERMINATION_COST = 50.0
+BETA_HINGES = ("episode", "so_far")
 
 
 @dataclass(frozen=True)
@@ -84,6 +94,10 @@ class Reference:
                    max(float(max(p.max_abs_beta for p in periods)), 1e-9),
                    max(float(np.sum(msq_y * w) / np.sum(w)), 1e-9))
 
+    def beta_peak_so_far(self, j: int) -> float:
+        """B_j: the manual run's max |β| (rad) over its periods 0 … j (the last one beyond)."""
+        return float(max(p.max_abs_beta for p in self.periods[:min(j, len(self.periods) - 1) + 1]))
+
 
 @dataclass(frozen=True)
 class Objective:
@@ -112,21 +126,27 @@ class Objective:
         """The factor that brings this objective's rewards to O(1) for the learner."""
         return 1e-5 if self.name == "paper" else 1.0
 
-    def period_reward(self, stats: PeriodStats, j: int, ref: Reference | None) -> float:
-        """Reward r_j of agent period j (paper units for ``paper``)."""
+    def period_reward(self, stats: PeriodStats, j: int, ref: Reference | None,
+                      beta_hinge: str = "episode") -> float:
+        """Reward r_j of agent period j (paper units for ``paper``); ``beta_hinge`` as for
+        `period_cost`."""
         if self.name == "paper":
             return reward_terms(stats.mean_sq_error, stats.max_abs_error, stats.terminated,
                                 self.error_weights).reward
-        return -self.period_cost(stats, j, ref)
+        return -self.period_cost(stats, j, ref, beta_hinge)
 
-    def period_cost(self, stats: PeriodStats, j: int, ref: Reference | None) -> float:
-        """c_j of the ``relative`` objective (module docstring)."""
+    def period_cost(self, stats: PeriodStats, j: int, ref: Reference | None,
+                    beta_hinge: str = "episode") -> float:
+        """c_j of the ``relative`` objective (module docstring); ``beta_hinge`` ``so_far`` puts
+        the manual run's peak up to period j in the hinge's threshold (`BETA_HINGES`)."""
         if ref is None:
             raise ValueError("the relative objective needs the episode's manual reference run")
         r = ref.periods[min(j, len(ref.periods) - 1)]
         hinge_weight, ey_weight, margin = self.terms
+        peak = ref.max_abs_beta if check_beta_hinge(beta_hinge) == "episode" \
+            else ref.beta_peak_so_far(j)
         cost = (stats.max_abs_error[0] / ref.max_abs_ex) ** 2
-        cost += hinge_weight * max(0.0, stats.max_abs_beta - (1.0 - margin) * ref.max_abs_beta) \
+        cost += hinge_weight * max(0.0, stats.max_abs_beta - (1.0 - margin) * peak) \
             / ref.max_abs_beta
         cost += ey_weight * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
         if stats.terminated:
@@ -136,6 +156,13 @@ class Objective:
     def episode_objective(self, periods: list[PeriodStats], ref: Reference | None) -> float:
         """The episode's value under this objective, lower is better: −Σ r_j."""
         return float(-sum(self.period_reward(p, j, ref) for j, p in enumerate(periods)))
+
+
+def check_beta_hinge(name: str) -> str:
+    """``name`` if it is one of `BETA_HINGES`, else ValueError."""
+    if name not in BETA_HINGES:
+        raise ValueError(f"unknown beta hinge {name!r}; known: {', '.join(BETA_HINGES)}")
+    return name
 
 
 def check_objective_terms(terms: ArrayLike) -> tuple[float, float, float]:

@@ -161,6 +161,19 @@ def default_huber_delta(objective: str, preset: str) -> float:
     return plain if objective == "paper" else STUDY_HUBER_DELTA.get(str(preset), plain)
 
 
+#: The β hinge of the learner's reward per controller preset for the objectives beyond the
+#: paper's (``tv train --beta-hinge``, `tv_rl_tuner.env.objective.BETA_HINGES`); presets not
+#: listed keep ``episode``, the objective's own hinge.
+STUDY_BETA_HINGE: dict[str, str] = {}
+
+
+def default_beta_hinge(objective: str, preset: str) -> str:
+    """``tv train``'s β hinge for ``objective`` and controller ``preset`` (a name or a YAML
+    path): ``episode`` for the paper's objective and presets not studied, else
+    `STUDY_BETA_HINGE`'s."""
+    return "episode" if objective == "paper" else STUDY_BETA_HINGE.get(str(preset), "episode")
+
+
 def default_action_cost(objective: str = DEFAULT_OBJECTIVE, preset: str = "") -> float:
     """``tv train``'s action cost for ``objective`` and controller ``preset`` (a name or a YAML
     path; "" none): 0 for the ``paper`` objective, else `STUDY_ACTION_COST_BY_PRESET`'s for the
@@ -285,6 +298,7 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
             "max_episode_steps": env.max_episode_steps,
             "reward_weights": list(env.reward_weights), "objective": env.objective.name,
             "objective_terms": list(env.objective.terms), "action_cost": env.action_cost,
+            "beta_hinge": env.beta_hinge,
             "observation_layout": env.loop.observation_layout,
             "low_mu_fraction": env.low_mu_fraction}
 
