@@ -316,9 +316,9 @@ def test_tv_train_action_cost_follows_the_preset_and_is_recorded(tmp_path, flags
 
 
 def test_tv_train_beta_hinge_is_recorded_and_refused_with_the_paper_objective(tmp_path, capsys):
-    """``--beta-hinge so_far`` reaches the environment (the returns differ from the default's on
-    the same seed) and config.json and the policy record it; ``--objective paper`` refuses it
-    with one line."""
+    """``--beta-hinge`` reaches the environment (so_far's returns differ from episode's on the
+    same seed), config.json and the policy record it, the default follows the preset (so_far
+    with ``paper``, episode with ``envelope``); ``--objective paper`` refuses it in one line."""
     returns = {}
     for hinge in ("episode", "so_far"):
         out = tmp_path / hinge
@@ -328,9 +328,11 @@ def test_tv_train_beta_hinge_is_recorded_and_refused_with_the_paper_objective(tm
         assert read_extra(out / "policy.pt")["env"]["beta_hinge"] == hinge
         with open(out / "returns.csv", newline="") as fh:
             returns[hinge] = [float(r["return"]) for r in csv.DictReader(fh)]
-    default = tmp_path / "default"
-    assert run_tv_train(default, "--controller-params", "paper") == 0
-    assert json.loads((default / "config.json").read_text())["env"]["beta_hinge"] == "episode"
+    for flags, hinge in ((("--controller-params", "paper"), "so_far"),  # its study's (s. 21)
+                         ((), "episode")):  # envelope, not studied
+        default = tmp_path / f"default-{hinge}"
+        assert run_tv_train(default, *flags) == 0
+        assert json.loads((default / "config.json").read_text())["env"]["beta_hinge"] == hinge
     assert returns["so_far"] != returns["episode"]
     capsys.readouterr()
     assert run_tv_train(tmp_path / "p", "--objective", "paper", "--beta-hinge", "so_far") == 2

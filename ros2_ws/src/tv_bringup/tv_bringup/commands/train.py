@@ -236,8 +236,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the threshold of the learner reward's sideslip hinge: the manual "
                         "run's max |beta| over the whole episode (episode, the objective's own) "
                         "or up to the end of each period (so_far: a rise above manual's "
-                        "sideslip is charged when it happens) (default episode; beyond the "
-                        "paper; not with --objective paper)")
+                        "sideslip is charged when it happens) (default so_far with "
+                        "--controller-params paper, chosen by the seed study; else episode; "
+                        "beyond the paper; not with --objective paper)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -499,9 +500,9 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         print(f"  {name}: {path}", file=sys.stderr)
     if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
         print("note: with the paper preset this objective trains unreliable policies (seed "
-              "study: median 17.5 of 20 validation conditions won, the worst seed 1; "
-              "docs/results.md); the recommended set-up is tv train's default "
-              "(--controller-params envelope)", file=sys.stderr)
+              "study, session 21: median 69 of the four validation sets' 80 conditions won, "
+              "the worst seed 24; docs/results.md); the recommended set-up is tv train's "
+              "default (--controller-params envelope)", file=sys.stderr)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)

@@ -162,9 +162,13 @@ def default_huber_delta(objective: str, preset: str) -> float:
 
 
 #: The β hinge of the learner's reward per controller preset for the objectives beyond the
-#: paper's (``tv train --beta-hinge``, `tv_rl_tuner.env.objective.BETA_HINGES`); presets not
-#: listed keep ``episode``, the objective's own hinge.
-STUDY_BETA_HINGE: dict[str, str] = {}
+#: paper's (``tv train --beta-hinge``, `tv_rl_tuner.env.objective.BETA_HINGES`), from the
+#: session-21 seed study (docs/results.md, "Adopted (session 21): the β hinge on the manual
+#: run's peak so far"; rule docs/study/beta_hinge_paper_rule.txt): with ``paper`` ``so_far``
+#: over 20 seeds 69 [24 … 80] of the four validation sets' 80 wins against 66.5 [26 … 79] with
+#: ``episode`` (paired 10 more, 9 fewer). Presets not listed keep ``episode``, the objective's
+#: own hinge.
+STUDY_BETA_HINGE: dict[str, str] = {"paper": "so_far"}
 
 
 def default_beta_hinge(objective: str, preset: str) -> str:
