@@ -92,11 +92,20 @@ def test_so_far_beta_hinge_by_hand():
     assert obj.period_reward(p, 0, ref, "so_far") == -obj.period_cost(p, 0, ref, "so_far")
     with pytest.raises(ValueError, match="unknown beta hinge"):
         obj.period_cost(p, 0, ref, "peak")
+    # beta_step C: + C in every period above the hinge's threshold, nothing at or below it
+    assert obj.period_cost(p, 0, ref, "so_far", 3.0) == pytest.approx(
+        obj.period_cost(p, 0, ref, "so_far") + 3.0, rel=1e-12)
+    assert obj.period_cost(p, 0, ref, "episode", 3.0) == 0.25  # below 0.9 B: no step
+    assert obj.period_cost(q, 2, ref, "episode", 3.0) == pytest.approx(
+        obj.period_cost(q, 2, ref) + 3.0, rel=1e-12)
+    at = _stats(100.0, 1.0e6, 0.9 * 0.03)  # exactly at the threshold: neither hinge nor step
+    assert obj.period_cost(at, 2, ref, "episode", 3.0) == pytest.approx(0.25, rel=1e-12)
 
 
 def test_so_far_hinge_shapes_the_learner_reward_only():
-    """The environment's ``beta_hinge`` changes the reward it returns, never the trajectory; an
-    independent manual run gives the thresholds; the paper's objective refuses it."""
+    """The environment's ``beta_hinge`` and ``beta_step`` change the reward it returns, never
+    the trajectory; an independent manual run gives the thresholds; the paper's objective
+    refuses both."""
     cond = {"mu": 0.42, "v0_kmh": 118.0}
     w = np.array([40.0, 40.0, 160.0, 40.0])
     envs = [TorqueVectoringEnv(objective="relative", beta_hinge=h) for h in ("episode", "so_far")]
@@ -115,8 +124,23 @@ def test_so_far_hinge_shapes_the_learner_reward_only():
         differ += r2 < r1
         done, j = t1 or u1, j + 1
     assert differ > 0  # this schedule's sideslip rises above manual's before manual peaks
+    stepped = TorqueVectoringEnv(objective="relative", beta_hinge="so_far", beta_step=2.0)
+    stepped.reset(options=cond)
+    envs[1].reset(options=cond)
+    done, over = False, 0
+    while not done:
+        (_, r1, t1, u1, i1), (_, r2, *_) = envs[1].step(w), stepped.step(w)
+        if r2 != r1:
+            assert r2 == pytest.approx(r1 - 2.0, rel=1e-12)
+            over += 1
+        done = t1 or u1
+    assert over > 0
     with pytest.raises(ValueError, match="beyond the paper"):
         TorqueVectoringEnv(objective="paper", beta_hinge="so_far")
+    with pytest.raises(ValueError, match="beyond the paper"):
+        TorqueVectoringEnv(objective="paper", beta_step=1.0)
+    with pytest.raises(ValueError, match="beta_step"):
+        TorqueVectoringEnv(objective="relative", beta_step=float("nan"))
     with pytest.raises(ValueError, match="unknown beta hinge"):
         TorqueVectoringEnv(objective="relative", beta_hinge="nope")
 

@@ -315,7 +315,8 @@ def test_tv_train_action_cost_follows_the_preset_and_is_recorded(tmp_path, flags
     assert read_extra(out / "policy.pt")["env"]["action_cost"] == cost
 
 
-def test_tv_train_beta_hinge_is_recorded_and_refused_with_the_paper_objective(tmp_path, capsys):
+def test_tv_train_beta_hinge_and_step_are_recorded_and_refused_with_the_paper_objective(
+        tmp_path, capsys):
     """``--beta-hinge`` reaches the environment (so_far's returns differ from episode's on the
     same seed), config.json and the policy record it, the default follows the preset (so_far
     with ``paper``, episode with ``envelope``); ``--objective paper`` refuses it in one line."""
@@ -334,10 +335,18 @@ def test_tv_train_beta_hinge_is_recorded_and_refused_with_the_paper_objective(tm
         assert run_tv_train(default, *flags) == 0
         assert json.loads((default / "config.json").read_text())["env"]["beta_hinge"] == hinge
     assert returns["so_far"] != returns["episode"]
-    capsys.readouterr()
-    assert run_tv_train(tmp_path / "p", "--objective", "paper", "--beta-hinge", "so_far") == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["tv train: --beta-hinge applies to the objectives beyond the paper's"]
+    stepped = tmp_path / "step"
+    assert run_tv_train(stepped, "--controller-params", "paper", "--beta-step", "2",
+                        "--duration", "8") == 0
+    assert json.loads((stepped / "config.json").read_text())["env"]["beta_step"] == 2.0
+    assert json.loads((tmp_path / "so_far" / "config.json").read_text())["env"]["beta_step"] == 0
+    with open(stepped / "returns.csv", newline="") as fh:
+        assert [float(r["return"]) for r in csv.DictReader(fh)] != returns["so_far"]
+    for flag, value in (("--beta-hinge", "so_far"), ("--beta-step", "1")):
+        capsys.readouterr()
+        assert run_tv_train(tmp_path / "p", "--objective", "paper", flag, value) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"tv train: {flag} applies to the objectives beyond the paper's"]
 
 
 def test_learner_defaults_follow_the_objective():

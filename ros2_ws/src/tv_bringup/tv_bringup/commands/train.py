@@ -239,6 +239,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "sideslip is charged when it happens) (default so_far with "
                         "--controller-params paper, chosen by the seed study; else episode; "
                         "beyond the paper; not with --objective paper)")
+    parser.add_argument("--beta-step", type=nonnegative_float, default=0.0, metavar="C",
+                        help="a fixed cost C added to the learner's reward in every period whose "
+                        "max |beta| is above the sideslip hinge's threshold, so that a small "
+                        "excess costs at least C (default 0: none; beyond the paper; not with "
+                        "--objective paper)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -353,6 +358,10 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --beta-hinge applies to the objectives beyond the paper's",
               file=sys.stderr)
         return 2
+    if getattr(args, "beta_step", 0.0) and args.objective == "paper":
+        print("tv train: --beta-step applies to the objectives beyond the paper's",
+              file=sys.stderr)
+        return 2
     if args.offline is not None and (args.select_every or args.select_from is not None
                                      or args.keep_candidates):
         print("tv train: --select-every/--select-from/--keep-candidates apply to online "
@@ -429,6 +438,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         if args.action_cost is None else args.action_cost
     env_kwargs["beta_hinge"] = default_beta_hinge(args.objective, args.controller_params) \
         if getattr(args, "beta_hinge", None) is None else args.beta_hinge
+    env_kwargs["beta_step"] = getattr(args, "beta_step", 0.0)
     if args.objective_terms is not None:
         from tv_rl_tuner.env.objective import make_objective
 

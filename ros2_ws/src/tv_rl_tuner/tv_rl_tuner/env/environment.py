@@ -113,7 +113,8 @@ class _Common:
     def _init_common(self, vehicle_params, controller_params, sim_config, scenario, mu_range,
                      v0_kmh_range, duration, reward_weights=ERROR_WEIGHTS,
                      objective: str | Objective = DEFAULT_OBJECTIVE,
-                     action_cost: float = 0.0, beta_hinge: str = "episode") -> None:
+                     action_cost: float = 0.0, beta_hinge: str = "episode",
+                     beta_step: float = 0.0) -> None:
         self.reward_weights = check_error_weights(reward_weights)
         self.objective = objective if isinstance(objective, Objective) else \
             make_objective(objective, self.reward_weights)
@@ -127,6 +128,11 @@ class _Common:
         self.beta_hinge = check_beta_hinge(beta_hinge)
         if self.beta_hinge != "episode" and self.objective.name == "paper":
             raise ValueError("beta_hinge applies to the objectives beyond the paper's only")
+        self.beta_step = float(beta_step)
+        if not (np.isfinite(self.beta_step) and self.beta_step >= 0.0):
+            raise ValueError(f"beta_step must be a finite number >= 0, got {beta_step}")
+        if self.beta_step and self.objective.name == "paper":
+            raise ValueError("beta_step applies to the objectives beyond the paper's only")
         self.controller_params = controller_params or ControllerParams()
         self._w_manual = np.asarray(self.controller_params.w_df_manual, dtype=np.float64)
         self.sim_config = sim_config or SimConfig()
@@ -198,6 +204,8 @@ class TorqueVectoringEnv(_Common, gym.Env):
             ``paper``): ``episode`` (default) the manual run's max |β| over the episode, as the
             objective; ``so_far`` its peak up to the end of the period
             (`tv_rl_tuner.env.objective.BETA_HINGES`).
+        beta_step: C ≥ 0 added to the cost of every period above the β hinge's threshold
+            (beyond the paper; not with ``paper``; 0 = none, the default).
         prefetch_reference: after a reset without ``mu``/``v0_kmh`` options, start the manual
             reference run of the next such episode (its conditions drawn from a copy of
             ``np_random``) in a worker thread while this episode runs (``relative`` only; the
@@ -226,6 +234,7 @@ class TorqueVectoringEnv(_Common, gym.Env):
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
         beta_hinge: str = "episode",
+        beta_step: float = 0.0,
         prefetch_reference: bool = True,
         observation_layout: str = "pose",
         low_mu_fraction: float = 0.0,
@@ -233,7 +242,7 @@ class TorqueVectoringEnv(_Common, gym.Env):
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost,
-                          beta_hinge)
+                          beta_hinge, beta_step)
         self._set_low_mu_fraction(low_mu_fraction)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
         self.loop.set_observation_layout(observation_layout)
@@ -312,7 +321,7 @@ class TorqueVectoringEnv(_Common, gym.Env):
             stats = PeriodStats(res.mean_sq_error, res.max_abs_error, res.max_abs_beta,
                                 bool(res.terminated))
             r = self._shaped(self.objective.period_reward(stats, int(res.agent_step), self.ref,
-                                                       self.beta_hinge),
+                                                       self.beta_hinge, self.beta_step),
                              action)
             terms = {"reward": r, "cost": -r}
         terminated, truncated = bool(res.terminated), bool(res.truncated)
@@ -368,6 +377,7 @@ class BatchTorqueVectoringEnv(_Common):
         objective: str | Objective = DEFAULT_OBJECTIVE,
         action_cost: float = 0.0,
         beta_hinge: str = "episode",
+        beta_step: float = 0.0,
         observation_layout: str = "pose",
         low_mu_fraction: float = 0.0,
     ) -> None:
@@ -376,7 +386,7 @@ class BatchTorqueVectoringEnv(_Common):
         self.num_envs = int(num_envs)
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost,
-                          beta_hinge)
+                          beta_hinge, beta_step)
         self._set_low_mu_fraction(low_mu_fraction)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
@@ -436,7 +446,7 @@ class BatchTorqueVectoringEnv(_Common):
                                     float(res.max_abs_beta[i]), bool(terminated[i]))
                 rew[i] = self._shaped(
                     self.objective.period_reward(stats, int(res.agent_step), self.refs[i],
-                                                 self.beta_hinge), w[i])
+                                                 self.beta_hinge, self.beta_step), w[i])
             terms = {"reward": rew, "cost": -rew}
         self.active = active & ~terminated & ~truncated
         info = self._info_base()

@@ -37,8 +37,11 @@ puts the manual run's peak up to the end of period j, B_j = max_{k ≤ j} max_k 
 place in the threshold (still divided by B): ``max(0, max_j |β| − (1 − m) B_j) / B``. The last
 period's threshold is B, so a run that never exceeds B_j keeps max |β| ≤ (1 − m) B as well, and a
 rise above manual's sideslip is charged in the period it happens, not only once the run passes
-manual's final peak. `Objective.episode_objective` (what `tv eval` and the GA report) always
-uses ``episode``.
+manual's final peak. A ``beta_step`` C > 0 (beyond the paper; the learner's reward only) adds a
+fixed C to every period whose max |β| is above the hinge's threshold, so that a small excess
+costs at least C per period instead of an amount proportional to it.
+`Objective.episode_objective` (what `tv eval` and the GA report) always uses ``episode`` and no
+step.
 """
 
 from __future__ import annotations
@@ -127,18 +130,19 @@ class Objective:
         return 1e-5 if self.name == "paper" else 1.0
 
     def period_reward(self, stats: PeriodStats, j: int, ref: Reference | None,
-                      beta_hinge: str = "episode") -> float:
-        """Reward r_j of agent period j (paper units for ``paper``); ``beta_hinge`` as for
-        `period_cost`."""
+                      beta_hinge: str = "episode", beta_step: float = 0.0) -> float:
+        """Reward r_j of agent period j (paper units for ``paper``); ``beta_hinge`` and
+        ``beta_step`` as for `period_cost`."""
         if self.name == "paper":
             return reward_terms(stats.mean_sq_error, stats.max_abs_error, stats.terminated,
                                 self.error_weights).reward
-        return -self.period_cost(stats, j, ref, beta_hinge)
+        return -self.period_cost(stats, j, ref, beta_hinge, beta_step)
 
     def period_cost(self, stats: PeriodStats, j: int, ref: Reference | None,
-                    beta_hinge: str = "episode") -> float:
+                    beta_hinge: str = "episode", beta_step: float = 0.0) -> float:
         """c_j of the ``relative`` objective (module docstring); ``beta_hinge`` ``so_far`` puts
-        the manual run's peak up to period j in the hinge's threshold (`BETA_HINGES`)."""
+        the manual run's peak up to period j in the hinge's threshold (`BETA_HINGES`);
+        ``beta_step`` is added when the period's max |β| is above that threshold."""
         if ref is None:
             raise ValueError("the relative objective needs the episode's manual reference run")
         r = ref.periods[min(j, len(ref.periods) - 1)]
@@ -146,8 +150,10 @@ class Objective:
         peak = ref.max_abs_beta if check_beta_hinge(beta_hinge) == "episode" \
             else ref.beta_peak_so_far(j)
         cost = (stats.max_abs_error[0] / ref.max_abs_ex) ** 2
-        cost += hinge_weight * max(0.0, stats.max_abs_beta - (1.0 - margin) * peak) \
-            / ref.max_abs_beta
+        excess = stats.max_abs_beta - (1.0 - margin) * peak
+        cost += hinge_weight * max(0.0, excess) / ref.max_abs_beta
+        if beta_step and excess > 0.0:
+            cost += beta_step
         cost += ey_weight * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
         if stats.terminated:
             cost += TERMINATION_COST

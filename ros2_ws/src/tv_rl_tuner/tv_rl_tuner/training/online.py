@@ -302,7 +302,7 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
             "max_episode_steps": env.max_episode_steps,
             "reward_weights": list(env.reward_weights), "objective": env.objective.name,
             "objective_terms": list(env.objective.terms), "action_cost": env.action_cost,
-            "beta_hinge": env.beta_hinge,
+            "beta_hinge": env.beta_hinge, "beta_step": env.beta_step,
             "observation_layout": env.loop.observation_layout,
             "low_mu_fraction": env.low_mu_fraction}
 

@@ -1,0 +1,106 @@
+#!/usr/bin/env python3
+"""Where trained policies lose on max |β|, does the objective prefer the trade? On one validation
+set (`edge_validation.all_sets`; never the test table), for every run of a sweep folder and every
+condition where the policy's max |β| is above the manual run's: the episode's relative objective
+of the policy's run against the manual run's (the same condition; lower is better), its three
+parts (e_x term, β hinge, e_y term), and the number of periods above manual's max |β|.
+
+A trade the objective *prefers* (policy objective below manual's) is the objective's doing: its
+β hinge is linear, so a small excess costs less than the e_x it buys. One it *rejects* is the
+learner's. Also: for a fixed extra cost C per period above manual's peak (``--step``), how many
+of the preferred trades it would turn into rejected ones.
+
+Usage: ``python scripts/beta_trades.py SWEEP_FOLDER --controller-params paper
+[--set validation_low_mu] [--step 1 3] [--json P]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+from edge_validation import all_sets, runs_below
+from tqdm import tqdm
+
+from tv_controller.closed_loop import ClosedLoop
+from tv_controller.params import load_controller_params
+from tv_rl_tuner.env.objective import Reference, make_objective, trace_periods
+from tv_rl_tuner.evaluation.evaluate import run_tuner
+from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
+
+
+def objective_parts(periods, ref: Reference, objective) -> dict:
+    """The relative objective's three sums over an episode's periods (see its docstring)."""
+    hinge_weight, ey_weight, margin = objective.terms
+    ex = hinge = ey = 0.0
+    for j, p in enumerate(periods):
+        r = ref.periods[min(j, len(ref.periods) - 1)]
+        ex += (p.max_abs_error[0] / ref.max_abs_ex) ** 2
+        hinge += hinge_weight * max(0.0, p.max_abs_beta - (1.0 - margin) * ref.max_abs_beta) \
+            / ref.max_abs_beta
+        ey += ey_weight * (p.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
+    return {"ex": ex, "hinge": hinge, "ey": ey}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--controller-params", default="paper")
+    ap.add_argument("--set", default="validation_low_mu", choices=sorted(all_sets()))
+    ap.add_argument("--step", type=float, nargs="*", default=[1.0, 2.0, 3.0, 5.0])
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    cp = load_controller_params(args.controller_params)
+    loop = ClosedLoop(controller_params=cp)
+    objective = make_objective("relative")
+    conds = all_sets()[args.set]
+    manual = []
+    for cond in conds:
+        trace, metrics = run_tuner(loop, ManualTuner(cp.w_df_manual), cond)
+        manual.append((Reference.from_periods(*trace_periods(trace, loop.steps_per_agent)),
+                       metrics))
+    trades = []
+    for policy in tqdm(runs_below(args.folder), unit="run"):
+        tuner = PolicyTuner.from_checkpoint(policy)
+        for cond, (ref, ref_metrics) in zip(conds, manual, strict=True):
+            trace, metrics = run_tuner(loop, tuner, cond)
+            dbeta = metrics.max_abs_beta_deg - ref_metrics.max_abs_beta_deg
+            if dbeta <= 0:
+                continue
+            periods, _ = trace_periods(trace, loop.steps_per_agent)
+            trades.append({"run": str(policy.parent), "mu": cond.mu, "v0_kmh": cond.v0_kmh,
+                           "dbeta_deg": dbeta,
+                           "objective": objective.episode_objective(periods, ref),
+                           "objective_manual": objective.episode_objective(ref.periods, ref),
+                           **objective_parts(periods, ref, objective),
+                           "periods_over": sum(p.max_abs_beta > ref.max_abs_beta
+                                               for p in periods)})
+    preferred = [t for t in trades if t["objective"] < t["objective_manual"]]
+    gains = [t["objective_manual"] - t["objective"] for t in preferred]
+    out = {"folder": str(args.folder), "set": args.set, "controller_params": args.controller_params,
+           "trades": len(trades), "preferred": len(preferred),
+           "rejected": len(trades) - len(preferred),
+           "preferred_dbeta_deg_median": statistics.median(t["dbeta_deg"] for t in preferred)
+           if preferred else None,
+           "preferred_gain_median": statistics.median(gains) if gains else None,
+           "preferred_gain_max": max(gains) if gains else None,
+           "turned_by_step": {str(c): sum(g < t["periods_over"] * c
+                                          for g, t in zip(gains, preferred, strict=True))
+                              for c in args.step},
+           "rows": trades}
+    median_dbeta = out["preferred_dbeta_deg_median"] or 0.0
+    print(f"{args.set}: {len(trades)} conditions above manual's max |β| over the runs; the "
+          f"objective prefers {len(preferred)} (median +{median_dbeta:.3f}°, "
+          f"objective gain median {out['preferred_gain_median'] or 0:.2f}, max "
+          f"{out['preferred_gain_max'] or 0:.2f}), rejects {out['rejected']}; a step C per "
+          f"period over would turn {out['turned_by_step']} of the preferred")
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
