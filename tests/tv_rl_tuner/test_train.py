@@ -317,9 +317,10 @@ def test_tv_train_action_cost_follows_the_preset_and_is_recorded(tmp_path, flags
 
 def test_tv_train_beta_hinge_and_step_are_recorded_and_refused_with_the_paper_objective(
         tmp_path, capsys):
-    """``--beta-hinge`` reaches the environment (so_far's returns differ from episode's on the
-    same seed), config.json and the policy record it, the default follows the preset (so_far
-    with ``paper``, episode with ``envelope``); ``--objective paper`` refuses it in one line."""
+    """``--beta-hinge`` and ``--beta-step`` reach the environment (other returns on the same
+    seed), config.json and the policy record them, the defaults follow the preset (so_far and 1
+    with ``paper``, episode and 0 with ``envelope`` and the paper's objective); ``--objective
+    paper`` refuses either in one line."""
     returns = {}
     for hinge in ("episode", "so_far"):
         out = tmp_path / hinge
@@ -329,17 +330,20 @@ def test_tv_train_beta_hinge_and_step_are_recorded_and_refused_with_the_paper_ob
         assert read_extra(out / "policy.pt")["env"]["beta_hinge"] == hinge
         with open(out / "returns.csv", newline="") as fh:
             returns[hinge] = [float(r["return"]) for r in csv.DictReader(fh)]
-    for flags, hinge in ((("--controller-params", "paper"), "so_far"),  # its study's (s. 21)
-                         ((), "episode")):  # envelope, not studied
-        default = tmp_path / f"default-{hinge}"
+    for flags, hinge, step in ((("--controller-params", "paper"), "so_far", 1.0),  # studies
+                               ((), "episode", 0.0),  # envelope, not studied
+                               (("--controller-params", "paper", "--objective", "paper"),
+                                "episode", 0.0)):  # the paper's reward has no hinge
+        default = tmp_path / f"default-{hinge}-{step}"
         assert run_tv_train(default, *flags) == 0
-        assert json.loads((default / "config.json").read_text())["env"]["beta_hinge"] == hinge
+        env = json.loads((default / "config.json").read_text())["env"]
+        assert (env["beta_hinge"], env["beta_step"]) == (hinge, step)
     assert returns["so_far"] != returns["episode"]
     stepped = tmp_path / "step"
-    assert run_tv_train(stepped, "--controller-params", "paper", "--beta-step", "2",
+    assert run_tv_train(stepped, "--controller-params", "paper", "--beta-step", "0",
                         "--duration", "8") == 0
-    assert json.loads((stepped / "config.json").read_text())["env"]["beta_step"] == 2.0
-    assert json.loads((tmp_path / "so_far" / "config.json").read_text())["env"]["beta_step"] == 0
+    assert json.loads((stepped / "config.json").read_text())["env"]["beta_step"] == 0.0
+    assert json.loads((tmp_path / "so_far" / "config.json").read_text())["env"]["beta_step"] == 1
     with open(stepped / "returns.csv", newline="") as fh:
         assert [float(r["return"]) for r in csv.DictReader(fh)] != returns["so_far"]
     for flag, value in (("--beta-hinge", "so_far"), ("--beta-step", "1")):

@@ -239,11 +239,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "sideslip is charged when it happens) (default so_far with "
                         "--controller-params paper, chosen by the seed study; else episode; "
                         "beyond the paper; not with --objective paper)")
-    parser.add_argument("--beta-step", type=nonnegative_float, default=0.0, metavar="C",
+    parser.add_argument("--beta-step", type=nonnegative_float, default=None, metavar="C",
                         help="a fixed cost C added to the learner's reward in every period whose "
                         "max |beta| is above the sideslip hinge's threshold, so that a small "
-                        "excess costs at least C (default 0: none; beyond the paper; not with "
-                        "--objective paper)")
+                        "excess costs at least C (default 1 with --controller-params paper, "
+                        "chosen by the seed study; else 0: none; beyond the paper; with "
+                        "--objective paper: 0 and nothing else allowed)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -358,7 +359,7 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --beta-hinge applies to the objectives beyond the paper's",
               file=sys.stderr)
         return 2
-    if getattr(args, "beta_step", 0.0) and args.objective == "paper":
+    if getattr(args, "beta_step", None) and args.objective == "paper":
         print("tv train: --beta-step applies to the objectives beyond the paper's",
               file=sys.stderr)
         return 2
@@ -413,6 +414,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         check_observation_match,
         default_action_cost,
         default_beta_hinge,
+        default_beta_step,
         make_env,
         train,
     )
@@ -438,7 +440,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         if args.action_cost is None else args.action_cost
     env_kwargs["beta_hinge"] = default_beta_hinge(args.objective, args.controller_params) \
         if getattr(args, "beta_hinge", None) is None else args.beta_hinge
-    env_kwargs["beta_step"] = getattr(args, "beta_step", 0.0)
+    env_kwargs["beta_step"] = default_beta_step(args.objective, args.controller_params) \
+        if getattr(args, "beta_step", None) is None else args.beta_step
     if args.objective_terms is not None:
         from tv_rl_tuner.env.objective import make_objective
 
@@ -510,8 +513,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         print(f"  {name}: {path}", file=sys.stderr)
     if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
         print("note: with the paper preset this objective trains unreliable policies (seed "
-              "study, session 21: median 69 of the four validation sets' 80 conditions won, "
-              "the worst seed 24; docs/results.md); the recommended set-up is tv train's "
+              "study, session 21: median 73 of the four validation sets' 80 conditions won, "
+              "the worst seed 47; docs/results.md); the recommended set-up is tv train's "
               "default (--controller-params envelope)", file=sys.stderr)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "

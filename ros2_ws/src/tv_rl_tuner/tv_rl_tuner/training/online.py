@@ -171,6 +171,21 @@ def default_huber_delta(objective: str, preset: str) -> float:
 STUDY_BETA_HINGE: dict[str, str] = {"paper": "so_far"}
 
 
+#: The fixed step cost above the β hinge's threshold in the learner's reward per controller
+#: preset for the objectives beyond the paper's (``tv train --beta-step``), from the session-21
+#: seed study (docs/results.md, "Adopted (session 21): a step cost above the β threshold"; rule
+#: docs/study/beta_step_paper_rule.txt): with ``paper`` C = 1 over 20 seeds 73 [47 … 80] of the
+#: four validation sets' 80 wins against 69 [24 … 80] without (paired 13 more, 7 fewer) and 59.5
+#: [0 … 79] with C = 3. Presets not listed: 0 (none).
+STUDY_BETA_STEP: dict[str, float] = {"paper": 1.0}
+
+
+def default_beta_step(objective: str, preset: str) -> float:
+    """``tv train``'s β step for ``objective`` and controller ``preset`` (a name or a YAML path):
+    0 for the paper's objective and presets not studied, else `STUDY_BETA_STEP`'s."""
+    return 0.0 if objective == "paper" else STUDY_BETA_STEP.get(str(preset), 0.0)
+
+
 def default_beta_hinge(objective: str, preset: str) -> str:
     """``tv train``'s β hinge for ``objective`` and controller ``preset`` (a name or a YAML
     path): ``episode`` for the paper's objective and presets not studied, else
