@@ -16,6 +16,7 @@ from tv_rl_tuner.env.objective import (
     EY_WEIGHT,
     HINGE_WEIGHT,
     TERMINATION_COST,
+    LearnerTerms,
     PeriodStats,
     Reference,
     make_objective,
@@ -71,6 +72,9 @@ def test_objective_terms_by_hand():
         parse_objective_terms("100,10,1")
 
 
+SO_FAR = LearnerTerms("so_far")
+
+
 def test_so_far_beta_hinge_by_hand():
     """``beta_hinge="so_far"``: period j's threshold is the manual run's peak over periods 0 … j
     (here 0.02, then 0.03, then 0.03 again after a lower period), still divided by B = 0.03; the
@@ -81,25 +85,34 @@ def test_so_far_beta_hinge_by_hand():
     assert [ref.beta_peak_so_far(j) for j in (0, 1, 2, 7)] == [0.02, 0.03, 0.03, 0.03]
     obj = make_objective("relative", terms=(100.0, 10.0, 0.1))
     p = _stats(100.0, 1.0e6, 0.025)  # above 0.9 · 0.02 = 0.018, below 0.9 · 0.03 = 0.027
-    assert obj.period_cost(p, 0, ref, "so_far") == pytest.approx(
+    assert obj.period_cost(p, 0, ref, SO_FAR) == pytest.approx(
         0.25 + 100.0 * (0.025 - 0.018) / 0.03, rel=1e-12)
-    assert obj.period_cost(p, 0, ref) == obj.period_cost(p, 0, ref, "episode") == 0.25
+    assert obj.period_cost(p, 0, ref) == obj.period_cost(p, 0, ref, LearnerTerms()) == 0.25
     for j in (1, 2):  # from the manual peak's period on, both hinges are the same
-        assert obj.period_cost(p, j, ref, "so_far") == obj.period_cost(p, j, ref) == 0.25
+        assert obj.period_cost(p, j, ref, SO_FAR) == obj.period_cost(p, j, ref) == 0.25
     q = _stats(100.0, 1.0e6, 0.033)
-    assert obj.period_cost(q, 2, ref, "so_far") == pytest.approx(
+    assert obj.period_cost(q, 2, ref, SO_FAR) == pytest.approx(
         0.25 + 100.0 * (0.033 - 0.027) / 0.03, rel=1e-12)
-    assert obj.period_reward(p, 0, ref, "so_far") == -obj.period_cost(p, 0, ref, "so_far")
+    assert obj.period_reward(p, 0, ref, SO_FAR) == -obj.period_cost(p, 0, ref, SO_FAR)
     with pytest.raises(ValueError, match="unknown beta hinge"):
-        obj.period_cost(p, 0, ref, "peak")
+        LearnerTerms("peak")
     # beta_step C: + C in every period above the hinge's threshold, nothing at or below it
-    assert obj.period_cost(p, 0, ref, "so_far", 3.0) == pytest.approx(
-        obj.period_cost(p, 0, ref, "so_far") + 3.0, rel=1e-12)
-    assert obj.period_cost(p, 0, ref, "episode", 3.0) == 0.25  # below 0.9 B: no step
-    assert obj.period_cost(q, 2, ref, "episode", 3.0) == pytest.approx(
+    assert obj.period_cost(p, 0, ref, LearnerTerms("so_far", 3.0)) == pytest.approx(
+        obj.period_cost(p, 0, ref, SO_FAR) + 3.0, rel=1e-12)
+    assert obj.period_cost(p, 0, ref, LearnerTerms("episode", 3.0)) == 0.25  # below 0.9 B
+    assert obj.period_cost(q, 2, ref, LearnerTerms("episode", 3.0)) == pytest.approx(
         obj.period_cost(q, 2, ref) + 3.0, rel=1e-12)
     at = _stats(100.0, 1.0e6, 0.9 * 0.03)  # exactly at the threshold: neither hinge nor step
-    assert obj.period_cost(at, 2, ref, "episode", 3.0) == pytest.approx(0.25, rel=1e-12)
+    assert obj.period_cost(at, 2, ref, LearnerTerms("episode", 3.0)) == pytest.approx(
+        0.25, rel=1e-12)
+    # ex_hinge λ_x: + λ_x (max_j |e_x| − M_x) / M_x above manual's max |e_x| (200 N), none below
+    big = _stats(260.0, 1.0e6, 0.01)
+    assert obj.period_cost(big, 1, ref, LearnerTerms(ex_hinge=100.0)) == pytest.approx(
+        (260.0 / 200.0) ** 2 + 100.0 * 60.0 / 200.0, rel=1e-12)
+    assert obj.period_cost(p, 1, ref, LearnerTerms(ex_hinge=100.0)) == 0.25
+    for bad in ({"beta_step": -1.0}, {"ex_hinge": float("inf")}):
+        with pytest.raises(ValueError, match="finite number >= 0"):
+            LearnerTerms(**bad)
 
 
 def test_so_far_hinge_shapes_the_learner_reward_only():
@@ -118,7 +131,7 @@ def test_so_far_hinge_shapes_the_learner_reward_only():
         assert np.array_equal(o1, o2) and (t1, u1) == (t2, u2)
         stats = PeriodStats(i1["mean_sq_error"], i1["max_abs_error"], i1["max_abs_beta"], t1)
         assert r1 == pytest.approx(-obj.period_cost(stats, j, ref), rel=1e-12, abs=1e-12)
-        assert r2 == pytest.approx(-obj.period_cost(stats, j, ref, "so_far"), rel=1e-12,
+        assert r2 == pytest.approx(-obj.period_cost(stats, j, ref, SO_FAR), rel=1e-12,
                                    abs=1e-12)
         assert r2 <= r1
         differ += r2 < r1
@@ -139,6 +152,8 @@ def test_so_far_hinge_shapes_the_learner_reward_only():
         TorqueVectoringEnv(objective="paper", beta_hinge="so_far")
     with pytest.raises(ValueError, match="beyond the paper"):
         TorqueVectoringEnv(objective="paper", beta_step=1.0)
+    with pytest.raises(ValueError, match="beyond the paper"):
+        TorqueVectoringEnv(objective="paper", ex_hinge=1.0)
     with pytest.raises(ValueError, match="beta_step"):
         TorqueVectoringEnv(objective="relative", beta_step=float("nan"))
     with pytest.raises(ValueError, match="unknown beta hinge"):

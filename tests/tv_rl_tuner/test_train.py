@@ -346,7 +346,11 @@ def test_tv_train_beta_hinge_and_step_are_recorded_and_refused_with_the_paper_ob
     assert json.loads((tmp_path / "so_far" / "config.json").read_text())["env"]["beta_step"] == 1
     with open(stepped / "returns.csv", newline="") as fh:
         assert [float(r["return"]) for r in csv.DictReader(fh)] != returns["so_far"]
-    for flag, value in (("--beta-hinge", "so_far"), ("--beta-step", "1")):
+    hinged = tmp_path / "ex"
+    assert run_tv_train(hinged, "--controller-params", "paper", "--ex-hinge", "100") == 0
+    assert json.loads((hinged / "config.json").read_text())["env"]["ex_hinge"] == 100.0
+    assert json.loads((stepped / "config.json").read_text())["env"]["ex_hinge"] == 0.0
+    for flag, value in (("--beta-hinge", "so_far"), ("--beta-step", "1"), ("--ex-hinge", "1")):
         capsys.readouterr()
         assert run_tv_train(tmp_path / "p", "--objective", "paper", flag, value) == 2
         err = capsys.readouterr().err.strip().splitlines()

@@ -245,6 +245,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "excess costs at least C (default 1 with --controller-params paper, "
                         "chosen by the seed study; else 0: none; beyond the paper; with "
                         "--objective paper: 0 and nothing else allowed)")
+    parser.add_argument("--ex-hinge", type=nonnegative_float, default=None, metavar="LAMBDA",
+                        help="the learner's hinge on max |e_x| above the manual run's: each "
+                        "period loses LAMBDA * max(0, max|e_x| - M_x) / M_x (default 0: none; "
+                        "beyond the paper; with --objective paper: 0 and nothing else allowed)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -359,10 +363,11 @@ def main(args: argparse.Namespace) -> int:
         print("tv train: --beta-hinge applies to the objectives beyond the paper's",
               file=sys.stderr)
         return 2
-    if getattr(args, "beta_step", None) and args.objective == "paper":
-        print("tv train: --beta-step applies to the objectives beyond the paper's",
-              file=sys.stderr)
-        return 2
+    for flag in ("beta_step", "ex_hinge"):
+        if getattr(args, flag, None) and args.objective == "paper":
+            print(f"tv train: --{flag.replace('_', '-')} applies to the objectives beyond the "
+                  "paper's", file=sys.stderr)
+            return 2
     if args.offline is not None and (args.select_every or args.select_from is not None
                                      or args.keep_candidates):
         print("tv train: --select-every/--select-from/--keep-candidates apply to online "
@@ -415,6 +420,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         default_action_cost,
         default_beta_hinge,
         default_beta_step,
+        default_ex_hinge,
         make_env,
         train,
     )
@@ -442,6 +448,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         if getattr(args, "beta_hinge", None) is None else args.beta_hinge
     env_kwargs["beta_step"] = default_beta_step(args.objective, args.controller_params) \
         if getattr(args, "beta_step", None) is None else args.beta_step
+    env_kwargs["ex_hinge"] = default_ex_hinge(args.objective, args.controller_params) \
+        if getattr(args, "ex_hinge", None) is None else args.ex_hinge
     if args.objective_terms is not None:
         from tv_rl_tuner.env.objective import make_objective
 

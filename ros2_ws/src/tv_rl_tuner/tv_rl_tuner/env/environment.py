@@ -45,10 +45,10 @@ from tv_controller.closed_loop import N_OBS, BatchClosedLoop, ClosedLoop
 from tv_controller.params import ControllerParams
 from tv_rl_tuner.env.objective import (
     DEFAULT_OBJECTIVE,
+    LearnerTerms,
     Objective,
     PeriodStats,
     Reference,
-    check_beta_hinge,
     make_objective,
     reference_of,
     reference_run,
@@ -114,7 +114,7 @@ class _Common:
                      v0_kmh_range, duration, reward_weights=ERROR_WEIGHTS,
                      objective: str | Objective = DEFAULT_OBJECTIVE,
                      action_cost: float = 0.0, beta_hinge: str = "episode",
-                     beta_step: float = 0.0) -> None:
+                     beta_step: float = 0.0, ex_hinge: float = 0.0) -> None:
         self.reward_weights = check_error_weights(reward_weights)
         self.objective = objective if isinstance(objective, Objective) else \
             make_objective(objective, self.reward_weights)
@@ -125,14 +125,10 @@ class _Common:
             raise ValueError(f"action_cost must be a finite number >= 0, got {action_cost}")
         if self.action_cost and self.objective.name == "paper":
             raise ValueError("action_cost applies to the objectives beyond the paper's only")
-        self.beta_hinge = check_beta_hinge(beta_hinge)
-        if self.beta_hinge != "episode" and self.objective.name == "paper":
-            raise ValueError("beta_hinge applies to the objectives beyond the paper's only")
-        self.beta_step = float(beta_step)
-        if not (np.isfinite(self.beta_step) and self.beta_step >= 0.0):
-            raise ValueError(f"beta_step must be a finite number >= 0, got {beta_step}")
-        if self.beta_step and self.objective.name == "paper":
-            raise ValueError("beta_step applies to the objectives beyond the paper's only")
+        self.learner_terms = LearnerTerms(beta_hinge, beta_step, ex_hinge)
+        if self.learner_terms.any and self.objective.name == "paper":
+            raise ValueError("beta_hinge, beta_step and ex_hinge apply to the objectives beyond "
+                             "the paper's only")
         self.controller_params = controller_params or ControllerParams()
         self._w_manual = np.asarray(self.controller_params.w_df_manual, dtype=np.float64)
         self.sim_config = sim_config or SimConfig()
@@ -206,6 +202,9 @@ class TorqueVectoringEnv(_Common, gym.Env):
             (`tv_rl_tuner.env.objective.BETA_HINGES`).
         beta_step: C ≥ 0 added to the cost of every period above the β hinge's threshold
             (beyond the paper; not with ``paper``; 0 = none, the default).
+        ex_hinge: λ_x ≥ 0 of the learner's hinge on max |e_x| above the manual run's (beyond the
+            paper; not with ``paper``; 0 = none, the default;
+            `tv_rl_tuner.env.objective.LearnerTerms`).
         prefetch_reference: after a reset without ``mu``/``v0_kmh`` options, start the manual
             reference run of the next such episode (its conditions drawn from a copy of
             ``np_random``) in a worker thread while this episode runs (``relative`` only; the
@@ -235,6 +234,7 @@ class TorqueVectoringEnv(_Common, gym.Env):
         action_cost: float = 0.0,
         beta_hinge: str = "episode",
         beta_step: float = 0.0,
+        ex_hinge: float = 0.0,
         prefetch_reference: bool = True,
         observation_layout: str = "pose",
         low_mu_fraction: float = 0.0,
@@ -242,7 +242,7 @@ class TorqueVectoringEnv(_Common, gym.Env):
         super().__init__()
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost,
-                          beta_hinge, beta_step)
+                          beta_hinge, beta_step, ex_hinge)
         self._set_low_mu_fraction(low_mu_fraction)
         self.loop = ClosedLoop(vehicle_params, self.controller_params, self.sim_config)
         self.loop.set_observation_layout(observation_layout)
@@ -321,7 +321,7 @@ class TorqueVectoringEnv(_Common, gym.Env):
             stats = PeriodStats(res.mean_sq_error, res.max_abs_error, res.max_abs_beta,
                                 bool(res.terminated))
             r = self._shaped(self.objective.period_reward(stats, int(res.agent_step), self.ref,
-                                                       self.beta_hinge, self.beta_step),
+                                                       self.learner_terms),
                              action)
             terms = {"reward": r, "cost": -r}
         terminated, truncated = bool(res.terminated), bool(res.truncated)
@@ -378,6 +378,7 @@ class BatchTorqueVectoringEnv(_Common):
         action_cost: float = 0.0,
         beta_hinge: str = "episode",
         beta_step: float = 0.0,
+        ex_hinge: float = 0.0,
         observation_layout: str = "pose",
         low_mu_fraction: float = 0.0,
     ) -> None:
@@ -386,7 +387,7 @@ class BatchTorqueVectoringEnv(_Common):
         self.num_envs = int(num_envs)
         self._init_common(vehicle_params, controller_params, sim_config, scenario, mu_range,
                           v0_kmh_range, duration, reward_weights, objective, action_cost,
-                          beta_hinge, beta_step)
+                          beta_hinge, beta_step, ex_hinge)
         self._set_low_mu_fraction(low_mu_fraction)
         self.loop = BatchClosedLoop(vehicle_params, self.controller_params, self.sim_config,
                                     parallel=parallel)
@@ -446,7 +447,7 @@ class BatchTorqueVectoringEnv(_Common):
                                     float(res.max_abs_beta[i]), bool(terminated[i]))
                 rew[i] = self._shaped(
                     self.objective.period_reward(stats, int(res.agent_step), self.refs[i],
-                                                 self.beta_hinge, self.beta_step), w[i])
+                                                 self.learner_terms), w[i])
             terms = {"reward": rew, "cost": -rew}
         self.active = active & ~terminated & ~truncated
         info = self._info_base()

@@ -39,9 +39,12 @@ period's threshold is B, so a run that never exceeds B_j keeps max |β| ≤ (1 �
 rise above manual's sideslip is charged in the period it happens, not only once the run passes
 manual's final peak. A ``beta_step`` C > 0 (beyond the paper; the learner's reward only) adds a
 fixed C to every period whose max |β| is above the hinge's threshold, so that a small excess
-costs at least C per period instead of an amount proportional to it.
-`Objective.episode_objective` (what `tv eval` and the GA report) always uses ``episode`` and no
-step.
+costs at least C per period instead of an amount proportional to it. An ``ex_hinge`` λ_x > 0
+(beyond the paper; the learner's reward only) adds ``λ_x · max(0, max_j |e_x| − M_x) / M_x``:
+the e_x term above sums every period's peak, so a run can lower most periods and exceed manual's
+max |e_x| in one and still score better; the hinge charges that period. These learner terms
+travel together as `LearnerTerms`; `Objective.episode_objective` (what `tv eval` and the GA
+report) uses none of them.
 """
 
 from __future__ import annotations
@@ -102,6 +105,40 @@ class Reference:
         return float(max(p.max_abs_beta for p in self.periods[:min(j, len(self.periods) - 1) + 1]))
 
 
+def check_beta_hinge(name: str) -> str:
+    """``name`` if it is one of `BETA_HINGES`, else ValueError."""
+    if name not in BETA_HINGES:
+        raise ValueError(f"unknown beta hinge {name!r}; known: {', '.join(BETA_HINGES)}")
+    return name
+
+
+@dataclass(frozen=True)
+class LearnerTerms:
+    """The learner's reward terms beyond the objective (module docstring): the β hinge's
+    threshold (`BETA_HINGES`), the step C above it and the e_x hinge's weight λ_x; the defaults
+    add nothing."""
+
+    beta_hinge: str = "episode"
+    beta_step: float = 0.0
+    ex_hinge: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_beta_hinge(self.beta_hinge)
+        for name in ("beta_step", "ex_hinge"):
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value}")
+            object.__setattr__(self, name, value)
+
+    @property
+    def any(self) -> bool:
+        """Whether any term differs from the objective's own reward."""
+        return self != LearnerTerms()
+
+
+NO_LEARNER_TERMS = LearnerTerms()
+
+
 @dataclass(frozen=True)
 class Objective:
     """A named objective; ``error_weights`` only for ``paper`` (its reward's (10, 5, 5)),
@@ -130,30 +167,34 @@ class Objective:
         return 1e-5 if self.name == "paper" else 1.0
 
     def period_reward(self, stats: PeriodStats, j: int, ref: Reference | None,
-                      beta_hinge: str = "episode", beta_step: float = 0.0) -> float:
-        """Reward r_j of agent period j (paper units for ``paper``); ``beta_hinge`` and
-        ``beta_step`` as for `period_cost`."""
+                      learner: LearnerTerms = NO_LEARNER_TERMS) -> float:
+        """Reward r_j of agent period j (paper units for ``paper``); ``learner`` as for
+        `period_cost`."""
         if self.name == "paper":
             return reward_terms(stats.mean_sq_error, stats.max_abs_error, stats.terminated,
                                 self.error_weights).reward
-        return -self.period_cost(stats, j, ref, beta_hinge, beta_step)
+        return -self.period_cost(stats, j, ref, learner)
 
     def period_cost(self, stats: PeriodStats, j: int, ref: Reference | None,
-                    beta_hinge: str = "episode", beta_step: float = 0.0) -> float:
-        """c_j of the ``relative`` objective (module docstring); ``beta_hinge`` ``so_far`` puts
-        the manual run's peak up to period j in the hinge's threshold (`BETA_HINGES`);
-        ``beta_step`` is added when the period's max |β| is above that threshold."""
+                    learner: LearnerTerms = NO_LEARNER_TERMS) -> float:
+        """c_j of the ``relative`` objective (module docstring), with the learner's terms
+        ``learner`` (`LearnerTerms`: the default adds none): ``so_far`` puts the manual run's
+        β peak up to period j in the hinge's threshold, ``beta_step`` is added when the
+        period's max |β| is above that threshold, ``ex_hinge`` charges max |e_x| above M_x."""
         if ref is None:
             raise ValueError("the relative objective needs the episode's manual reference run")
         r = ref.periods[min(j, len(ref.periods) - 1)]
         hinge_weight, ey_weight, margin = self.terms
-        peak = ref.max_abs_beta if check_beta_hinge(beta_hinge) == "episode" \
+        peak = ref.max_abs_beta if learner.beta_hinge == "episode" \
             else ref.beta_peak_so_far(j)
         cost = (stats.max_abs_error[0] / ref.max_abs_ex) ** 2
         excess = stats.max_abs_beta - (1.0 - margin) * peak
         cost += hinge_weight * max(0.0, excess) / ref.max_abs_beta
-        if beta_step and excess > 0.0:
-            cost += beta_step
+        if learner.beta_step and excess > 0.0:
+            cost += learner.beta_step
+        if learner.ex_hinge:
+            cost += learner.ex_hinge * max(0.0, stats.max_abs_error[0] - ref.max_abs_ex) \
+                / ref.max_abs_ex
         cost += ey_weight * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
         if stats.terminated:
             cost += TERMINATION_COST
@@ -162,13 +203,6 @@ class Objective:
     def episode_objective(self, periods: list[PeriodStats], ref: Reference | None) -> float:
         """The episode's value under this objective, lower is better: −Σ r_j."""
         return float(-sum(self.period_reward(p, j, ref) for j, p in enumerate(periods)))
-
-
-def check_beta_hinge(name: str) -> str:
-    """``name`` if it is one of `BETA_HINGES`, else ValueError."""
-    if name not in BETA_HINGES:
-        raise ValueError(f"unknown beta hinge {name!r}; known: {', '.join(BETA_HINGES)}")
-    return name
 
 
 def check_objective_terms(terms: ArrayLike) -> tuple[float, float, float]:

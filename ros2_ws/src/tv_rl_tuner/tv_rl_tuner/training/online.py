@@ -186,6 +186,17 @@ def default_beta_step(objective: str, preset: str) -> float:
     return 0.0 if objective == "paper" else STUDY_BETA_STEP.get(str(preset), 0.0)
 
 
+#: The weight λ_x of the learner's hinge on max |e_x| above the manual run's per controller
+#: preset for the objectives beyond the paper's (``tv train --ex-hinge``); presets not listed: 0.
+STUDY_EX_HINGE: dict[str, float] = {}
+
+
+def default_ex_hinge(objective: str, preset: str) -> float:
+    """``tv train``'s e_x hinge for ``objective`` and controller ``preset`` (a name or a YAML
+    path): 0 for the paper's objective and presets not studied, else `STUDY_EX_HINGE`'s."""
+    return 0.0 if objective == "paper" else STUDY_EX_HINGE.get(str(preset), 0.0)
+
+
 def default_beta_hinge(objective: str, preset: str) -> str:
     """``tv train``'s β hinge for ``objective`` and controller ``preset`` (a name or a YAML
     path): ``episode`` for the paper's objective and presets not studied, else
@@ -317,7 +328,8 @@ def env_settings(env: TorqueVectoringEnv) -> dict[str, Any]:
             "max_episode_steps": env.max_episode_steps,
             "reward_weights": list(env.reward_weights), "objective": env.objective.name,
             "objective_terms": list(env.objective.terms), "action_cost": env.action_cost,
-            "beta_hinge": env.beta_hinge, "beta_step": env.beta_step,
+            "beta_hinge": env.learner_terms.beta_hinge,
+            "beta_step": env.learner_terms.beta_step, "ex_hinge": env.learner_terms.ex_hinge,
             "observation_layout": env.loop.observation_layout,
             "low_mu_fraction": env.low_mu_fraction}
 
