@@ -245,10 +245,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "excess costs at least C (default 1 with --controller-params paper, "
                         "chosen by the seed study; else 0: none; beyond the paper; with "
                         "--objective paper: 0 and nothing else allowed)")
-    parser.add_argument("--ex-hinge", type=nonnegative_float, default=None, metavar="LAMBDA",
+    parser.add_argument("--ex-hinge", type=nonnegative_float, default=0.0, metavar="LAMBDA",
                         help="the learner's hinge on max |e_x| above the manual run's: each "
                         "period loses LAMBDA * max(0, max|e_x| - M_x) / M_x (default 0: none; "
-                        "beyond the paper; with --objective paper: 0 and nothing else allowed)")
+                        "100 and 300 did worse in the seed study, docs/results.md; beyond the "
+                        "paper; with --objective paper: 0 and nothing else allowed)")
     parser.add_argument("--initial-action", type=initial_action, default=None, metavar="W",
                         help="start the actor at this W_df, or 'random' for torch's default "
                         "initialisation (default: 100, the manual tuning, chosen by the seed "
@@ -420,7 +421,6 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         default_action_cost,
         default_beta_hinge,
         default_beta_step,
-        default_ex_hinge,
         make_env,
         train,
     )
@@ -448,8 +448,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         if getattr(args, "beta_hinge", None) is None else args.beta_hinge
     env_kwargs["beta_step"] = default_beta_step(args.objective, args.controller_params) \
         if getattr(args, "beta_step", None) is None else args.beta_step
-    env_kwargs["ex_hinge"] = default_ex_hinge(args.objective, args.controller_params) \
-        if getattr(args, "ex_hinge", None) is None else args.ex_hinge
+    env_kwargs["ex_hinge"] = getattr(args, "ex_hinge", 0.0)
     if args.objective_terms is not None:
         from tv_rl_tuner.env.objective import make_objective
 

@@ -126,7 +126,7 @@ class _Common:
         if self.action_cost and self.objective.name == "paper":
             raise ValueError("action_cost applies to the objectives beyond the paper's only")
         self.learner_terms = LearnerTerms(beta_hinge, beta_step, ex_hinge)
-        if self.learner_terms.any and self.objective.name == "paper":
+        if self.learner_terms.changes_reward and self.objective.name == "paper":
             raise ValueError("beta_hinge, beta_step and ex_hinge apply to the objectives beyond "
                              "the paper's only")
         self.controller_params = controller_params or ControllerParams()

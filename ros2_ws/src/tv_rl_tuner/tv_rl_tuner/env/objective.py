@@ -131,7 +131,7 @@ class LearnerTerms:
             object.__setattr__(self, name, value)
 
     @property
-    def any(self) -> bool:
+    def changes_reward(self) -> bool:
         """Whether any term differs from the objective's own reward."""
         return self != LearnerTerms()
 

@@ -171,6 +171,13 @@ def default_huber_delta(objective: str, preset: str) -> float:
 STUDY_BETA_HINGE: dict[str, str] = {"paper": "so_far"}
 
 
+def default_beta_hinge(objective: str, preset: str) -> str:
+    """``tv train``'s β hinge for ``objective`` and controller ``preset`` (a name or a YAML
+    path): ``episode`` for the paper's objective and presets not studied, else
+    `STUDY_BETA_HINGE`'s."""
+    return "episode" if objective == "paper" else STUDY_BETA_HINGE.get(str(preset), "episode")
+
+
 #: The fixed step cost above the β hinge's threshold in the learner's reward per controller
 #: preset for the objectives beyond the paper's (``tv train --beta-step``), from the session-21
 #: seed study (docs/results.md, "Adopted (session 21): a step cost above the β threshold"; rule
@@ -184,24 +191,6 @@ def default_beta_step(objective: str, preset: str) -> float:
     """``tv train``'s β step for ``objective`` and controller ``preset`` (a name or a YAML path):
     0 for the paper's objective and presets not studied, else `STUDY_BETA_STEP`'s."""
     return 0.0 if objective == "paper" else STUDY_BETA_STEP.get(str(preset), 0.0)
-
-
-#: The weight λ_x of the learner's hinge on max |e_x| above the manual run's per controller
-#: preset for the objectives beyond the paper's (``tv train --ex-hinge``); presets not listed: 0.
-STUDY_EX_HINGE: dict[str, float] = {}
-
-
-def default_ex_hinge(objective: str, preset: str) -> float:
-    """``tv train``'s e_x hinge for ``objective`` and controller ``preset`` (a name or a YAML
-    path): 0 for the paper's objective and presets not studied, else `STUDY_EX_HINGE`'s."""
-    return 0.0 if objective == "paper" else STUDY_EX_HINGE.get(str(preset), 0.0)
-
-
-def default_beta_hinge(objective: str, preset: str) -> str:
-    """``tv train``'s β hinge for ``objective`` and controller ``preset`` (a name or a YAML
-    path): ``episode`` for the paper's objective and presets not studied, else
-    `STUDY_BETA_HINGE`'s."""
-    return "episode" if objective == "paper" else STUDY_BETA_HINGE.get(str(preset), "episode")
 
 
 def default_action_cost(objective: str = DEFAULT_OBJECTIVE, preset: str = "") -> float:
