@@ -183,7 +183,7 @@ def default_beta_hinge(objective: str, preset: str) -> str:
 #: seed study (docs/results.md, "Adopted (session 21): a step cost above the β threshold"; rule
 #: docs/study/beta_step_paper_rule.txt): with ``paper`` C = 1 over 20 seeds 73 [47 … 80] of the
 #: four validation sets' 80 wins against 69 [24 … 80] without (paired 13 more, 7 fewer) and 59.5
-#: [0 … 79] with C = 3. Presets not listed: 0 (none).
+#: [0 … 79] with C = 3 (C = 2, a second rule: 62.5 [2 … 80]). Presets not listed: 0 (none).
 STUDY_BETA_STEP: dict[str, float] = {"paper": 1.0}
 
 
