@@ -27,22 +27,20 @@ from tqdm import tqdm
 
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
-from tv_rl_tuner.env.objective import Reference, make_objective, trace_periods
+from tv_rl_tuner.env.objective import Reference, make_objective, reference_of, trace_periods
 from tv_rl_tuner.evaluation.evaluate import run_tuner
 from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
 
 
 def objective_parts(periods, ref: Reference, objective) -> dict:
-    """The relative objective's three sums over an episode's periods (see its docstring)."""
-    hinge_weight, ey_weight, margin = objective.terms
-    ex = hinge = ey = 0.0
+    """The relative objective's e_x term, β hinge and e_y term summed over an episode's periods
+    (`Objective.period_parts`)."""
+    sums = {"ex": 0.0, "hinge": 0.0, "ey": 0.0}
     for j, p in enumerate(periods):
-        r = ref.periods[min(j, len(ref.periods) - 1)]
-        ex += (p.max_abs_error[0] / ref.max_abs_ex) ** 2
-        hinge += hinge_weight * max(0.0, p.max_abs_beta - (1.0 - margin) * ref.max_abs_beta) \
-            / ref.max_abs_beta
-        ey += ey_weight * (p.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
-    return {"ex": ex, "hinge": hinge, "ey": ey}
+        parts = objective.period_parts(p, j, ref)
+        for key in sums:
+            sums[key] += parts[key]
+    return sums
 
 
 def main() -> int:
@@ -62,9 +60,8 @@ def main() -> int:
     conds = all_sets()[args.set]
     manual = []
     for cond in conds:
-        trace, metrics = run_tuner(loop, ManualTuner(cp.w_df_manual), cond)
-        manual.append((Reference.from_periods(*trace_periods(trace, loop.steps_per_agent)),
-                       metrics))
+        _, metrics = run_tuner(loop, ManualTuner(cp.w_df_manual), cond)
+        manual.append((reference_of(loop), metrics))
     trades = []
     for policy in tqdm(runs_below(args.folder), unit="run"):
         tuner = PolicyTuner.from_checkpoint(policy)

@@ -21,11 +21,17 @@ from tv_rl_tuner.evaluation.evaluate import evaluate
 from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
 
 
-def targets(rows: list[dict]) -> dict:
-    """Counts of the targets over the 14 conditions (OOD excluded) from `tv eval` rows."""
-    by = {}
+def by_condition(rows: list[dict]) -> dict[tuple, dict[str, dict]]:
+    """`tv eval` rows grouped: (μ, v0, scenario) → tuner → row."""
+    by: dict[tuple, dict[str, dict]] = {}
     for r in rows:
         by.setdefault((r["mu"], r["v0_kmh"], r["scenario"]), {})[r["tuner"]] = r
+    return by
+
+
+def targets(rows: list[dict]) -> dict:
+    """Counts of the targets over the 14 conditions (OOD excluded) from `tv eval` rows."""
+    by = by_condition(rows)
     conds = [k for k in by if k[2] == "paper"]
     ex = [by[k]["DDPG"]["max_abs_ex"] / by[k]["manual"]["max_abs_ex"] for k in conds]
     beta = [by[k]["DDPG"]["max_abs_beta_deg"] <= by[k]["manual"]["max_abs_beta_deg"]
@@ -46,11 +52,8 @@ def targets(rows: list[dict]) -> dict:
 def beta_excess(rows: list[dict]) -> dict[str, float]:
     """Where DDPG's max |β| is above manual's on the test table (OOD excluded), from `tv eval`
     rows: ``"μ/v0"`` → the excess in degrees."""
-    by = {}
-    for r in rows:
-        by.setdefault((r["mu"], r["v0_kmh"], r["scenario"]), {})[r["tuner"]] = r
     out = {}
-    for (mu, v0, scenario), t in by.items():
+    for (mu, v0, scenario), t in by_condition(rows).items():
         d = t["DDPG"]["max_abs_beta_deg"] - t["manual"]["max_abs_beta_deg"]
         if scenario == "paper" and d > 0:
             out[f"{mu:g}/{v0:g}"] = d

@@ -356,18 +356,14 @@ def main(args: argparse.Namespace) -> int:
     if args.reward_weights is not None and args.objective != "paper":
         print("tv train: --reward-weights applies to --objective paper only", file=sys.stderr)
         return 2
-    if args.action_cost and args.objective == "paper":
-        print("tv train: --action-cost applies to the objectives beyond the paper's",
-              file=sys.stderr)
-        return 2
-    if getattr(args, "beta_hinge", None) not in (None, "episode") and args.objective == "paper":
-        print("tv train: --beta-hinge applies to the objectives beyond the paper's",
-              file=sys.stderr)
-        return 2
-    for flag in ("beta_step", "ex_hinge"):
-        if getattr(args, flag, None) and args.objective == "paper":
-            print(f"tv train: --{flag.replace('_', '-')} applies to the objectives beyond the "
-                  "paper's", file=sys.stderr)
+    learner_terms = {"--action-cost": args.action_cost,
+                     "--beta-hinge": getattr(args, "beta_hinge", None) not in (None, "episode"),
+                     "--beta-step": getattr(args, "beta_step", None),
+                     "--ex-hinge": getattr(args, "ex_hinge", None)}
+    for flag, given in learner_terms.items():
+        if given and args.objective == "paper":
+            print(f"tv train: {flag} applies to the objectives beyond the paper's",
+                  file=sys.stderr)
             return 2
     if args.offline is not None and (args.select_every or args.select_from is not None
                                      or args.keep_candidates):

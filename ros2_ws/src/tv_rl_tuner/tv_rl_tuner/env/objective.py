@@ -178,27 +178,35 @@ class Objective:
     def period_cost(self, stats: PeriodStats, j: int, ref: Reference | None,
                     learner: LearnerTerms = NO_LEARNER_TERMS) -> float:
         """c_j of the ``relative`` objective (module docstring), with the learner's terms
-        ``learner`` (`LearnerTerms`: the default adds none): ``so_far`` puts the manual run's
-        β peak up to period j in the hinge's threshold, ``beta_step`` is added when the
-        period's max |β| is above that threshold, ``ex_hinge`` charges max |e_x| above M_x."""
+        ``learner`` (`LearnerTerms`: the default adds none): the sum of `period_parts`, in
+        their order."""
+        cost = 0.0
+        for part in self.period_parts(stats, j, ref, learner).values():
+            cost += part  # a plain left fold: sum() of floats rounds otherwise on Python ≥ 3.12
+        return float(cost)
+
+    def period_parts(self, stats: PeriodStats, j: int, ref: Reference | None,
+                     learner: LearnerTerms = NO_LEARNER_TERMS) -> dict[str, float]:
+        """The terms of `period_cost`: ``ex`` (max_j |e_x| / M_x)², ``hinge`` the β hinge
+        (``so_far`` puts the manual run's β peak up to period j in its threshold),
+        ``beta_step`` (added when the period's max |β| is above that threshold), ``ex_hinge``
+        (max |e_x| above M_x), ``ey`` the signed e_y term, ``termination``."""
         if ref is None:
             raise ValueError("the relative objective needs the episode's manual reference run")
         r = ref.periods[min(j, len(ref.periods) - 1)]
         hinge_weight, ey_weight, margin = self.terms
         peak = ref.max_abs_beta if learner.beta_hinge == "episode" \
             else ref.beta_peak_so_far(j)
-        cost = (stats.max_abs_error[0] / ref.max_abs_ex) ** 2
         excess = stats.max_abs_beta - (1.0 - margin) * peak
-        cost += hinge_weight * max(0.0, excess) / ref.max_abs_beta
-        if learner.beta_step and excess > 0.0:
-            cost += learner.beta_step
-        if learner.ex_hinge:
-            cost += learner.ex_hinge * max(0.0, stats.max_abs_error[0] - ref.max_abs_ex) \
-                / ref.max_abs_ex
-        cost += ey_weight * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey
-        if stats.terminated:
-            cost += TERMINATION_COST
-        return float(cost)
+        return {
+            "ex": (stats.max_abs_error[0] / ref.max_abs_ex) ** 2,
+            "hinge": hinge_weight * max(0.0, excess) / ref.max_abs_beta,
+            "beta_step": learner.beta_step if learner.beta_step and excess > 0.0 else 0.0,
+            "ex_hinge": learner.ex_hinge * max(0.0, stats.max_abs_error[0] - ref.max_abs_ex)
+            / ref.max_abs_ex if learner.ex_hinge else 0.0,
+            "ey": ey_weight * (stats.mean_sq_error[1] - r.mean_sq_error[1]) / ref.mean_sq_ey,
+            "termination": TERMINATION_COST if stats.terminated else 0.0,
+        }
 
     def episode_objective(self, periods: list[PeriodStats], ref: Reference | None) -> float:
         """The episode's value under this objective, lower is better: −Σ r_j."""
