@@ -18,6 +18,7 @@ from tv_rl_tuner.rl.ddpg import DDPGAgent
 from tv_rl_tuner.training.artefacts import write_outputs
 from tv_rl_tuner.training.online import default_config, train
 from tv_rl_tuner.training.selection import (
+    SELECTION_ACTORS,
     SELECTION_KEYS,
     STUDY_SELECT_MU_RANGE,
     CheckpointSelector,
@@ -126,8 +127,8 @@ def test_background_scoring_is_offer_on_the_actor_of_that_moment():
     assert background.best == sync.best
     for episode in (1, 2):
         assert all(torch.equal(a, b) for a, b in zip(
-            background.candidate_states[episode].values(),
-            sync.candidate_states[episode].values(), strict=True))
+            background.candidate_states[(episode, "online")].values(),
+            sync.candidate_states[(episode, "online")].values(), strict=True))
     assert not [t for t in threading.enumerate() if t.name.startswith("tv-selection")]
 
 
@@ -199,6 +200,7 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     assert "--select-every/--select-from/--keep-candidates apply to online training only" in err
     assert len(err.strip().splitlines()) == 1
     for flags in (("--select-key", "bounded_worst"), ("--select-low-mu", "5"),
+                  ("--select-actor", "both"),
                   ("--low-mu-fraction", "0.25"), ("--select-mu-range", "0.4,0.7")):
         assert tv_main(["train", "--offline", str(data), *flags,
                         "--out", str(tmp_path / "o")]) == 2
@@ -207,11 +209,85 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
 
 
 def test_select_shield_modes_are_the_controller_nodes():
-    from tv_bringup.commands.train import SELECT_KEYS, SELECT_SHIELD_MODES
+    from tv_bringup.commands.train import SELECT_ACTORS, SELECT_KEYS, SELECT_SHIELD_MODES
     from tv_controller.sideslip_shield import SHIELD_MODES
 
     assert SELECT_SHIELD_MODES == SHIELD_MODES
     assert SELECT_KEYS == SELECTION_KEYS
+    assert SELECT_ACTORS == SELECTION_ACTORS
+
+
+def test_target_actor_candidates_score_the_agent_s_target_actor():
+    """``actors="both"``: each candidate episode scores the online and the target actor; the
+    target's score is that of an independent selector on a copy of ``agent.actor_target``, and
+    the kept state is the better one's."""
+    agent = constant_agent(45.0)
+    with torch.no_grad():  # a target actor that differs from the online one: manual's W_df
+        agent.actor_target.net[-1].weight.zero_()
+        agent.actor_target.net[-1].bias.copy_(constant_agent(100.0).actor.net[-1].bias)
+    sel = CheckpointSelector(ClosedLoop(), CONDS, every=1, start=1, keep_all=True, actors="both")
+    assert sel.sources == ("online", "target")
+    for source in sel.sources:
+        sel.offer(5, agent, source)
+    online, target = sel.scores
+    assert (online.actor, target.actor) == ("online", "target")
+    alone = CheckpointSelector(ClosedLoop(), CONDS, every=1, start=1)
+    expected = alone.score(constant_agent(100.0).actor, (agent.config.obs_scale,
+                           agent.config.obs_offset), (agent.config.action_low,
+                                                       agent.config.action_high), 5)
+    assert (target.wins, target.mean_ex_ratio) == (expected.wins, expected.mean_ex_ratio)
+    assert target.mean_ex_ratio == pytest.approx(1.0)  # manual's W_df: manual's max |e_x|
+    assert online.mean_ex_ratio < 0.95
+    best = max(sel.scores, key=lambda s: s.key)
+    kept = agent.actor if best.actor == "online" else agent.actor_target
+    assert all(torch.equal(kept.state_dict()[k], v) for k, v in sel.best_actor_state.items())
+    assert set(sel.candidate_states) == {(5, "online"), (5, "target")}
+    assert sel.describe()["chosen_actor"] == best.actor and sel.describe()["actors"] == "both"
+    # an exact tie of one episode's two actors goes to the online one
+    tie = [Score(5, 3, 0.9, 3, 1.0, "target"), Score(5, 3, 0.9, 3, 1.0, "online")]
+    assert max(tie, key=lambda s: s.key).actor == "online"
+    with pytest.raises(ValueError, match="actors"):
+        CheckpointSelector(ClosedLoop(), CONDS, every=1, start=1, actors="average")
+    with pytest.raises(ValueError, match="source"):
+        sel.offer(6, agent, "average")
+
+
+def test_tv_train_select_actor_both_scores_two_actors_per_candidate(tmp_path, capsys):
+    out = tmp_path / "both"
+    assert tv_main(["train", "--episodes", "3", "--seed", "2", "--quiet", "--duration", "1.5",
+                    "--select-every", "1", "--select-from", "2", "--select-actor", "both",
+                    "--keep-candidates", "--out", str(out)]) == 0
+    meta = json.loads((out / "config.json").read_text())["selection"]
+    assert meta["actors"] == "both"
+    assert [(c["episode"], c["actor"]) for c in meta["candidates"]] == [
+        (2, "online"), (2, "target"), (3, "online"), (3, "target")]
+    assert sorted(f.name for f in (out / "candidates").glob("*.pt")) == [
+        "policy-ep0002.pt", "policy-ep0003.pt", "policy-target-ep0002.pt",
+        "policy-target-ep0003.pt"]
+    scores = [Score(c["episode"], c["wins"], c["mean_ex_ratio"], c["n"], c["worst_ex_ratio"],
+                    c["actor"]) for c in meta["candidates"]]
+    best = max(scores, key=lambda s: s.key)
+    assert (meta["chosen_episode"], meta["chosen_actor"]) == (best.episode, best.actor)
+    name = (f"policy-ep{best.episode:04d}.pt" if best.actor == "online"
+            else f"policy-target-ep{best.episode:04d}.pt")
+    chosen = load_actor(out / "candidates" / name).actor.state_dict()
+    policy = load_actor(out / "policy.pt").actor.state_dict()
+    assert all(torch.equal(policy[k], v) for k, v in chosen.items())
+    # the training itself is the online-only run's (selection only reads the agent)
+    plain = tmp_path / "online"
+    assert tv_main(["train", "--episodes", "3", "--seed", "2", "--quiet", "--duration", "1.5",
+                    "--select-every", "1", "--select-from", "2", "--out", str(plain)]) == 0
+    finals = [load_checkpoint(d / "checkpoint.pt").agent.actor.state_dict() for d in (out, plain)]
+    assert all(torch.equal(finals[0][k], v) for k, v in finals[1].items())
+    returns = [[row.split(",")[1] for row in (d / "returns.csv").read_text().splitlines()]
+               for d in (out, plain)]
+    assert returns[0] == returns[1] and len(returns[0]) == 4
+    capsys.readouterr()
+    assert tv_main(["train", "--episodes", "2", "--quiet", "--objective", "paper",
+                    "--select-actor", "target", "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    assert "--select-actor need the checkpoint selection" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_bounded_worst_key_puts_a_large_loss_behind_fewer_wins():
@@ -339,4 +415,5 @@ def test_keep_candidates_writes_every_scored_actor(tmp_path, capsys):
     capsys.readouterr()
     assert tv_main(["train", "--episodes", "1", "--objective", "paper", "--keep-candidates",
                     "--out", str(tmp_path / "p")]) == 2
-    assert "--keep-candidates needs the checkpoint selection" in capsys.readouterr().err
+    assert "--keep-candidates/--select-actor need the checkpoint selection" \
+        in capsys.readouterr().err

@@ -82,6 +82,8 @@ SELECT_SHIELD_MODES = ("auto", "enabled", "disabled")
 #: ``--select-key``'s keys: `tv_rl_tuner.training.selection.SELECTION_KEYS` (not imported here
 #: for the same reason)
 SELECT_KEYS = ("wins", "bounded_worst")
+#: ``--select-actor``'s choices: `tv_rl_tuner.training.selection.SELECTION_ACTORS` (likewise)
+SELECT_ACTORS = ("online", "target", "both")
 #: ``--select-shield``'s default: behind the shield where the preset deploys behind it, chosen by
 #: the seed study on validation conditions (docs/results.md, "Adopted: candidates scored behind
 #: the shield")
@@ -316,6 +318,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "mean max|e_x| ratio; default) or bounded_worst (those whose worst "
                         "ratio is <= 1 first, then the same; beyond the paper, "
                         "docs/study/selection_bounded_worst_rule.txt)")
+    parser.add_argument("--select-actor", choices=SELECT_ACTORS, default="online",
+                        help="which actor of each candidate episode is scored: online (the "
+                        "actor itself; default), target (DDPG's target actor, a Polyak average "
+                        "of the online one over ~33 episodes) or both (twice the scorings); "
+                        "config.json records which was chosen (beyond the paper)")
     parser.add_argument("--select-low-mu", type=nonnegative_int, default=0, metavar="N",
                         help="score the candidates on N more conditions from the low-mu end of "
                         "the training distribution (mu within 0.05 of its low end; default 0)")
@@ -371,9 +378,11 @@ def main(args: argparse.Namespace) -> int:
               "training only", file=sys.stderr)
         return 2
     if args.offline is not None and (args.select_key != "wins" or args.select_low_mu
+                                     or args.select_actor != "online"
                                      or args.low_mu_fraction
                                      or args.select_mu_range is not None):
-        print("tv train: --select-key/--select-low-mu/--select-mu-range/--low-mu-fraction "
+        print("tv train: --select-key/--select-actor/--select-low-mu/--select-mu-range/"
+              "--low-mu-fraction "
               "apply to online training only", file=sys.stderr)
         return 2
     if args.objective_terms is not None and args.objective != "relative":
@@ -473,10 +482,10 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
                              shield_on(args.select_shield, args.controller_params),
                              args.keep_candidates, args.select_key, args.select_low_mu,
-                             args.select_mu_range)
-    if selector is None and args.keep_candidates:
-        print("tv train: --keep-candidates needs the checkpoint selection (--select-every > 0; "
-              "off by default with --objective paper)", file=sys.stderr)
+                             args.select_mu_range, args.select_actor)
+    if selector is None and (args.keep_candidates or args.select_actor != "online"):
+        print("tv train: --keep-candidates/--select-actor need the checkpoint selection "
+              "(--select-every > 0; off by default with --objective paper)", file=sys.stderr)
         return 2
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once

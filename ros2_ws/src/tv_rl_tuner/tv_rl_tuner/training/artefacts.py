@@ -88,9 +88,12 @@ def write_json(path: str | os.PathLike[str], data: Any) -> Path:
     return path
 
 
-def candidate_path(out: str | os.PathLike[str], episode: int) -> Path:
-    """Where ``tv train --keep-candidates`` writes the candidate actor of ``episode``."""
-    return Path(out) / "candidates" / f"policy-ep{episode:04d}.pt"
+def candidate_path(out: str | os.PathLike[str], episode: int, actor: str = "online") -> Path:
+    """Where ``tv train --keep-candidates`` writes the candidate actor of ``episode`` (its
+    ``target`` actor: ``policy-target-epNNNN.pt``)."""
+    tag = "" if actor == "online" else f"{actor}-"
+    name = f"policy-{tag}ep{episode:04d}.pt"
+    return Path(out) / "candidates" / name
 
 
 def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int = 1,
@@ -98,7 +101,8 @@ def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int
     """Write checkpoint.pt (the agent at the end, to resume from), policy.pt (its actor, or the
     actor the run's checkpoint selection chose), returns.csv, reward_curve.png, config.json into
     ``out``; with a selector that kept them, every candidate's actor as
-    ``candidates/policy-epNNNN.pt`` (the same format as policy.pt)."""
+    ``candidates/policy-epNNNN.pt`` (target actors ``policy-target-epNNNN.pt``; the same format as
+    policy.pt)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta = checkpoint_extra(result, threads, **extra)
@@ -111,9 +115,10 @@ def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int
             "ddpg": dataclasses.asdict(result.agent.config), **meta}),
     }
     kept = result.selector.candidate_states if result.selector is not None else {}
-    for episode, state in sorted(kept.items()):
+    for (episode, actor), state in sorted(kept.items()):
         paths["candidates"] = save_actor(
-            candidate_path(out, episode), result.agent, {**meta, "candidate_episode": episode},
+            candidate_path(out, episode, actor), result.agent,
+            {**meta, "candidate_episode": episode, "candidate_actor": actor},
             actor_state=state).parent
     if plot and result.records:
         from tv_rl_tuner.evaluation.plots import plot_reward_curve

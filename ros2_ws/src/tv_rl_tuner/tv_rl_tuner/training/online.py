@@ -369,7 +369,8 @@ def train(
             result.records.append(record)
             if selector is not None and selector.wants(episode, episodes):
                 t0 = time.perf_counter()
-                selector.offer_in_background(episode, agent)
+                for source in selector.sources:
+                    selector.offer_in_background(episode, agent, source)
                 result.timing.select_s += time.perf_counter() - t0
             result.timing.total_s = time.perf_counter() - t_start
             if on_episode is not None:

@@ -12,9 +12,13 @@ preset's default since session 19, `STUDY_SELECT_MU_RANGE`) with their own seed
 conditions that choose learner settings and shipped policies and from the test table — and
 keeps the best by the rule used throughout: the most wins without a trade (max |e_x|, max |β|
 and RMS e_y each ≤ manual, no termination: `evaluate.beats_manual`), then the lowest mean max
-|e_x| ratio to manual, then the later episode. The actor runs on the training loop's vehicle
-and controller, alone (no guard; no shield unless ``shielded``: then behind the sideslip shield,
-as it is deployed with the envelope preset — `tv train --select-shield`).
+|e_x| ratio to manual, then the later episode. The candidates are the online actor of those
+episodes (the default), the target actor (``actors="target"``: DDPG's Polyak average of the
+online actor, τ = 1e-3 per update at 30 updates per episode, a time constant of ~33 episodes)
+or both (``"both"``; `SELECTION_ACTORS`, ``tv train --select-actor``; beyond the paper). The
+actor runs on the training loop's vehicle and controller, alone (no guard; no shield unless
+``shielded``: then behind the sideslip shield, as it is deployed with the envelope preset —
+`tv train --select-shield`).
 
 Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per candidate alone
 (2.9 s for the five of ``tv bench train``, the paper preset), ~1.3 s behind the shield: ~12 s for
@@ -48,6 +52,8 @@ SELECTION_N = 20
 LOW_MU_SELECTION_SEED = 2469
 #: the candidate keys (`selection_key`): ``wins`` (today's) and ``bounded_worst``
 SELECTION_KEYS = ("wins", "bounded_worst")
+#: which actors of a candidate episode are scored (`CheckpointSelector.sources`)
+SELECTION_ACTORS = ("online", "target", "both")
 #: ``bounded_worst``'s bound on a candidate's worst max |e_x| ratio to manual: the target (≤ manual)
 WORST_RATIO_BOUND = 1.0
 
@@ -101,14 +107,17 @@ class Score:
     n: int
     #: the largest max |e_x| ratio to manual over the conditions (nan: not recorded)
     worst_ex_ratio: float = float("nan")
+    #: which actor of the episode: ``online`` or ``target`` (`SELECTION_ACTORS`)
+    actor: str = "online"
 
     @property
-    def key(self) -> tuple[int, float, int]:
-        """Larger is better: wins, then the lower mean ratio, then the later episode."""
-        return (self.wins, -self.mean_ex_ratio, self.episode)
+    def key(self) -> tuple[int, float, int, bool]:
+        """Larger is better: wins, then the lower mean ratio, then the later episode, then the
+        online actor before the target actor of the same episode."""
+        return (self.wins, -self.mean_ex_ratio, self.episode, self.actor == "online")
 
     def as_dict(self) -> dict[str, Any]:
-        return {"episode": self.episode, "wins": self.wins, "n": self.n,
+        return {"episode": self.episode, "actor": self.actor, "wins": self.wins, "n": self.n,
                 "mean_ex_ratio": self.mean_ex_ratio, "worst_ex_ratio": self.worst_ex_ratio}
 
 
@@ -117,6 +126,13 @@ def check_key(key: str) -> None:
     if key not in SELECTION_KEYS:
         raise ValueError(f"selection key must be one of {', '.join(SELECTION_KEYS)}, "
                          f"got {key!r}")
+
+
+def check_actors(actors: str) -> None:
+    """ValueError unless ``actors`` is one of `SELECTION_ACTORS`."""
+    if actors not in SELECTION_ACTORS:
+        raise ValueError(f"selection actors must be one of {', '.join(SELECTION_ACTORS)}, "
+                         f"got {actors!r}")
 
 
 def selection_key(score: Score, key: str = "wins") -> tuple[Any, ...]:
@@ -136,8 +152,9 @@ class CheckpointSelector:
     simulator settings; reset by every run; with its sideslip shield on if the actor is to be
     scored behind it); conditions: the selection conditions; every, start: the candidate
     schedule (`candidates`); keep_all: also keep every candidate's actor (``candidate_states``,
-    by episode: ``tv train --keep-candidates``, for selection studies without retraining);
-    key: how candidates are ranked (`selection_key`).
+    by (episode, actor): ``tv train --keep-candidates``, for selection studies without
+    retraining); key: how candidates are ranked (`selection_key`); actors: which actors of a
+    candidate episode are scored (`SELECTION_ACTORS`).
     """
 
     loop: ClosedLoop
@@ -146,9 +163,11 @@ class CheckpointSelector:
     start: int
     keep_all: bool = False
     key: str = "wins"
+    actors: str = "online"
     scores: list[Score] = field(default_factory=list)
     best_actor_state: dict[str, Any] | None = field(default=None, repr=False)
-    candidate_states: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
+    candidate_states: dict[tuple[int, str], dict[str, Any]] = field(default_factory=dict,
+                                                                     repr=False)
     _manual: list[Any] | None = field(default=None, repr=False)
     _worker: ThreadPoolExecutor | None = field(default=None, repr=False)
     _pending: list[Future[Score]] = field(default_factory=list, repr=False)
@@ -156,6 +175,12 @@ class CheckpointSelector:
     def __post_init__(self) -> None:
         candidates(1, self.every, self.start)  # an invalid schedule fails before training
         check_key(self.key)  # and so does an unknown key
+        check_actors(self.actors)
+
+    @property
+    def sources(self) -> tuple[str, ...]:
+        """The actors scored at each candidate episode, in order: ``online`` and/or ``target``."""
+        return ("online", "target") if self.actors == "both" else (self.actors,)
 
     @property
     def best(self) -> Score | None:
@@ -170,7 +195,8 @@ class CheckpointSelector:
         return episode in candidates(episodes, self.every, self.start)
 
     def score(self, actor: Any, obs_scaling: tuple[Any, Any],
-              action_scaling: tuple[float, float], episode: int = 0) -> Score:
+              action_scaling: tuple[float, float], episode: int = 0,
+              source: str = "online") -> Score:
         """The greedy ``actor`` against the manual W_df on the selection conditions."""
         if self._manual is None:
             manual = ManualTuner(self.loop.controller_params.w_df_manual)
@@ -179,25 +205,27 @@ class CheckpointSelector:
                              self.conditions, self._manual)
         ratios = [r["ex_ratio"] for r in rows]
         return Score(episode, sum(r["win"] for r in rows), float(np.mean(ratios)), len(rows),
-                     float(max(ratios)))
+                     float(max(ratios)), source)
 
-    def offer(self, episode: int, agent: Any) -> Score:
-        """Score the agent's greedy actor at ``episode``; keep a copy of it if it is the best."""
-        actor = copy.deepcopy(agent.actor)  # the agent's own actor is left as it is
-        return self._score_and_keep(episode, actor, agent.config)
+    def offer(self, episode: int, agent: Any, source: str = "online") -> Score:
+        """Score the agent's greedy actor ``source`` (``online``: ``agent.actor``; ``target``:
+        ``agent.actor_target``) at ``episode``; keep a copy of it if it is the best."""
+        actor = _copy_of(agent, source)  # the agent's own actor is left as it is
+        return self._score_and_keep(episode, actor, agent.config, source)
 
-    def offer_in_background(self, episode: int, agent: Any) -> Future[Score]:
+    def offer_in_background(self, episode: int, agent: Any,
+                            source: str = "online") -> Future[Score]:
         """`offer`, scored in a worker thread while the caller trains on: the actor is copied
         now, the candidates are scored one at a time in the order offered, with the caller's
         flush-to-zero setting, so the scores and the kept actors are `offer`'s. The kernels
         release the GIL, so the scoring takes the second core. Call `wait` before reading
         `scores`, `best` or the kept actors."""
-        actor = copy.deepcopy(agent.actor)
+        actor = _copy_of(agent, source)
         if self._worker is None:
             self._worker = ThreadPoolExecutor(
                 1, thread_name_prefix="tv-selection", initializer=_same_flush_denormal,
                 initargs=(bool(agent.config.flush_denormal),))
-        future = self._worker.submit(self._score_and_keep, episode, actor, agent.config)
+        future = self._worker.submit(self._score_and_keep, episode, actor, agent.config, source)
         self._pending.append(future)
         return future
 
@@ -220,27 +248,35 @@ class CheckpointSelector:
         if worker is not None:
             worker.shutdown(wait=True)
 
-    def _score_and_keep(self, episode: int, actor: Any, c: Any) -> Score:
+    def _score_and_keep(self, episode: int, actor: Any, c: Any, source: str = "online") -> Score:
         """Score ``actor`` (a private copy) with ``c``'s scalings; keep it if it is the best."""
         s = self.score(actor, (c.obs_scale, c.obs_offset), (c.action_low, c.action_high),
-                       episode)
+                       episode, source)
         best = self.best
         self.scores.append(s)
         if best is None or self.rank(s) > self.rank(best):
             self.best_actor_state = actor.state_dict()  # of the private copy
         if self.keep_all:
-            self.candidate_states[episode] = actor.state_dict()
+            self.candidate_states[(episode, source)] = actor.state_dict()
         return s
 
     def describe(self) -> dict[str, Any]:
         """What config.json records of the selection."""
         best = self.best
         return {"every": self.every, "start": self.start, "conditions_seed": SELECTION_SEED,
-                "key": self.key, "low_mu_seed": LOW_MU_SELECTION_SEED,
+                "key": self.key, "actors": self.actors, "low_mu_seed": LOW_MU_SELECTION_SEED,
                 "shielded": self.loop.sideslip_shield is not None,
                 "conditions": [{"mu": c.mu, "v0_kmh": c.v0_kmh} for c in self.conditions],
                 "candidates": [s.as_dict() for s in self.scores],
-                "chosen_episode": best.episode if best is not None else None}
+                "chosen_episode": best.episode if best is not None else None,
+                "chosen_actor": best.actor if best is not None else None}
+
+
+def _copy_of(agent: Any, source: str) -> Any:
+    """A private copy of ``agent``'s online (``agent.actor``) or target actor."""
+    if source not in ("online", "target"):
+        raise ValueError(f"selection: source must be online or target, got {source!r}")
+    return copy.deepcopy(agent.actor if source == "online" else agent.actor_target)
 
 
 #: ``tv train``'s candidate schedule for the objectives beyond the paper's, chosen by the seed
@@ -285,14 +321,17 @@ def default_select_mu_range(preset: str | None,
 def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
                   shielded: bool = False, keep_all: bool = False, key: str = "wins",
                   low_mu: int = 0,
-                  mu_range: tuple[float, float] | None = None) -> CheckpointSelector | None:
+                  mu_range: tuple[float, float] | None = None,
+                  actors: str = "online") -> CheckpointSelector | None:
     """The selector of a run on training environment ``env`` (its vehicle, controller,
     simulator settings and training distribution), scoring behind the sideslip shield if
     ``shielded``, keeping every candidate if ``keep_all``, ranking by ``key``
     (`selection_key`) on the `SELECTION_N` selection conditions — μ from ``mu_range`` (None:
     the training range), v0 from the training range — and ``low_mu`` more from the training
-    range's low-μ end (`low_mu_selection_conditions`); None if ``every`` is 0."""
+    range's low-μ end (`low_mu_selection_conditions`), scoring ``actors`` (`SELECTION_ACTORS`)
+    of each candidate episode; None if ``every`` is 0."""
     check_key(key)
+    check_actors(actors)
     if low_mu < 0:
         raise ValueError(f"selection: low_mu must be >= 0, got {low_mu}")
     if mu_range is not None and not 0.0 < mu_range[0] < mu_range[1]:
@@ -306,4 +345,4 @@ def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
                                       env.v0_kmh_range)
     if low_mu:
         conditions += low_mu_selection_conditions(env.mu_range, env.v0_kmh_range, low_mu)
-    return CheckpointSelector(loop, conditions, every, start, keep_all, key)
+    return CheckpointSelector(loop, conditions, every, start, keep_all, key, actors)
