@@ -24,6 +24,7 @@ from tv_rl_tuner.training.selection import (
     CheckpointSelector,
     Score,
     candidates,
+    default_select_actor,
     default_select_every,
     default_select_mu_range,
     low_mu_selection_conditions,
@@ -185,12 +186,15 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     meta = json.loads((tmp_path / "r" / "config.json").read_text())["selection"]
     assert meta["every"] == 50 and meta["start"] == 250 and meta["chosen_episode"] is None
     assert meta["shielded"]  # envelope, --select-shield auto: behind the shield, as deployed
+    assert meta["actors"] == "online"  # envelope: the online actor (the study was on paper)
     for preset, mode, shielded in (("paper", "auto", False), ("envelope", "disabled", False),
                                    ("paper", "enabled", True)):
         out = tmp_path / f"{preset}-{mode}"
         assert tv_main([*base, "--out", str(out), "--controller-params", preset,
                         "--select-shield", mode]) == 0
-        assert json.loads((out / "config.json").read_text())["selection"]["shielded"] is shielded
+        meta = json.loads((out / "config.json").read_text())["selection"]
+        assert meta["shielded"] is shielded
+        assert meta["actors"] == ("both" if preset == "paper" else "online")
     capsys.readouterr()
     data = tmp_path / "d.npz"
     data.write_bytes(b"")
@@ -215,6 +219,10 @@ def test_select_shield_modes_are_the_controller_nodes():
     assert SELECT_SHIELD_MODES == SHIELD_MODES
     assert SELECT_KEYS == SELECTION_KEYS
     assert SELECT_ACTORS == SELECTION_ACTORS
+    assert default_select_actor("relative", "paper") == "both"
+    assert default_select_actor("paper", "paper") == "online"  # the paper's: no selection at all
+    assert default_select_actor("relative", "envelope") == "online"
+    assert default_select_actor("relative", "paper_16k") == "online"
 
 
 def test_target_actor_candidates_score_the_agent_s_target_actor():

@@ -318,11 +318,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "mean max|e_x| ratio; default) or bounded_worst (those whose worst "
                         "ratio is <= 1 first, then the same; beyond the paper, "
                         "docs/study/selection_bounded_worst_rule.txt)")
-    parser.add_argument("--select-actor", choices=SELECT_ACTORS, default="online",
+    parser.add_argument("--select-actor", choices=SELECT_ACTORS, default=None,
                         help="which actor of each candidate episode is scored: online (the "
-                        "actor itself; default), target (DDPG's target actor, a Polyak average "
-                        "of the online one over ~33 episodes) or both (twice the scorings); "
-                        "config.json records which was chosen (beyond the paper)")
+                        "actor itself), target (DDPG's target actor, a Polyak average of the "
+                        "online one over ~33 episodes) or both (twice the scorings); "
+                        "config.json records which was chosen (default both with "
+                        "--controller-params paper, chosen by the seed study, "
+                        "docs/study/select_actor_paper_rule.txt; else online; beyond the "
+                        "paper)")
     parser.add_argument("--select-low-mu", type=nonnegative_int, default=0, metavar="N",
                         help="score the candidates on N more conditions from the low-mu end of "
                         "the training distribution (mu within 0.05 of its low end; default 0)")
@@ -378,7 +381,7 @@ def main(args: argparse.Namespace) -> int:
               "training only", file=sys.stderr)
         return 2
     if args.offline is not None and (args.select_key != "wins" or args.select_low_mu
-                                     or args.select_actor != "online"
+                                     or args.select_actor is not None
                                      or args.low_mu_fraction
                                      or args.select_mu_range is not None):
         print("tv train: --select-key/--select-actor/--select-low-mu/--select-mu-range/"
@@ -431,6 +434,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     )
     from tv_rl_tuner.training.selection import (
         STUDY_SELECT_FROM,
+        default_select_actor,
         default_select_every,
         default_select_mu_range,
         make_selector,
@@ -482,8 +486,10 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
                              shield_on(args.select_shield, args.controller_params),
                              args.keep_candidates, args.select_key, args.select_low_mu,
-                             args.select_mu_range, args.select_actor)
-    if selector is None and (args.keep_candidates or args.select_actor != "online"):
+                             args.select_mu_range,
+                             default_select_actor(args.objective, args.controller_params)
+                             if args.select_actor is None else args.select_actor)
+    if selector is None and (args.keep_candidates or args.select_actor not in (None, "online")):
         print("tv train: --keep-candidates/--select-actor need the checkpoint selection "
               "(--select-every > 0; off by default with --objective paper)", file=sys.stderr)
         return 2

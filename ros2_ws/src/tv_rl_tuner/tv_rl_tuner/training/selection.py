@@ -291,6 +291,22 @@ STUDY_SELECT_FROM = 250
 STUDY_SELECT_EVERY_PRESET: dict[str, int] = {"envelope": 50, "paper": 50}
 
 
+#: The actors scored at each candidate episode per controller preset, where a study chose other
+#: than the online actor (session 22, docs/study/select_actor_paper_rule.txt; docs/results.md,
+#: "Adopted (session 22): the target actor as a candidate too"): with ``paper`` both actors over
+#: 20 seeds 73.5 [47 … 80] of the four validation sets' 80 wins and a median worst max |e_x|
+#: ratio of 1.160, against 73 [47 … 80] and 1.248 with the online actor alone (paired 5 more, 2
+#: fewer, 13 the same) and 69 [44 … 80] with the target actor alone. Other presets: online.
+STUDY_SELECT_ACTOR: dict[str, str] = {"paper": "both"}
+
+
+def default_select_actor(objective: str, preset: str | None = None) -> str:
+    """``tv train --select-actor``'s default for ``objective`` and controller ``preset`` (a
+    name): ``online`` for the ``paper`` objective (no selection) and presets not studied, else
+    `STUDY_SELECT_ACTOR`'s."""
+    return "online" if objective == "paper" else STUDY_SELECT_ACTOR.get(str(preset), "online")
+
+
 def default_select_every(objective: str, preset: str | None = None) -> int:
     """``tv train --select-every``'s default for ``objective`` and controller ``preset`` (a
     name): 0 (off: the final actor, the paper's) for the ``paper`` objective, else
