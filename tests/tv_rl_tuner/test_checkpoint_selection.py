@@ -204,7 +204,7 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
     assert "--select-every/--select-from/--keep-candidates apply to online training only" in err
     assert len(err.strip().splitlines()) == 1
     for flags in (("--select-key", "bounded_worst"), ("--select-low-mu", "5"),
-                  ("--select-actor", "both"),
+                  ("--select-actor", "both"), ("--select-conditions", "40"),
                   ("--low-mu-fraction", "0.25"), ("--select-mu-range", "0.4,0.7")):
         assert tv_main(["train", "--offline", str(data), *flags,
                         "--out", str(tmp_path / "o")]) == 2
@@ -333,17 +333,19 @@ def test_low_mu_selection_conditions_are_the_low_end_and_new_draws():
 
 
 def test_selector_key_and_low_mu_conditions_from_tv_train(tmp_path):
-    """``tv train --select-key bounded_worst --select-low-mu 3``: 23 scored conditions, the
-    key recorded, and the chosen candidate the best under that key of the recorded scores."""
+    """``tv train --select-key bounded_worst --select-conditions 4 --select-low-mu 3``: 7 scored
+    conditions, the key recorded, and the chosen candidate the best under that key of the
+    recorded scores."""
     out = tmp_path / "b"
     assert tv_main(["train", "--episodes", "3", "--seed", "2", "--quiet", "--duration", "1.5",
                     "--select-every", "1", "--select-from", "1", "--select-key",
-                    "bounded_worst", "--select-low-mu", "3", "--out", str(out)]) == 0
+                    "bounded_worst", "--select-conditions", "4", "--select-low-mu", "3",
+                    "--out", str(out)]) == 0
     meta = json.loads((out / "config.json").read_text())["selection"]
-    assert meta["key"] == "bounded_worst" and len(meta["conditions"]) == 23
+    assert meta["key"] == "bounded_worst" and len(meta["conditions"]) == 7
     scores = [Score(c["episode"], c["wins"], c["mean_ex_ratio"], c["n"], c["worst_ex_ratio"])
               for c in meta["candidates"]]
-    assert all(s.n == 23 for s in scores)
+    assert all(s.n == 7 for s in scores)
     best = max(scores, key=lambda s: selection_key(s, "bounded_worst"))
     assert meta["chosen_episode"] == best.episode
 
@@ -361,6 +363,12 @@ def test_selection_mu_range_default_is_the_study_s_only_where_it_was_measured():
     assert len(high) == 20 and all(0.6 <= c.mu <= 0.7 and 80 <= c.v0_kmh <= 130 for c in high)
     with pytest.raises(ValueError, match="mu_range"):
         make_selector(env, 50, mu_range=(0.7, 0.4))
+    more = make_selector(env, 50, n=40).conditions  # the default 20 first, then 20 new draws
+    assert len(more) == 40 and more[:20] == make_selector(env, 50).conditions
+    assert len({c.key for c in more}) == 40
+    assert not {c.key for c in more} & {c.key for c in validation_conditions()}
+    with pytest.raises(ValueError, match="n must be"):
+        make_selector(env, 50, n=0)
 
 
 def test_tv_train_paper_preset_selects_on_the_study_s_mu_range(tmp_path):

@@ -326,6 +326,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "--controller-params paper, chosen by the seed study, "
                         "docs/study/select_actor_paper_rule.txt; else online; beyond the "
                         "paper)")
+    parser.add_argument("--select-conditions", type=positive_int, default=None, metavar="N",
+                        help="number of selection conditions (default 20; the first 20 of a "
+                        "larger N are the default's; beyond the paper)")
     parser.add_argument("--select-low-mu", type=nonnegative_int, default=0, metavar="N",
                         help="score the candidates on N more conditions from the low-mu end of "
                         "the training distribution (mu within 0.05 of its low end; default 0)")
@@ -382,9 +385,11 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.offline is not None and (args.select_key != "wins" or args.select_low_mu
                                      or args.select_actor is not None
+                                     or args.select_conditions is not None
                                      or args.low_mu_fraction
                                      or args.select_mu_range is not None):
-        print("tv train: --select-key/--select-actor/--select-low-mu/--select-mu-range/"
+        print("tv train: --select-key/--select-actor/--select-conditions/--select-low-mu/"
+              "--select-mu-range/"
               "--low-mu-fraction "
               "apply to online training only", file=sys.stderr)
         return 2
@@ -433,6 +438,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         train,
     )
     from tv_rl_tuner.training.selection import (
+        SELECTION_N,
         STUDY_SELECT_FROM,
         default_select_actor,
         default_select_every,
@@ -488,7 +494,9 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
                              args.keep_candidates, args.select_key, args.select_low_mu,
                              args.select_mu_range,
                              default_select_actor(args.objective, args.controller_params)
-                             if args.select_actor is None else args.select_actor)
+                             if args.select_actor is None else args.select_actor,
+                             SELECTION_N if args.select_conditions is None
+                             else args.select_conditions)
     if selector is None and (args.keep_candidates or args.select_actor not in (None, "online")):
         print("tv train: --keep-candidates/--select-actor need the checkpoint selection "
               "(--select-every > 0; off by default with --objective paper)", file=sys.stderr)

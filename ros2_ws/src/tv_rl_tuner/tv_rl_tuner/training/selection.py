@@ -338,16 +338,18 @@ def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
                   shielded: bool = False, keep_all: bool = False, key: str = "wins",
                   low_mu: int = 0,
                   mu_range: tuple[float, float] | None = None,
-                  actors: str = "online") -> CheckpointSelector | None:
+                  actors: str = "online", n: int = SELECTION_N) -> CheckpointSelector | None:
     """The selector of a run on training environment ``env`` (its vehicle, controller,
     simulator settings and training distribution), scoring behind the sideslip shield if
     ``shielded``, keeping every candidate if ``keep_all``, ranking by ``key``
-    (`selection_key`) on the `SELECTION_N` selection conditions — μ from ``mu_range`` (None:
+    (`selection_key`) on ``n`` (`SELECTION_N`) selection conditions — μ from ``mu_range`` (None:
     the training range), v0 from the training range — and ``low_mu`` more from the training
     range's low-μ end (`low_mu_selection_conditions`), scoring ``actors`` (`SELECTION_ACTORS`)
     of each candidate episode; None if ``every`` is 0."""
     check_key(key)
     check_actors(actors)
+    if n < 1:
+        raise ValueError(f"selection: n must be >= 1, got {n}")
     if low_mu < 0:
         raise ValueError(f"selection: low_mu must be >= 0, got {low_mu}")
     if mu_range is not None and not 0.0 < mu_range[0] < mu_range[1]:
@@ -358,7 +360,7 @@ def make_selector(env: Any, every: int, start: int = STUDY_SELECT_FROM,
     loop = ClosedLoop(env.loop.vehicle_params, env.controller_params, env.sim_config)
     loop.set_sideslip_shield(shielded)
     conditions = selection_conditions(env.mu_range if mu_range is None else tuple(mu_range),
-                                      env.v0_kmh_range)
+                                      env.v0_kmh_range, n)
     if low_mu:
         conditions += low_mu_selection_conditions(env.mu_range, env.v0_kmh_range, low_mu)
     return CheckpointSelector(loop, conditions, every, start, keep_all, key, actors)
