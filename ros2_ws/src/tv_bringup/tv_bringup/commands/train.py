@@ -389,9 +389,8 @@ def main(args: argparse.Namespace) -> int:
                                      or args.low_mu_fraction
                                      or args.select_mu_range is not None):
         print("tv train: --select-key/--select-actor/--select-conditions/--select-low-mu/"
-              "--select-mu-range/"
-              "--low-mu-fraction "
-              "apply to online training only", file=sys.stderr)
+              "--select-mu-range/--low-mu-fraction apply to online training only",
+              file=sys.stderr)
         return 2
     if args.objective_terms is not None and args.objective != "relative":
         print("tv train: --objective-terms applies to --objective relative only", file=sys.stderr)

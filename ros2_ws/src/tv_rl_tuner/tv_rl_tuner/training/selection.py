@@ -25,8 +25,10 @@ Cost: 20 greedy episodes per candidate plus 20 manual ones once — ~0.6 s per c
 the nine candidates of the envelope preset's default; nothing is evaluated before ``start``.
 `train` scores each candidate in a worker thread (`CheckpointSelector.offer_in_background`)
 while the training goes on, so a run waits only for the last one (``tv train``'s envelope
-default: 45–46 s in all instead of 55–57 s, docs/design.md). An interrupted run keeps the best
-candidate scored so far (the final actor if there is none).
+default: 45–46 s in all instead of 55–57 s, docs/design.md). Scoring both actors doubles the
+scorings (the paper preset's default since session 22: 43.1 s of training against 42.5 s,
+docs/results.md). An interrupted run keeps the best candidate scored so far (the final actor
+if there is none).
 """
 
 from __future__ import annotations
