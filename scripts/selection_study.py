@@ -10,8 +10,9 @@ behind the sideslip shield where the run's preset deploys behind it (``--select-
 ``tv train`` uses; or ``bounded_worst``) — then links it as
 ``OUT/seed-S/policy.pt``, so `edge_validation.py OUT` measures the variant on the validation
 sets. A variant: ``--episodes`` (the candidate episodes, e.g. ``250,350,450,550,650``, tv train's
-default), ``--conditions`` (20, tv train's), ``--low-mu N`` (N more from the low-μ end of the
-training distribution, `low_mu_selection_conditions`), ``--mu-range LO,HI`` / ``--v0-range LO,HI``
+default), ``--conditions`` (20, tv train's default; 40 with the paper preset since session 22),
+``--low-mu N`` (N more from the low-μ end of the training distribution,
+`low_mu_selection_conditions`), ``--mu-range LO,HI`` / ``--v0-range LO,HI``
 (draw the selection conditions from these ranges instead of the run's training distribution,
 docs/study/selection_range_paper_rule.txt) and ``--key``. Every score goes to ``OUT/scores.json``.
 

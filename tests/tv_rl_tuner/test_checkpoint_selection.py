@@ -25,6 +25,7 @@ from tv_rl_tuner.training.selection import (
     Score,
     candidates,
     default_select_actor,
+    default_select_conditions,
     default_select_every,
     default_select_mu_range,
     low_mu_selection_conditions,
@@ -195,6 +196,7 @@ def test_tv_train_selection_defaults_and_errors(tmp_path, capsys):
         meta = json.loads((out / "config.json").read_text())["selection"]
         assert meta["shielded"] is shielded
         assert meta["actors"] == ("both" if preset == "paper" else "online")
+        assert len(meta["conditions"]) == (40 if preset == "paper" else 20)
     capsys.readouterr()
     data = tmp_path / "d.npz"
     data.write_bytes(b"")
@@ -223,6 +225,9 @@ def test_select_shield_modes_are_the_controller_nodes():
     assert default_select_actor("paper", "paper") == "online"  # the paper's: no selection at all
     assert default_select_actor("relative", "envelope") == "online"
     assert default_select_actor("relative", "paper_16k") == "online"
+    assert default_select_conditions("relative", "paper") == 40
+    assert default_select_conditions("paper", "paper") == 20
+    assert default_select_conditions("relative", "envelope") == 20
 
 
 def test_target_actor_candidates_score_the_agent_s_target_actor():

@@ -327,8 +327,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "docs/study/select_actor_paper_rule.txt; else online; beyond the "
                         "paper)")
     parser.add_argument("--select-conditions", type=positive_int, default=None, metavar="N",
-                        help="number of selection conditions (default 20; the first 20 of a "
-                        "larger N are the default's; beyond the paper)")
+                        help="number of selection conditions; the first 20 of a larger N are "
+                        "20's (default 40 with --controller-params paper, chosen by the seed "
+                        "study, docs/study/select_conditions_paper_rule.txt; else 20; beyond "
+                        "the paper)")
     parser.add_argument("--select-low-mu", type=nonnegative_int, default=0, metavar="N",
                         help="score the candidates on N more conditions from the low-mu end of "
                         "the training distribution (mu within 0.05 of its low end; default 0)")
@@ -437,9 +439,9 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         train,
     )
     from tv_rl_tuner.training.selection import (
-        SELECTION_N,
         STUDY_SELECT_FROM,
         default_select_actor,
+        default_select_conditions,
         default_select_every,
         default_select_mu_range,
         make_selector,
@@ -494,8 +496,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
                              args.select_mu_range,
                              default_select_actor(args.objective, args.controller_params)
                              if args.select_actor is None else args.select_actor,
-                             SELECTION_N if args.select_conditions is None
-                             else args.select_conditions)
+                             default_select_conditions(args.objective, args.controller_params)
+                             if args.select_conditions is None else args.select_conditions)
     if selector is None and (args.keep_candidates or args.select_actor not in (None, "online")):
         print("tv train: --keep-candidates/--select-actor need the checkpoint selection "
               "(--select-every > 0; off by default with --objective paper)", file=sys.stderr)
@@ -528,8 +530,10 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
           if n else f"no episode completed → {args.out}", file=sys.stderr)
     best = selector.best if selector is not None else None
     if best is not None:
-        print(f"  checkpoint selection: episode {best.episode} of "
-              f"{', '.join(str(s.episode) for s in selector.scores)} ({best.wins}/{best.n} "
+        episodes = sorted({sc.episode for sc in selector.scores})
+        which = "" if selector.actors == "online" else f" ({best.actor} actor)"
+        print(f"  checkpoint selection: episode {best.episode}{which} of "
+              f"{', '.join(str(e) for e in episodes)} ({best.wins}/{best.n} "
               f"wins against manual, mean max |e_x| ratio {best.mean_ex_ratio:.3f}) → policy.pt",
               file=sys.stderr)
     if args.guard and n and not result.interrupted:

@@ -309,6 +309,23 @@ def default_select_actor(objective: str, preset: str | None = None) -> str:
     return "online" if objective == "paper" else STUDY_SELECT_ACTOR.get(str(preset), "online")
 
 
+#: The number of selection conditions per controller preset, where a study chose other than
+#: `SELECTION_N` (session 22, docs/study/select_conditions_paper_rule.txt): with ``paper`` 40,
+#: over 20 seeds 73.5 [47 … 80] of the four validation sets' 80 wins, as with 20, and a median
+#: worst max |e_x| ratio of 1.126 against 1.160 (4 of the 20 runs chose another candidate: 2
+#: gained, 2 lost). Other presets: `SELECTION_N`.
+STUDY_SELECT_CONDITIONS: dict[str, int] = {"paper": 40}
+
+
+def default_select_conditions(objective: str, preset: str | None = None) -> int:
+    """``tv train --select-conditions``'s default for ``objective`` and controller ``preset``
+    (a name): `SELECTION_N` for the ``paper`` objective and presets not studied, else
+    `STUDY_SELECT_CONDITIONS`'s."""
+    if objective == "paper":
+        return SELECTION_N
+    return STUDY_SELECT_CONDITIONS.get(str(preset), SELECTION_N)
+
+
 def default_select_every(objective: str, preset: str | None = None) -> int:
     """``tv train --select-every``'s default for ``objective`` and controller ``preset`` (a
     name): 0 (off: the final actor, the paper's) for the ``paper`` objective, else
