@@ -299,8 +299,12 @@ def test_tv_train_select_actor_both_scores_two_actors_per_candidate(tmp_path, ca
     assert tv_main(["train", "--episodes", "2", "--quiet", "--objective", "paper",
                     "--select-actor", "target", "--out", str(tmp_path / "p")]) == 2
     err = capsys.readouterr().err
-    assert "--select-actor need the checkpoint selection" in err
+    assert "--select-conditions need the checkpoint selection" in err
     assert len(err.strip().splitlines()) == 1
+    assert tv_main(["train", "--episodes", "2", "--quiet", "--objective", "paper",
+                    "--select-conditions", "40", "--out", str(tmp_path / "p")]) == 2
+    assert "need the checkpoint selection" in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()
 
 
 def test_bounded_worst_key_puts_a_large_loss_behind_fewer_wins():
@@ -436,5 +440,5 @@ def test_keep_candidates_writes_every_scored_actor(tmp_path, capsys):
     capsys.readouterr()
     assert tv_main(["train", "--episodes", "1", "--objective", "paper", "--keep-candidates",
                     "--out", str(tmp_path / "p")]) == 2
-    assert "--keep-candidates/--select-actor need the checkpoint selection" \
-        in capsys.readouterr().err
+    assert "--keep-candidates/--select-actor/--select-conditions need the checkpoint " \
+        "selection" in capsys.readouterr().err

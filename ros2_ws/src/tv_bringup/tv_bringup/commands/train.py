@@ -498,9 +498,11 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
                              if args.select_actor is None else args.select_actor,
                              default_select_conditions(args.objective, args.controller_params)
                              if args.select_conditions is None else args.select_conditions)
-    if selector is None and (args.keep_candidates or args.select_actor not in (None, "online")):
-        print("tv train: --keep-candidates/--select-actor need the checkpoint selection "
-              "(--select-every > 0; off by default with --objective paper)", file=sys.stderr)
+    if selector is None and (args.keep_candidates or args.select_actor not in (None, "online")
+                             or args.select_conditions is not None):
+        print("tv train: --keep-candidates/--select-actor/--select-conditions need the "
+              "checkpoint selection (--select-every > 0; off by default with --objective "
+              "paper)", file=sys.stderr)
         return 2
     bar = tqdm(total=args.episodes, desc="DDPG", unit="ep", disable=args.quiet,
                file=sys.stderr, dynamic_ncols=True, delay=0.5)  # nothing if it fails at once
