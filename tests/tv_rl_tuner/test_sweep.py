@@ -157,7 +157,10 @@ def test_parse_grid_item_and_values():
     assert parse_grid_item("reward_scale=1e-5,1e-4") == ("reward_scale", ["1e-5", "1e-4"])
     assert parse_grid_item("--reward-weights=10,5,5;10,0,5") == (
         "reward_weights", ["10,5,5", "10,0,5"])
+    assert parse_grid_item("action_range=40,130;") == ("action_range", ["40,130"])
+    assert parse_grid_item("action_range=40,130;40,300;") == ("action_range", ["40,130", "40,300"])
     for bad, why in [("reward_scale", "KEY=V1"), ("=1", "KEY=V1"), ("x=1,,2", "empty"),
+                     ("x=1;;", "empty"), ("x=;", "empty"),
                      ("x=1,1", "twice"), ("9x=1", "not an option")]:
         with pytest.raises(ValueError, match=why):
             parse_grid_item(bad)

@@ -16,7 +16,8 @@ seeds, printed as a table.
 
 ``--grid KEY=V1,V2``: KEY is a ``tv train`` option (``reward_scale``, ``reward-scale`` or
 ``--reward-scale``), values are separated by commas, or by semicolons when a value holds commas
-(quote them). Several ``--grid`` options span their product.
+(quote them; a single such value ends with one: ``'action_range=40,130;'``). Several ``--grid``
+options span their product.
 
 Local by default: a private Ray runtime with ``--cpus`` CPUs (default: all of this machine), no
 dashboard, a small object store, one torch/numba thread per run. ``--address auto|HOST:PORT``

@@ -108,14 +108,19 @@ def parse_grid_item(text: str) -> tuple[str, list[str]]:
     """``"KEY=V1,V2"`` → (normalised KEY, [V1, V2]).
 
     Values are separated by commas, or by semicolons when the text holds one (for values that
-    contain commas themselves: ``"reward_weights=10,5,5;10,0,5"``). Raises ValueError for a
-    missing ``=``, a bad key, an empty or a repeated value.
+    contain commas themselves: ``"reward_weights=10,5,5;10,0,5"``; one such value ends with a
+    semicolon: ``"action_range=40,130;"``). Raises ValueError for a missing ``=``, a bad key,
+    an empty or a repeated value.
     """
     key, sep, rest = text.partition("=")
     if not sep or not key.strip():
         raise ValueError(f"{text!r} is not KEY=V1,V2,… (e.g. reward_scale=1e-5,1e-4)")
     key = normalize_key(key)
-    values = [v.strip() for v in rest.split(";" if ";" in rest else ",")]
+    if rest.strip().endswith(";"):  # the one trailing semicolon: a single value with commas
+        rest = rest.strip()[:-1]
+        values = [v.strip() for v in rest.split(";")]
+    else:
+        values = [v.strip() for v in rest.split(";" if ";" in rest else ",")]
     if not values or any(v == "" for v in values):
         raise ValueError(f"{text!r} has an empty value")
     for v in values:
