@@ -235,6 +235,8 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["sweep", "--out", ""], "--out: an empty path"),
         (["sweep", "--out", out, "--seeds", "x"], "--seeds"),
         (["sweep", "--out", out, "--grid", "bogus=1,2"], "--grid"),
+        (["sweep", "--out", out, "--grid", "action_range=40,130"],
+         "end it with ';': 'action_range=40,130;'"),
         (["sweep", "--out", out, "--cpus", "0"], "--cpus"),
         (["sweep", "--out", out, "--episodes", "-1"], "--episodes"),
         # tv bag: a truncated recording says the same in every subcommand

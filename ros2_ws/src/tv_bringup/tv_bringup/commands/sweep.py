@@ -269,7 +269,9 @@ def build_specs(args: argparse.Namespace) -> tuple[list[RunSpec], dict[str, Any]
             try:
                 parser.parse_args([*fixed, *to_args(key, v), "--out", "_"])
             except ValueError as exc:
-                raise _usage("--grid", f"{key}={v}: {exc}") from None
+                hint = "" if ";" in item else (f" (for one value that holds commas, end it "
+                                               f"with ';': '{item};')")
+                raise _usage("--grid", f"{key}={v}: {exc}{hint}") from None
         grid.append((key, values))
     specs = []
     for spec in expand(grid, seeds, args.out, fixed, to_args):
