@@ -116,11 +116,10 @@ def parse_grid_item(text: str) -> tuple[str, list[str]]:
     if not sep or not key.strip():
         raise ValueError(f"{text!r} is not KEY=V1,V2,… (e.g. reward_scale=1e-5,1e-4)")
     key = normalize_key(key)
-    if rest.strip().endswith(";"):  # the one trailing semicolon: a single value with commas
-        rest = rest.strip()[:-1]
-        values = [v.strip() for v in rest.split(";")]
-    else:
-        values = [v.strip() for v in rest.split(";" if ";" in rest else ",")]
+    sep = ";" if ";" in rest else ","
+    if sep == ";" and rest.rstrip().endswith(";"):  # one trailing ';' ends the list
+        rest = rest.rstrip()[:-1]
+    values = [v.strip() for v in rest.split(sep)]
     if not values or any(v == "" for v in values):
         raise ValueError(f"{text!r} has an empty value")
     for v in values:
