@@ -170,7 +170,10 @@ def tv_train(argv: Sequence[str], on_episode: EpisodeCallback | None = None) -> 
     """
     from tv_bringup.commands import train as train_cmd
 
-    args = train_parser().parse_args(list(argv))
+    argv = list(argv)
+    if not any(a.split("=")[0] == "--population-workers" for a in argv):
+        argv += ["--population-workers", "1"]  # a sweep already trains one run per CPU
+    args = train_parser().parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / LOG_FILE, "w") as log:

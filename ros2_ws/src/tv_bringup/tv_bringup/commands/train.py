@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 from typing import TYPE_CHECKING
 
@@ -358,6 +359,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(as 'tv guard' does: 200 greedy runs on the training distribution, "
                         "4-7 s; tv launch --weights policy then runs the policy behind it; "
                         "beyond the paper)")
+    parser.add_argument("--population", type=positive_int, default=None, metavar="K",
+                        help="train K learners that differ only in their seed (member j: seed "
+                        "SEED*K+j, in OUT/member-j/) and keep the one whose chosen candidate "
+                        "scores best on the selection conditions; OUT gets its files and "
+                        "population.json (default 1; needs the checkpoint selection; beyond "
+                        "the paper, docs/study/population_paper_rule.txt)")
+    parser.add_argument("--population-workers", type=positive_int, default=None, metavar="N",
+                        help="train at most N members at once, each in its own process "
+                        "(default: K or the number of CPUs if fewer; 1: one after the other "
+                        "in this process; the same numbers either way)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -415,9 +426,20 @@ def main(args: argparse.Namespace) -> int:
     args.observation_given = args.observation is not None
     args.observation = observation(args)  # as config.json records it
     configure_torch(args.threads)
+    population = getattr(args, "population", None)
+    if population is None:
+        from tv_rl_tuner.training.population import default_population
+
+        population = 1 if args.offline is not None else \
+            default_population(args.objective, args.controller_params)
+    if population > 1 and args.offline is not None:
+        print("tv train: --population applies to online training only", file=sys.stderr)
+        return 2
     try:
         if args.offline is not None:
             return _offline(args)
+        if population > 1:
+            return _population(args, cp, population)
         return _online(args, cp)
     except CheckpointError as exc:
         print(f"tv train: {exc}", file=sys.stderr)
@@ -552,6 +574,93 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)
         return 130
     return 0
+
+
+def _population(args: argparse.Namespace, cp: ControllerParams, size: int) -> int:
+    """``--population K``: train the members (`tv_rl_tuner.training.population`), each a plain
+    run into OUT/member-j/, then copy the best one's files into OUT and write population.json."""
+    import multiprocessing
+    import os
+    import shutil
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tv_rl_tuner.training.artefacts import write_json
+    from tv_rl_tuner.training.population import (
+        POPULATION_FILE,
+        choose_member,
+        member_dir,
+        member_seeds,
+        read_chosen_score,
+    )
+    from tv_rl_tuner.training.selection import default_select_every
+
+    every = default_select_every(args.objective, args.controller_params) \
+        if args.select_every is None else args.select_every
+    if not every:
+        print("tv train: --population needs the checkpoint selection to choose a member by "
+              "(--select-every > 0; off by default with --objective paper)", file=sys.stderr)
+        return 2
+    seeds = member_seeds(args.seed, size)
+    members = [argparse.Namespace(**{**vars(args), "seed": s, "out": member_dir(args.out, j),
+                                     "population": 1, "quiet": True})
+               for j, s in enumerate(seeds)]
+    workers = min(size, args.population_workers or os.cpu_count() or 1)
+    print(f"population of {size}: seeds {', '.join(map(str, seeds))}, {workers} at a time "
+          f"→ {args.out}/member-*", file=sys.stderr)
+    t0 = time.perf_counter()
+    codes: list[int] = []
+    try:
+        if workers == 1:
+            codes = [_online(m, cp) for m in members]
+        else:
+            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) \
+                    as pool:
+                codes = list(pool.map(_member, members, [cp] * size))
+    except KeyboardInterrupt:
+        codes = [130]
+    wall = time.perf_counter() - t0
+    failed = [(j, c) for j, c in enumerate(codes) if c != 0]
+    if 130 in codes:
+        print(f"tv train: interrupted; the members' checkpoints so far are in "
+              f"{args.out}/member-*", file=sys.stderr)
+        return 130
+    if failed:
+        j, c = failed[0]
+        print(f"tv train: member {j} (seed {seeds[j]}) exited with status {c}; its files are "
+              f"in {members[j].out}", file=sys.stderr)
+        return c
+    scores = [read_chosen_score(m.out) for m in members]
+    best = choose_member(scores, args.select_key)
+    out = args.out
+    for f in sorted(members[best].out.iterdir()):
+        if f.is_file():
+            tmp = out / f".{f.name}.tmp"
+            shutil.copy2(f, tmp)
+            os.replace(tmp, out / f.name)
+    record = {"size": size, "seed": args.seed, "seeds": seeds, "chosen": best,
+              "chosen_seed": seeds[best], "workers": workers, "wall_s": wall,
+              "members": [{"index": j, "seed": s, "dir": str(m.out), "score": sc.as_dict()}
+                          for j, (s, m, sc) in enumerate(zip(seeds, members, scores, strict=True))]}
+    write_json(out / POPULATION_FILE, record)
+    with open(out / "config.json") as fh:
+        config = json.load(fh)
+    write_json(out / "config.json", {**config, "population": record})
+    others = "; ".join(f"member {j}: {sc.wins}/{sc.n}, {sc.mean_ex_ratio:.3f}"
+                       for j, sc in enumerate(scores) if j != best)
+    sc = scores[best]
+    print(f"population of {size} in {wall:.1f} s: member {best} (seed {seeds[best]}) kept, "
+          f"{sc.wins}/{sc.n} selection wins, mean max |e_x| ratio {sc.mean_ex_ratio:.3f} "
+          f"({others}) → {out / 'policy.pt'}", file=sys.stderr)
+    return 0
+
+
+def _member(args: argparse.Namespace, cp: ControllerParams) -> int:
+    """One member of ``--population``, in a worker process of its own."""
+    from tv_rl_tuner.rl.ddpg import configure_torch
+
+    configure_torch(args.threads)
+    return _online(args, cp)
 
 
 def _write_guard(args: argparse.Namespace, cp: ControllerParams, policy: Path) -> Path:
