@@ -3,6 +3,9 @@ files: the kept member is a plain run of its seed, tensor for tensor, in process
 
 import json
 import math
+import shutil
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -17,6 +20,9 @@ from tv_rl_tuner.training.population import (
     member_seeds,
 )
 from tv_rl_tuner.training.selection import Score
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+import population_study  # noqa: E402  (a script module: importable once scripts/ is on the path)
 
 #: a tiny training with a checkpoint selection (two candidates, four conditions)
 TINY = ["--episodes", "3", "--quiet", "--duration", "1.5", "--select-every", "1",
@@ -111,6 +117,15 @@ def test_tv_train_population_keeps_the_best_member_a_plain_run(tmp_path, capsys)
         for d in (par, seq):
             assert _equal(_state(d / f"member-{j}" / "policy.pt"), _state(plain / "policy.pt"))
     assert _equal(_state(seq / "policy.pt"), _state(par / "policy.pt"))
+    # scripts/population_study.py makes the same choice from a sweep of the plain seeds
+    sweep = tmp_path / "sweep"
+    for j in range(2):
+        shutil.copytree(tmp_path / f"plain-{j}", sweep / f"seed-{2 + j}")
+    assert population_study.main([str(sweep), "--size", "2", "--out", str(tmp_path / "pop")]) == 0
+    assembled = json.loads((tmp_path / "pop" / "seed-1" / POPULATION_FILE).read_text())
+    assert assembled["chosen"] == best and assembled["seeds"] == [2, 3]
+    assert _equal(_state(tmp_path / "pop" / "seed-1" / "policy.pt"), _state(par / "policy.pt"))
+    assert not (tmp_path / "pop" / "seed-0").exists()  # seeds 0 and 1 are not in the sweep
     err = capsys.readouterr().err
     assert f"member {best} (seed {2 + best}) kept" in err
 
