@@ -2,10 +2,12 @@
 """The issue-13 targets of every seed of a setting on the paper's 14 test conditions (evaluation
 only: the settings and the shipped policy were chosen on validation conditions,
 scripts/tuner_study.py). Per seed: DDPG max |e_x| ≤ manual (count of 14), mean ratio, max |β| ≤
-manual, RMS e_y ≤ manual, wins without a trade, spins where manual completes, and where max |β|
-is above manual's by how many degrees; then the median.
+manual, RMS e_y ≤ manual, wins without a trade (also counted over the 14 cells, μ 0.4 / 100 km/h
+twice), DDPG's objective ≤ the GA's (the preset's shipped GA result or ``--ga``), spins where
+manual completes, and where max |β| is above manual's by how many degrees; then the median.
 
-Usage: ``python scripts/seed_table.py RUN_DIR [RUN_DIR …] --controller-params NAME [--json P]``
+Usage: ``python scripts/seed_table.py RUN_DIR [RUN_DIR …] --controller-params NAME [--ga G]
+[--json P]``
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from pathlib import Path
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_rl_tuner.evaluation.evaluate import evaluate
-from tv_rl_tuner.tuners import ManualTuner, PolicyTuner
+from tv_rl_tuner.shipped import shipped_ga
+from tv_rl_tuner.tuners import ManualTuner, PolicyTuner, load_ga_result
 
 
 def by_condition(rows: list[dict]) -> dict[tuple, dict[str, dict]]:
@@ -39,13 +42,18 @@ def targets(rows: list[dict]) -> dict:
     ey = [by[k]["DDPG"]["rms_ey"] <= by[k]["manual"]["rms_ey"] for k in conds]
     win = [e <= 1 and b and y for e, b, y in zip(ex, beta, ey, strict=True)]
     spins = sum(by[k]["DDPG"]["terminated"] and not by[k]["manual"]["terminated"] for k in by)
+    # the paper's 14 cells: μ 0.4 / 100 km/h is in both of its sweeps, so it counts twice
+    cells = [2 if (k[0], k[1]) == (0.4, 100.0) else 1 for k in conds]
     out = {"n": len(conds), "ex_le_manual": sum(e <= 1 for e in ex),
            "mean_ex_ratio": sum(ex) / len(ex), "beta_le_manual": sum(beta),
-           "ey_le_manual": sum(ey), "wins": sum(win), "spins_where_manual_completes": spins}
+           "ey_le_manual": sum(ey), "wins": sum(win), "spins_where_manual_completes": spins,
+           "wins_of_14": sum(c for c, w in zip(cells, win, strict=True) if w)}
     if all("GA" in by[k] for k in conds):  # the objective target: DDPG's episode cost ≤ GA's
         obj = [by[k]["DDPG"]["objective"] <= by[k]["GA"]["objective"] for k in conds]
         out["objective_le_ga"] = sum(obj)
         out["wins_and_objective"] = sum(w and o for w, o in zip(win, obj, strict=True))
+        out["wins_and_objective_of_14"] = sum(
+            c for c, w, o in zip(cells, win, obj, strict=True) if w and o)
     return out
 
 
@@ -83,18 +91,25 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", type=Path, nargs="+")
     ap.add_argument("--controller-params", default="paper")
+    ap.add_argument("--ga", type=Path, default=None,
+                    help="a GA result for the objective ≤ GA counts (default: the preset's "
+                    "shipped one, if any)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     loop = ClosedLoop(controller_params=load_controller_params(args.controller_params))
+    ga_file = args.ga or shipped_ga(args.controller_params)
+    ga = load_ga_result(ga_file) if ga_file is not None else None
     out = []
     for run in args.runs:
-        rows = policy_rows(PolicyTuner.from_checkpoint(run / "policy.pt"), loop)
+        rows = policy_rows(PolicyTuner.from_checkpoint(run / "policy.pt"), loop, ga=ga)
         t = targets(rows)
         excess = beta_excess(rows)
         out.append({"run": str(run), **t, "beta_above_manual_deg": excess})
         print(f"{run}: e_x ≤ manual {t['ex_le_manual']}/{t['n']}, mean ratio "
               f"{t['mean_ex_ratio']:.3f}, β ≤ manual {t['beta_le_manual']}, RMS e_y ≤ manual "
-              f"{t['ey_le_manual']}, wins {t['wins']}, spins {t['spins_where_manual_completes']}"
+              f"{t['ey_le_manual']}, wins {t['wins']} ({t['wins_of_14']} of the 14 cells)"
+              + (f", objective ≤ GA {t['objective_le_ga']}" if "objective_le_ga" in t else "")
+              + f", spins {t['spins_where_manual_completes']}"
               + (f"; β above manual at {', '.join(f'{c} +{d:.3f}°' for c, d in excess.items())}"
                  if excess else ""))
     med = {k: statistics.median(o[k] for o in out) for k in out[0]
