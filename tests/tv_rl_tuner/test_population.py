@@ -73,9 +73,30 @@ def test_chosen_score_reads_the_chosen_candidate():
         chosen_score(config)
 
 
-def test_default_population_is_one_learner_for_the_paper_objective():
+def test_default_population_per_preset():
     assert default_population("paper") == 1 and default_population("paper", "paper") == 1
+    assert default_population("relative", "paper") == 2  # the session-23 study's
+    assert default_population("relative", "envelope") == 1
     assert default_population("relative", "a/preset.yaml") == 1
+
+
+def test_tv_train_paper_preset_trains_two_members_where_it_selects(tmp_path, capsys):
+    out, plain = tmp_path / "default", tmp_path / "no-selection"
+    assert tv_main(["train", *TINY, "--controller-params", "paper", "--seed", "0",
+                    "--population-workers", "1", "--out", str(out)]) == 0
+    record = json.loads((out / POPULATION_FILE).read_text())
+    assert record["size"] == 2 and record["seeds"] == [0, 1]
+    # without a checkpoint selection there is nothing to choose by: one learner, as asked
+    assert tv_main(["train", "--episodes", "2", "--quiet", "--duration", "1.5",
+                    "--controller-params", "paper", "--select-every", "0",
+                    "--out", str(plain)]) == 0
+    assert not (plain / POPULATION_FILE).exists() and not (plain / "member-0").exists()
+    assert "population" not in json.loads((plain / "config.json").read_text())
+    capsys.readouterr()
+    assert tv_main(["train", "--episodes", "2", "--quiet", "--controller-params", "paper",
+                    "--select-every", "0", "--population", "2",
+                    "--out", str(tmp_path / "refused")]) == 2
+    assert "needs the checkpoint selection" in capsys.readouterr().err
 
 
 def _state(path):

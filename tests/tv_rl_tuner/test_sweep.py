@@ -285,8 +285,10 @@ def test_tiny_sweep_writes_every_summary_key(tiny):
         assert len(policy_rows) == 14 and len(rows) > 14  # evaluate adds reference rows
         assert sorted(r["max_abs_ex"] for r in policy_rows) == sorted(run["max_abs_ex"].values())
         assert read_progress(d)["episode"] == 3  # the last episode reached the progress file
-        assert json.loads((d / "config.json").read_text())["command"].startswith(
-            "tv train --episodes 3 --reward-scale=")
+        command = json.loads((d / "config.json").read_text())["command"]
+        assert command.startswith("tv train --episodes 3 --reward-scale=")
+        # a population's members train in turn in a sweep: it already runs one run per CPU
+        assert command.endswith(" --population-workers 1")
     assert [r["config"] for r in s["runs"]] == [{"reward_scale": 1e-5}] * 2 + [
         {"reward_scale": 1e-4}] * 2
     assert [r["seed"] for r in s["runs"]] == [0, 1, 0, 1]

@@ -427,14 +427,29 @@ def main(args: argparse.Namespace) -> int:
     args.observation = observation(args)  # as config.json records it
     configure_torch(args.threads)
     population = getattr(args, "population", None)
-    if population is None:
-        from tv_rl_tuner.training.population import default_population
-
-        population = 1 if args.offline is not None else \
-            default_population(args.objective, args.controller_params)
-    if population > 1 and args.offline is not None:
+    if population is not None and population > 1 and args.offline is not None:
         print("tv train: --population applies to online training only", file=sys.stderr)
         return 2
+    if args.offline is None and (population is None or population > 1):
+        from tv_rl_tuner.training.population import default_population
+        from tv_rl_tuner.training.selection import (
+            STUDY_SELECT_FROM,
+            candidates,
+            default_select_every,
+        )
+
+        every = default_select_every(args.objective, args.controller_params) \
+            if args.select_every is None else args.select_every
+        scored = bool(candidates(args.episodes, every, args.select_from or STUDY_SELECT_FROM))
+        if population is None:  # the preset's, where a selection scores candidates to choose by
+            population = default_population(args.objective, args.controller_params) \
+                if scored else 1
+        elif not scored:
+            print("tv train: --population needs the checkpoint selection to choose a member by "
+                  "(--select-every > 0, off by default with --objective paper, and --episodes "
+                  ">= --select-from)", file=sys.stderr)
+            return 2
+    population = population or 1
     try:
         if args.offline is not None:
             return _offline(args)
@@ -593,14 +608,7 @@ def _population(args: argparse.Namespace, cp: ControllerParams, size: int) -> in
         member_seeds,
         read_chosen_score,
     )
-    from tv_rl_tuner.training.selection import default_select_every
 
-    every = default_select_every(args.objective, args.controller_params) \
-        if args.select_every is None else args.select_every
-    if not every:
-        print("tv train: --population needs the checkpoint selection to choose a member by "
-              "(--select-every > 0; off by default with --objective paper)", file=sys.stderr)
-        return 2
     seeds = member_seeds(args.seed, size)
     members = [argparse.Namespace(**{**vars(args), "seed": s, "out": member_dir(args.out, j),
                                      "population": 1, "quiet": True})

@@ -27,8 +27,12 @@ from typing import Any
 from tv_rl_tuner.training.selection import Score, check_key, selection_key
 
 #: ``tv train``'s population size per controller preset for the objectives beyond the paper's
-#: (`default_population`); presets not listed train one learner.
-STUDY_POPULATION: dict[str, int] = {}
+#: (`default_population`), from the session-23 seed study (docs/results.md, "Adopted (session
+#: 23): a population of two learners"; rule docs/study/population_paper_rule.txt): with
+#: ``paper`` 76 [31 … 80] of the four validation sets' 80 wins over 20 population seeds against
+#: 73.5 [47 … 80] for one learner, median worst max |e_x| ratio 1.050 against 1.126. Presets not
+#: listed train one learner.
+STUDY_POPULATION: dict[str, int] = {"paper": 2}
 
 #: the file of a population run that records its members and the choice
 POPULATION_FILE = "population.json"
