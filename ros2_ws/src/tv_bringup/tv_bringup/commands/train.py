@@ -36,6 +36,12 @@ cost ``--action-cost 0.1`` (each period's reward loses 0.1 · mean ln(W/W_manual
 term, not part of the objective that ``tv eval`` and the GA report; 1 with the ``paper`` preset
 since its own study in session 18). ``--objective paper`` keeps
 the paper's settings, bit for bit.
+
+``--population K`` trains K learners that differ only in their seed (member j: seed SEED·K + j,
+in ``OUT/member-j/``) and keeps the one whose chosen candidate scores best on the selection
+conditions; ``OUT`` then holds its files and ``population.json``. The ``paper`` preset's default
+is 2 where a checkpoint selection scores candidates (session 23's study,
+`tv_rl_tuner.training.population`); every other preset trains one learner.
 """
 
 from __future__ import annotations
@@ -579,11 +585,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         paths["guard"] = _write_guard(args, cp, paths["policy"])
     for name, path in paths.items():
         print(f"  {name}: {path}", file=sys.stderr)
-    if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
-        print("note: with the paper preset this objective trains unreliable policies (seed "
-              "study, session 21: median 73 of the four validation sets' 80 conditions won, "
-              "the worst seed 47; docs/results.md); the recommended set-up is tv train's "
-              "default (--controller-params envelope)", file=sys.stderr)
+    _paper_preset_note(args)
     if result.interrupted:
         print(f"tv train: interrupted after {n} of {args.episodes} episodes; saved the "
               f"checkpoint and returns so far in {args.out}", file=sys.stderr)
@@ -660,7 +662,18 @@ def _population(args: argparse.Namespace, cp: ControllerParams, size: int) -> in
     print(f"population of {size} in {wall:.1f} s: member {best} (seed {seeds[best]}) kept, "
           f"{sc.wins}/{sc.n} selection wins, mean max |e_x| ratio {sc.mean_ex_ratio:.3f} "
           f"({others}) → {out / 'policy.pt'}", file=sys.stderr)
+    _paper_preset_note(args)
     return 0
+
+
+def _paper_preset_note(args: argparse.Namespace) -> None:
+    """What the seed study says of the paper preset beyond the paper's objective."""
+    if args.objective != "paper" and args.controller_params == "paper" and not args.quiet:
+        print("note: with the paper preset this objective trains policies that vary over "
+              "seeds (seed study, session 23: a population of two wins median 76 of the four "
+              "validation sets' 80 conditions, the worst seed 31; docs/results.md); the "
+              "recommended set-up is tv train's default (--controller-params envelope)",
+              file=sys.stderr)
 
 
 def _member(args: argparse.Namespace, cp: ControllerParams) -> int:
