@@ -50,7 +50,8 @@ import argparse
 import dataclasses
 import json
 import sys
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from tv_bringup.arguments import (
     add_controller_params,
@@ -95,6 +96,9 @@ SELECT_ACTORS = ("online", "target", "both")
 #: the seed study on validation conditions (docs/results.md, "Adopted: candidates scored behind
 #: the shield")
 SELECT_SHIELD = "auto"
+#: ``--population``: called after every episode of a member (the population's progress bar; set
+#: in the member's process, `_report_to`), None otherwise
+_member_episode: Callable[[], None] | None = None
 
 
 def _config(args: argparse.Namespace) -> DDPGConfig:
@@ -369,12 +373,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="train K learners that differ only in their seed (member j: seed "
                         "SEED*K+j, in OUT/member-j/) and keep the one whose chosen candidate "
                         "scores best on the selection conditions; OUT gets its files and "
-                        "population.json (default 1; needs the checkpoint selection; beyond "
-                        "the paper, docs/study/population_paper_rule.txt)")
+                        "population.json (default 2 with --controller-params paper where a "
+                        "checkpoint selection scores candidates, chosen by the seed study, "
+                        "docs/study/population_paper_rule.txt; else 1; beyond the paper)")
     parser.add_argument("--population-workers", type=positive_int, default=None, metavar="N",
                         help="train at most N members at once, each in its own process "
-                        "(default: K or the number of CPUs if fewer; 1: one after the other "
-                        "in this process; the same numbers either way)")
+                        "(default: K or this process's CPUs if fewer; 1: one after the other "
+                        "in this process, tv sweep's default; the same numbers either way)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -556,6 +561,8 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         bar.set_postfix_str(f"ep {record.episode} return {record.ret:.4g} "
                             f"σ {record.sigma:.2f} {sps:.0f} steps/s", refresh=False)
         bar.update(1)
+        if _member_episode is not None:
+            _member_episode()
 
     try:
         result = train(_config(args), args.episodes, args.seed, agent=agent, env=env,
@@ -599,8 +606,11 @@ def _population(args: argparse.Namespace, cp: ControllerParams, size: int) -> in
     import multiprocessing
     import os
     import shutil
+    import threading
     import time
     from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
 
     from tv_rl_tuner.training.artefacts import write_json
     from tv_rl_tuner.training.population import (
@@ -615,20 +625,33 @@ def _population(args: argparse.Namespace, cp: ControllerParams, size: int) -> in
     members = [argparse.Namespace(**{**vars(args), "seed": s, "out": member_dir(args.out, j),
                                      "population": 1, "quiet": True})
                for j, s in enumerate(seeds)]
-    workers = min(size, args.population_workers or os.cpu_count() or 1)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    workers = min(size, args.population_workers or cpus or 1)
     print(f"population of {size}: seeds {', '.join(map(str, seeds))}, {workers} at a time "
           f"→ {args.out}/member-*", file=sys.stderr)
+    bar = tqdm(total=size * args.episodes, desc=f"DDPG ×{size}", unit="ep", disable=args.quiet,
+               file=sys.stderr, dynamic_ncols=True, delay=0.5)
     t0 = time.perf_counter()
     codes: list[int] = []
     try:
         if workers == 1:
-            codes = [_online(m, cp) for m in members]
+            codes = [_report_to(lambda: bar.update(1), _online, m, cp) for m in members]
         else:
-            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) \
-                    as pool:
-                codes = list(pool.map(_member, members, [cp] * size))
+            ctx = multiprocessing.get_context("spawn")
+            episodes = ctx.Queue()
+            reader = threading.Thread(target=_count_episodes, args=(episodes, bar), daemon=True)
+            reader.start()
+            try:
+                with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_member_reports,
+                                         initargs=(episodes,)) as pool:
+                    codes = list(pool.map(_member, members, [cp] * size))
+            finally:
+                episodes.put(None)
+                reader.join(timeout=5.0)
     except KeyboardInterrupt:
         codes = [130]
+    finally:
+        bar.close()
     wall = time.perf_counter() - t0
     failed = [(j, c) for j, c in enumerate(codes) if c != 0]
     if 130 in codes:
@@ -682,6 +705,28 @@ def _member(args: argparse.Namespace, cp: ControllerParams) -> int:
 
     configure_torch(args.threads)
     return _online(args, cp)
+
+
+def _report_to(report: Callable[[], None], fn: Callable[..., int], *args: object) -> int:
+    """``fn(*args)`` with `_member_episode` = ``report`` for its duration."""
+    global _member_episode
+    _member_episode = report
+    try:
+        return fn(*args)
+    finally:
+        _member_episode = None
+
+
+def _member_reports(episodes: Any) -> None:
+    """A member process's initializer: every episode puts a 1 on the population's queue."""
+    global _member_episode
+    _member_episode = lambda: episodes.put(1)  # noqa: E731
+
+
+def _count_episodes(episodes: Any, bar: Any) -> None:
+    """The population's progress: one step per member episode, until a None arrives."""
+    while (item := episodes.get()) is not None:
+        bar.update(item)
 
 
 def _write_guard(args: argparse.Namespace, cp: ControllerParams, policy: Path) -> Path:
