@@ -11,9 +11,9 @@ scores best there. Nothing of the validation sets or the test table enters the c
   (`selection.selection_key`: wins, then the lower mean max |e_x| ratio); ties go to the lower
   member index.
 
-Why (docs/results.md, "population"): over seeds, the score of a run's chosen candidate on the
-selection conditions predicts its wins on the validation sets, while the spread over seeds is
-what makes the median seed miss.
+Why (docs/results.md, "Adopted (session 23): a population of two learners"): over seeds, the
+score of a run's chosen candidate on the selection conditions predicts its wins on the
+validation sets, while the spread over seeds is what made the median seed miss.
 """
 
 from __future__ import annotations
