@@ -23,12 +23,7 @@ import sys
 from pathlib import Path
 
 from tv_rl_tuner.training.artefacts import write_json
-from tv_rl_tuner.training.population import (
-    POPULATION_FILE,
-    choose_member,
-    member_seeds,
-    read_chosen_score,
-)
+from tv_rl_tuner.training.population import POPULATION_FILE, member_seeds, population_record
 
 
 def assemble(sweep: Path, size: int, out: Path) -> list[dict]:
@@ -42,13 +37,8 @@ def assemble(sweep: Path, size: int, out: Path) -> list[dict]:
         if not set(seeds) <= done:
             continue
         dirs = [sweep / f"seed-{m}" for m in seeds]
-        scores = [read_chosen_score(d) for d in dirs]
-        best = choose_member(scores)
-        record = {"size": size, "seed": s, "seeds": seeds, "chosen": best,
-                  "chosen_seed": seeds[best], "assembled_from": str(sweep),
-                  "members": [{"index": j, "seed": m, "dir": str(d), "score": sc.as_dict()}
-                              for j, (m, d, sc) in enumerate(zip(seeds, dirs, scores,
-                                                                 strict=True))]}
+        record = population_record(s, seeds, dirs, assembled_from=str(sweep))
+        best = record["chosen"]
         run = out / f"seed-{s}"
         run.mkdir(parents=True, exist_ok=True)
         shutil.copy2(dirs[best] / "policy.pt", run / "policy.pt")

@@ -66,6 +66,10 @@ def test_chosen_score_reads_the_chosen_candidate():
         {"episode": 300, "actor": "target", "wins": 7, "n": 20, "mean_ex_ratio": 0.8,
          "worst_ex_ratio": 1.0}]}}
     assert chosen_score(config) == Score(300, 7, 0.8, 20, 1.0, "target")
+    score = Score(450, 9, 0.85, 40, 1.2, "target")
+    assert Score.from_dict(score.as_dict()) == score  # the round trip of config.json's rows
+    old = Score.from_dict({"episode": 250, "wins": 3, "n": 20, "mean_ex_ratio": 0.9})
+    assert old.actor == "online" and math.isnan(old.worst_ex_ratio)  # rows of older runs
     with pytest.raises(ValueError, match="no checkpoint selection"):
         chosen_score({"selection": None})
     config["selection"]["chosen_episode"] = 350

@@ -152,6 +152,16 @@ def observation(args: argparse.Namespace) -> str:
     return name
 
 
+def select_every(args: argparse.Namespace) -> int:
+    """The run's checkpoint-selection schedule step: ``--select-every`` or its default for the
+    objective and preset (0: no selection)."""
+    from tv_rl_tuner.training.selection import default_select_every
+
+    if args.select_every is not None:
+        return args.select_every
+    return default_select_every(args.objective, args.controller_params)
+
+
 def mu_range(args: argparse.Namespace) -> tuple[float, float]:
     """The training range of μ: ``--mu-range``, else the seed study's default for the objective
     and preset (`tv_rl_tuner.training.online.default_mu_range`)."""
@@ -443,15 +453,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.offline is None and (population is None or population > 1):
         from tv_rl_tuner.training.population import default_population
-        from tv_rl_tuner.training.selection import (
-            STUDY_SELECT_FROM,
-            candidates,
-            default_select_every,
-        )
+        from tv_rl_tuner.training.selection import STUDY_SELECT_FROM, candidates
 
-        every = default_select_every(args.objective, args.controller_params) \
-            if args.select_every is None else args.select_every
-        scored = bool(candidates(args.episodes, every, args.select_from or STUDY_SELECT_FROM))
+        scored = bool(candidates(args.episodes, select_every(args),
+                                 args.select_from or STUDY_SELECT_FROM))
         if population is None:  # the preset's, where a selection scores candidates to choose by
             population = default_population(args.objective, args.controller_params) \
                 if scored else 1
@@ -490,7 +495,6 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
         STUDY_SELECT_FROM,
         default_select_actor,
         default_select_conditions,
-        default_select_every,
         default_select_mu_range,
         make_selector,
     )
@@ -533,9 +537,7 @@ def _online(args: argparse.Namespace, cp: ControllerParams) -> int:
                   file=sys.stderr)
             return 2
     env = make_env(env_kwargs)
-    every = default_select_every(args.objective, args.controller_params) \
-        if args.select_every is None \
-        else args.select_every
+    every = select_every(args)
     if args.select_mu_range is None:
         args.select_mu_range = default_select_mu_range(args.controller_params, args.mu_range)
     selector = make_selector(env, every, args.select_from or STUDY_SELECT_FROM,
@@ -615,11 +617,11 @@ def _population(args: argparse.Namespace, cp: ControllerParams, size: int) -> in
     from tv_rl_tuner.training.artefacts import write_json
     from tv_rl_tuner.training.population import (
         POPULATION_FILE,
-        choose_member,
         member_dir,
         member_seeds,
-        read_chosen_score,
+        population_record,
     )
+    from tv_rl_tuner.training.selection import Score
 
     seeds = member_seeds(args.seed, size)
     members = [argparse.Namespace(**{**vars(args), "seed": s, "out": member_dir(args.out, j),
@@ -663,25 +665,23 @@ def _population(args: argparse.Namespace, cp: ControllerParams, size: int) -> in
         print(f"tv train: member {j} (seed {seeds[j]}) exited with status {c}; its files are "
               f"in {members[j].out}", file=sys.stderr)
         return c
-    scores = [read_chosen_score(m.out) for m in members]
-    best = choose_member(scores, args.select_key)
+    record = population_record(args.seed, seeds, [m.out for m in members], args.select_key,
+                               workers=workers, wall_s=wall)
+    best = record["chosen"]
     out = args.out
     for f in sorted(members[best].out.iterdir()):
         if f.is_file():
             tmp = out / f".{f.name}.tmp"
             shutil.copy2(f, tmp)
             os.replace(tmp, out / f.name)
-    record = {"size": size, "seed": args.seed, "seeds": seeds, "chosen": best,
-              "chosen_seed": seeds[best], "workers": workers, "wall_s": wall,
-              "members": [{"index": j, "seed": s, "dir": str(m.out), "score": sc.as_dict()}
-                          for j, (s, m, sc) in enumerate(zip(seeds, members, scores, strict=True))]}
     write_json(out / POPULATION_FILE, record)
     with open(out / "config.json") as fh:
         config = json.load(fh)
     write_json(out / "config.json", {**config, "population": record})
-    others = "; ".join(f"member {j}: {sc.wins}/{sc.n}, {sc.mean_ex_ratio:.3f}"
+    scores = [m["score"] for m in record["members"]]
+    others = "; ".join(f"member {j}: {sc['wins']}/{sc['n']}, {sc['mean_ex_ratio']:.3f}"
                        for j, sc in enumerate(scores) if j != best)
-    sc = scores[best]
+    sc = Score.from_dict(scores[best])
     print(f"population of {size} in {wall:.1f} s: member {best} (seed {seeds[best]}) kept, "
           f"{sc.wins}/{sc.n} selection wins, mean max |e_x| ratio {sc.mean_ex_ratio:.3f} "
           f"({others}) → {out / 'policy.pt'}", file=sys.stderr)

@@ -59,10 +59,7 @@ def chosen_score(config: Mapping[str, Any]) -> Score:
     actor = sel.get("chosen_actor", "online")
     for c in sel["candidates"]:
         if c["episode"] == sel["chosen_episode"] and c.get("actor", "online") == actor:
-            return Score(episode=int(c["episode"]), wins=int(c["wins"]),
-                         mean_ex_ratio=float(c["mean_ex_ratio"]), n=int(c["n"]),
-                         worst_ex_ratio=float(c.get("worst_ex_ratio", float("nan"))),
-                         actor=str(actor))
+            return Score.from_dict(c)
     raise ValueError(f"the chosen candidate (episode {sel['chosen_episode']}, {actor} actor) "
                      "is not among the scored ones")
 
@@ -83,6 +80,21 @@ def choose_member(scores: Sequence[Score], key: str = "wins") -> int:
         raise ValueError("the members were scored on different numbers of conditions: "
                          f"{[s.n for s in scores]}")
     return max(range(len(scores)), key=lambda j: (selection_key(scores[j], key)[:-2], -j))
+
+
+def population_record(seed: int, seeds: Sequence[int],
+                      dirs: Sequence[str | os.PathLike[str]], key: str = "wins",
+                      **extra: Any) -> dict[str, Any]:
+    """The choice among the finished members in ``dirs`` (trained with ``seeds``) of run seed
+    ``seed`` (`read_chosen_score`, `choose_member` by ``key``), as population.json records it:
+    size, seed, seeds, chosen (index), chosen_seed, ``extra``, and per member its index, seed,
+    folder and chosen score."""
+    scores = [read_chosen_score(d) for d in dirs]
+    best = choose_member(scores, key)
+    return {"size": len(seeds), "seed": seed, "seeds": list(seeds), "chosen": best,
+            "chosen_seed": seeds[best], **extra,
+            "members": [{"index": j, "seed": m, "dir": str(d), "score": sc.as_dict()}
+                        for j, (m, d, sc) in enumerate(zip(seeds, dirs, scores, strict=True))]}
 
 
 def default_population(objective: str, preset: str | None = None) -> int:

@@ -34,6 +34,7 @@ if there is none).
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -121,6 +122,15 @@ class Score:
     def as_dict(self) -> dict[str, Any]:
         return {"episode": self.episode, "actor": self.actor, "wins": self.wins, "n": self.n,
                 "mean_ex_ratio": self.mean_ex_ratio, "worst_ex_ratio": self.worst_ex_ratio}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Score:
+        """The inverse of `as_dict` (config.json's ``selection.candidates`` rows; files written
+        before the actor or the worst ratio were recorded give ``online`` and nan)."""
+        return cls(episode=int(d["episode"]), wins=int(d["wins"]),
+                   mean_ex_ratio=float(d["mean_ex_ratio"]), n=int(d["n"]),
+                   worst_ex_ratio=float(d.get("worst_ex_ratio", float("nan"))),
+                   actor=str(d.get("actor", "online")))
 
 
 def check_key(key: str) -> None:
