@@ -68,6 +68,38 @@ def same_boxes(a: GuardBoxes, b: GuardBoxes, rtol: float = 1e-4) -> bool:
                for x, y in ((a.period, b.period), (a.step, b.step)))
 
 
+def measure_deployed(loop: ClosedLoop, vp: object, shield: bool, policy: object,
+                     boxes: GuardBoxes, cases: list, manual: list[dict],
+                     manual_sets: dict[str, list]) -> dict:
+    """``policy`` as deployed on ``loop`` (vehicle ``vp``; both halves of the guard ``boxes``,
+    the sideslip shield if ``shield``): its max |e_x| ratios to ``manual`` on the held-out
+    ``cases``, cases above manual, median ratio and spins where manual completes, and per
+    validation set of `sideslip_shield_study.condition_sets` (manual's metrics
+    ``manual_sets``) its counts against manual; ``validation_wins`` their sum."""
+    loop.set_sideslip_shield(shield)
+    tuner = guard_as_deployed(loop, policy, boxes)
+    ratios, spins = ratios_to_manual(cases, manual, loop, vp, tuner)
+    row = {"held_out_ex_ratio": ratios,
+           "held_out_above_manual": sum(r > 1.0 + 1e-9 for r in ratios),
+           "held_out_median_ratio": statistics.median(ratios),
+           "held_out_spins_where_manual_completes": spins}
+    for set_name, conds in condition_sets().items():
+        rows = versus_manual(loop, tuner, conds, manual_sets[set_name])
+        row[set_name] = {**row_counts(rows), "spins": sum(r["terminated"] for r in rows)}
+    row["validation_wins"] = sum(row[s]["wins"] for s in manual_sets)
+    return row
+
+
+def report(name: str, row: dict, n_cases: int) -> None:
+    """One variant's line (and its held-out ratios) under the progress bar."""
+    per_set = ", ".join(f"{s} {row[s]['wins']}" for s in condition_sets())
+    tqdm.write(f"{name}: held-out above manual {row['held_out_above_manual']}/{n_cases} "
+               f"(median ratio {row['held_out_median_ratio']:.4f}, spins "
+               f"{row['held_out_spins_where_manual_completes']}), validation wins "
+               f"{row['validation_wins']}/40 ({per_set})")
+    tqdm.write("  ratios " + " ".join(f"{r:.4f}" for r in row["held_out_ex_ratio"]))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -102,26 +134,11 @@ def main() -> int:
            "step_box": full.step.to_dict(), "variants": []}
     for name in tqdm(STEP_BOX_ENTRIES, desc="variants", unit="variant"):
         boxes = projected(full, name)
-        loop = loop_class(vp, cp)
-        loop.set_sideslip_shield(shield)
-        tuner = guard_as_deployed(loop, policy, boxes)
-        ratios, spins = ratios_to_manual(cases, manual, loop, vp, tuner)
         row = {"steer_box": name, "entries": list(boxes.step.entries),
-               "held_out_ex_ratio": ratios,
-               "held_out_above_manual": sum(r > 1.0 + 1e-9 for r in ratios),
-               "held_out_median_ratio": statistics.median(ratios),
-               "held_out_spins_where_manual_completes": spins}
-        for set_name, conds in sets.items():
-            rows = versus_manual(loop, tuner, conds, manual_sets[set_name])
-            row[set_name] = {**row_counts(rows), "spins": sum(r["terminated"] for r in rows)}
-        row["validation_wins"] = sum(row[s]["wins"] for s in sets)
+               **measure_deployed(loop_class(vp, cp), vp, shield, policy, boxes, cases,
+                                  manual, manual_sets)}
         out["variants"].append(row)
-        per_set = ", ".join(f"{s} {row[s]['wins']}" for s in sets)
-        tqdm.write(f"{name}: held-out above manual {row['held_out_above_manual']}/{len(cases)} "
-                   f"(median ratio {row['held_out_median_ratio']:.4f}, spins {spins}), "
-                   f"validation wins {row['validation_wins']}/40 "
-                   f"({per_set})")
-        tqdm.write("  ratios " + " ".join(f"{r:.4f}" for r in ratios))
+        report(name, row, len(cases))
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=1) + "\n")
     return 0

@@ -14,9 +14,11 @@ from tv_bringup.cli import main as tv_main
 from tv_controller.closed_loop import ClosedLoop
 from tv_controller.controller import TorqueVectoringController
 from tv_controller.observation_box import (
+    MAX_HOLD,
     STEP_BOX_ENTRIES,
     STEP_ENTRIES,
     InPeriodGuard,
+    check_hold,
     load_step_box,
 )
 from tv_controller.params import load_controller_params
@@ -101,14 +103,15 @@ def envelope_policy():
     return cp, policy, calibrate_boxes(policy, cp, runs=40)
 
 
-def _guarded_step_by_step(loop, vp, cp, box, manoeuvre, mu, v0, w_policy, n):
+def _guarded_step_by_step(loop, vp, cp, box, manoeuvre, mu, v0, w_policy, n, hold=0):
     """The controller node's way: `TorqueVectoringController.step(choose=InPeriodGuard.choose)`
     and the plant stepped in Python. Returns (torques, weights, per step whether its values lie
     outside ``box`` (`ObservationBox.contains_step`, δ's rate by np.diff), the guard)."""
     delta_seq, tff_seq = sample_driver_inputs(manoeuvre, n, loop.dt_control)
     rate = np.concatenate([[0.0], np.diff(delta_seq[:n]) / loop.dt_control])
     ctrl = TorqueVectoringController(vp, cp, dt_control=loop.dt_control)
-    guard = InPeriodGuard(box, cp.w_df_manual_array, loop.steps_per_agent, loop.dt_control)
+    guard = InPeriodGuard(box, cp.w_df_manual_array, loop.steps_per_agent, loop.dt_control,
+                          hold)
     x, fx, fy, p = initial_state(v0), np.empty(4), np.empty(4), vp.as_array()
     torques, weights, outside = np.empty((n, 4)), np.empty((n, 4)), np.zeros(n, bool)
     for k in range(n):
@@ -124,35 +127,41 @@ def _guarded_step_by_step(loop, vp, cp, box, manoeuvre, mu, v0, w_policy, n):
     return torques, weights, outside, guard
 
 
-def _assert_fallback_from_first_step_outside(weights, outside, fallback, n_per):
+def _assert_fallback_from_first_step_outside(weights, outside, fallback, n_per, hold=0):
     """The rule: manual from the first step outside to the end of that period, the policy's
-    weights before."""
+    weights before; with a hold, manual throughout any period one of whose ``hold`` periods
+    before had a step outside."""
     n = len(weights)
     on_fallback = np.all(weights == fallback, axis=1)
-    for j in range(-(-n // n_per)):
+    periods = -(-n // n_per)
+    tripped = [outside[j * n_per:(j + 1) * n_per].any() for j in range(periods)]
+    for j in range(periods):
         sl = slice(j * n_per, min((j + 1) * n_per, n))
         first = np.flatnonzero(outside[sl])
         expect = np.zeros(sl.stop - sl.start, bool)
-        if len(first):
+        if any(tripped[max(j - hold, 0):j]):
+            expect[:] = True
+        elif len(first):
             expect[first[0]:] = True
         assert on_fallback[sl].tolist() == expect.tolist(), f"period {j}"
     assert not on_fallback[:n_per].all() and on_fallback.any()
 
 
-def _kernel_equals_step_by_step(loop, vp, cp, box, manoeuvre, w_policy):
-    """``loop`` behind ``box`` on ``manoeuvre`` (μ 0.8, 25 m/s, 3 s) against
-    `_guarded_step_by_step`: the same torques and weights bit for bit, some steps replaced, and
-    the fallback from the first step outside to its period's end. Returns (the kernel's trace,
-    per step whether it lies outside ``box``)."""
-    loop.set_in_period_guard(box)
-    ref, _ = loop.run(0.8, 25.0, manoeuvre, w_df=w_policy, duration=3.0)
+def _kernel_equals_step_by_step(loop, vp, cp, box, manoeuvre, w_policy, hold=0, mu=0.8,
+                                duration=3.0):
+    """``loop`` behind ``box`` (and ``hold``) on ``manoeuvre`` (μ ``mu``, 25 m/s, ``duration``
+    s) against `_guarded_step_by_step`: the same torques and weights bit for bit, some steps
+    replaced, and the fallback from the first step outside to its period's end (and the held
+    periods after it). Returns (the kernel's trace, per step whether it lies outside ``box``)."""
+    loop.set_in_period_guard(box, hold=hold)
+    ref, _ = loop.run(mu, 25.0, manoeuvre, w_df=w_policy, duration=duration)
     torques, weights, outside, guard = _guarded_step_by_step(
-        loop, vp, cp, box, manoeuvre, 0.8, 25.0, w_policy, len(ref.data))
+        loop, vp, cp, box, manoeuvre, mu, 25.0, w_policy, len(ref.data), hold)
     np.testing.assert_array_equal(torques, ref.data[:, T_TORQUE:T_TORQUE + 4])
     np.testing.assert_array_equal(weights, ref.data[:, T_WDF:T_WDF + 4])
     assert loop.guard_steps == guard.steps_replaced > 0
     _assert_fallback_from_first_step_outside(weights, outside, cp.w_df_manual_array,
-                                             loop.steps_per_agent)
+                                             loop.steps_per_agent, hold)
     return ref, outside
 
 
@@ -178,6 +187,59 @@ def test_in_period_guard_kernel_equals_the_controller_driven_step_by_step():
     plain, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=3.0)
     np.testing.assert_array_equal(wide.data, plain.data)
     assert not np.array_equal(plain.data, ref.data)
+
+
+@pytest.mark.parametrize("hold", [1, 2])
+def test_guard_hold_keeps_manual_for_the_periods_after_a_trip(hold):
+    """With a hold of H agent periods, every period after one with a step outside the box runs
+    on manual throughout, for H periods (a trip in a held period starts them again): the kernel
+    in one call (a constant W_df), the kernel period by period (its latch carried between the
+    calls) and the node's step-by-step `InPeriodGuard` give the same trace bit for bit, the
+    rule checked per step against the steps outside; and the hold puts periods on manual that
+    have no step outside, which the guard without it leaves to the policy."""
+    cp = load_controller_params("envelope")
+    vp = load_params("paper")
+    loop = ClosedLoop(vp, cp)
+    harsh = make_manoeuvre("sine_with_dwell", amplitude_deg=40.0)
+    w_policy = np.array([300.0, 600.0, 900.0, 1000.0])
+    own, _ = loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=6.0)
+    # the run's own box with half its e_x span: the sine's peaks trip it, the dwell's end not
+    own_box = ObservationBox.of_values(step_values(own), STEP_ENTRIES)
+    box = ObservationBox((own_box.low[0] / 2, *own_box.low[1:]),
+                         (own_box.high[0] / 2, *own_box.high[1:]), STEP_ENTRIES)
+    ref, outside = _kernel_equals_step_by_step(loop, vp, cp, box, harsh, w_policy, hold,
+                                               duration=6.0)
+    held_steps = loop.guard_steps
+    per_period, _ = loop.run(0.8, 25.0, harsh, w_df=np.tile(w_policy, (100, 1)), duration=6.0)
+    np.testing.assert_array_equal(per_period.data, ref.data)
+    n_per = loop.steps_per_agent
+    tripped = [outside[j * n_per:(j + 1) * n_per].any() for j in range(len(outside) // n_per)]
+    assert any(tripped[j - 1] and not tripped[j] for j in range(1, len(tripped)))
+    loop.set_in_period_guard(box)
+    loop.run(0.8, 25.0, harsh, w_df=w_policy, duration=6.0)
+    assert held_steps > loop.guard_steps
+
+
+def test_in_period_guard_hold_counts_periods_it_did_not_see():
+    """The node's latch over a gap (a state not received): a trip in period 0 holds periods 1
+    and 2 with a hold of 2, so a step in period 2 gets manual, one in period 3 the policy's;
+    without a hold period 1 is the policy's. A hold outside [0, MAX_HOLD] or not an integer is
+    refused."""
+    box = ObservationBox((-1.0,) * 7, (1.0,) * 7, STEP_ENTRIES)
+    manual, w = np.full(4, 300.0), np.full(4, 40.0)
+
+    def run(hold, steps):
+        guard = InPeriodGuard(box, manual, 5, 0.01, hold)
+        guard.choose(0, w, np.zeros(3), 5.0, 0.0, 0.0, 0.5)  # vx 5 > 1: trips period 0
+        return [guard.choose(k, w, np.zeros(3), 0.0, 0.0, 0.0, 0.5)[0] for k in steps]
+
+    assert run(2, [10, 11]) == [300.0, 300.0]
+    assert run(2, [15]) == [40.0]
+    assert run(2, [5, 10, 15]) == [300.0, 300.0, 40.0]
+    assert run(0, [5]) == [40.0]
+    for bad in (-1, 1.5, True, MAX_HOLD + 1, "1"):
+        with pytest.raises(ValueError, match="hold"):
+            check_hold(bad)
 
 
 @pytest.mark.parametrize("steer_box", ["angle", "angle_rate"])
@@ -223,13 +285,19 @@ def test_guard_file_round_trip_and_bad_files(tmp_path):
     assert path.name == "policy.guard.json"
     boxes.save(path)
     assert GuardBoxes.load(path) == boxes
-    assert load_step_box(path) == boxes.step  # the controller's reader (no tv_rl_tuner)
+    assert load_step_box(path) == (boxes.step, 0)  # the controller's reader (no tv_rl_tuner)
+    assert "hold" not in json.loads(path.read_text())  # files from before the hold: unchanged
+    held = boxes.with_hold(2)
+    held.save(path)
+    assert json.loads(path.read_text())["hold"] == 2
+    assert GuardBoxes.load(path) == held and load_step_box(path) == (boxes.step, 2)
     assert not list(tmp_path.glob("*.tmp"))
     with pytest.raises(ValueError, match="not found"):
         GuardBoxes.load(tmp_path / "none.guard.json")
     bad = tmp_path / "bad.guard.json"
     for text in ("{", json.dumps({"format": "other"}),
-                 json.dumps({**boxes.to_dict(), "step": {"entries": ["e_x"]}})):
+                 json.dumps({**boxes.to_dict(), "step": {"entries": ["e_x"]}}),
+                 json.dumps({**boxes.to_dict(), "hold": -1})):
         bad.write_text(text)
         with pytest.raises(ValueError, match="bad.guard.json"):
             GuardBoxes.load(bad)
@@ -381,9 +449,9 @@ def test_default_controller_box_bounds_the_training_manoeuvres_steering(envelope
     policy = tmp_path / "p.pt"
     policy.write_bytes(shipped_policy("envelope").read_bytes())
     assert tv_main(["guard", str(policy), "--runs", "3", "--steer-box", "none"]) == 0
-    assert load_step_box(guard_path(policy)).entries == STEP_ENTRIES
+    assert load_step_box(guard_path(policy))[0].entries == STEP_ENTRIES
     assert tv_main(["guard", str(policy), "--runs", "3"]) == 0
-    assert load_step_box(guard_path(policy)).entries == STEP_BOX_ENTRIES["angle_rate"]
+    assert load_step_box(guard_path(policy))[0].entries == STEP_BOX_ENTRIES["angle_rate"]
     capsys.readouterr()
 
 

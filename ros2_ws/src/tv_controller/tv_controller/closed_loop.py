@@ -46,7 +46,7 @@ from tv_controller.observation import (  # noqa: F401 - N_OBS, OBS_NAMES re-expo
     check_layout,
     driver_table,
 )
-from tv_controller.observation_box import ObservationBox
+from tv_controller.observation_box import ObservationBox, check_hold
 from tv_controller.params import (
     ControllerParams,
     controller_array,
@@ -140,23 +140,25 @@ class _Base:
             return self._driver[min(int(k), self.delta_seq.shape[-1] - 1)]
         return self._driver[np.arange(len(k)), np.minimum(k, self.delta_seq.shape[-1] - 1)]
 
-    in_period_guard: tuple[ObservationBox, np.ndarray] | None = None  # box, fallback W_df
+    #: box, fallback W_df, hold (agent periods)
+    in_period_guard: tuple[ObservationBox, np.ndarray, int] | None = None
     guard_steps = 0  # control steps of this episode the in-period guard ran on the fallback
 
     def set_in_period_guard(self, box: ObservationBox | None,
-                            fallback: Any = None) -> None:
+                            fallback: Any = None, hold: int = 0) -> None:
         """From now on, from the first control step of an agent period whose force error,
         (vx, vy, r), friction estimate μ̂ and, if ``box`` bounds them, the driver's road-wheel
         angle and its rate leave ``box`` (one of `observation_box.STEP_BOX_ENTRIES`; a box of the
         `GUARDED` entries only leaves μ̂ out), the rest of that period runs on ``fallback``
-        (default the manual W_df), as the controller node with ``domain_guard_box`` does
-        (`observation_box.InPeriodGuard`; the controller's half of the domain guard, beyond the
-        paper); None removes the guard. Single-vehicle loops only."""
+        (default the manual W_df), and so do the ``hold`` agent periods after it, as the
+        controller node with ``domain_guard_box`` does (`observation_box.InPeriodGuard`; the
+        controller's half of the domain guard, beyond the paper); None removes the guard.
+        Single-vehicle loops only."""
         if box is None:
             self.in_period_guard = None
             return
         w, _ = self._w(self.controller_params.w_df_manual if fallback is None else fallback)
-        self.in_period_guard = (box, w)
+        self.in_period_guard = (box, w, check_hold(hold))
 
     sideslip_shield: SideslipShield | None = None
 
@@ -237,6 +239,7 @@ class ClosedLoop(_Base):
         self.terminated = False
         self.n_clipped = 0
         self.guard_steps = 0
+        self._latch = np.zeros(2, dtype=np.int64)  # the in-period guard's (run_steps_guarded_nb)
         if self.sideslip_shield is not None:
             self.sideslip_shield.reset()
         return self.observation()
@@ -260,12 +263,12 @@ class ClosedLoop(_Base):
 
     def _run_to(self, k1: int, w: np.ndarray) -> None:
         if self.in_period_guard is not None:
-            box, fallback = self.in_period_guard
+            box, fallback, hold = self.in_period_guard
             low, high = box.arrays()
             kn, term, replaced = run_steps_guarded_nb(
                 self.x, self.u, self.est, self.mu, self.p, self.c, self.delta_seq, self.tff_seq,
                 w, fallback, low, high, self.steps_per_agent, self.k, k1, self.n_sub,
-                self.dt_physics, self.dt_control, self.tv_enabled, self.buf)
+                self.dt_physics, self.dt_control, self.tv_enabled, self.buf, hold, self._latch)
             self.guard_steps += int(replaced)
         else:
             kn, term = run_steps_nb(

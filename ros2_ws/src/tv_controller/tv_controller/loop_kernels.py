@@ -70,7 +70,8 @@ def run_steps_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, k0, k1, n_sub, d
     """
     kn, term, _ = run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_df,
                                        _EVERYWHERE_LOW, _EVERYWHERE_HIGH, 1, k0, k1, n_sub,
-                                       dt_phys, dt_ctrl, tv_on, buf)
+                                       dt_phys, dt_ctrl, tv_on, buf, 0,
+                                       np.zeros(2, np.int64))
     return kn, term
 
 
@@ -116,14 +117,19 @@ def inside_nb(err, vx, vy, r, mu_hat, delta, delta_rate, low, high):
 
 @njit(cache=True)
 def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallback, low, high,
-                         steps_per_period, k0, k1, n_sub, dt_phys, dt_ctrl, tv_on, buf):
+                         steps_per_period, k0, k1, n_sub, dt_phys, dt_ctrl, tv_on, buf, hold,
+                         state):
     """`run_steps_nb` with the controller's in-period domain guard
     (`observation_box.InPeriodGuard`): from the first step of an agent period whose force
     error, (vx, vy, r), friction estimate μ̂ and (for a box with them) road-wheel angle δ and
     its rate (backward difference over dt_ctrl; 0 at step 0) leave [low, high], that period runs on
     ``w_fallback``. The step is `controller_step_nb` in its two halves (`cim_error_nb`,
     `command_nb`) with W_df picked in between (the same arithmetic: an untripped run equals the
-    controller's step by step, bit for bit). `run_steps_nb` is this kernel without a guard.
+    controller's step by step, bit for bit). ``hold``: after a period that tripped, the next
+    ``hold`` periods run on the fallback too (a trip in a held period starts the hold again).
+    ``state`` (int64 (2,): periods still held including the current one, whether the current
+    period tripped; updated) carries the latch across calls of one episode (zeros at its
+    start). `run_steps_nb` is this kernel without a guard.
     Returns (k_next, terminated, steps run on the fallback)."""
     fx = np.empty(4)
     fy = np.empty(4)
@@ -131,10 +137,12 @@ def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallba
     des = np.empty(3)
     act = np.empty(3)
     err = np.empty(3)
-    tripped = False
+    held = state[0]
+    tripped = state[1] != 0
     replaced = 0
     for k in range(k0, k1):
         if k % steps_per_period == 0:
+            held = hold if tripped else max(held - 1, 0)
             tripped = False
         delta = delta_seq[k]
         tff = tff_seq[k]
@@ -146,14 +154,17 @@ def run_steps_guarded_nb(x, u, est, mu, p, c, delta_seq, tff_seq, w_df, w_fallba
             rate = (delta - delta_seq[k - 1]) / dt_ctrl if k > 0 else 0.0
             if not inside_nb(err, x[S_VX], x[S_VY], x[S_R], est[E_MU], delta, rate, low, high):
                 tripped = True
-        w = w_fallback if tripped else w_df
-        replaced += tripped
+        on_fallback = tripped or held > 0
+        w = w_fallback if on_fallback else w_df
+        replaced += on_fallback
         pidx = command_nb(delta, tff, err, fx, t_act, w, u, c, tv_on, True, torque)
         _write_row_nb(buf[k], k * dt_ctrl, x, delta, tff, fx, fy, torque, u, w, des, act, err,
                       pidx, est)
         advance_nb(x, delta, torque, mu, p, dt_phys, n_sub)
         if is_terminated_nb(x):
+            state[0], state[1] = held, tripped
             return k + 1, True, replaced
+    state[0], state[1] = held, tripped
     return k1, False, replaced
 
 

@@ -66,8 +66,8 @@ PARAMS = [
     Param("domain_guard_box", "", "beyond the paper: the domain guard's file (tv guard); from "
           "the first step of an agent period whose error, state, friction estimate or steering "
           "(road-wheel angle and its rate, if the file bounds them) leave its "
-          "controller box, that period runs on the manual W_df (source domain_guard); empty: "
-          "off"),
+          "controller box, that period runs on the manual W_df (source domain_guard), and so "
+          "do the next periods of the file's hold; empty: off"),
     Param("sideslip_shield", "auto", "beyond the paper: at the start of each agent period the "
           "controller's model (nominal vehicle on its friction estimate, driver inputs held) "
           "predicts the period with the tuner's and the manual W_df; a larger peak |beta| puts "
@@ -110,8 +110,9 @@ class ControllerNode(StandardControllerMixin, Node):
         self.n_agent = max(1, round(cfg["agent_period"] / cfg["control_period"]))
         self.in_guard: InPeriodGuard | None = None
         if cfg["domain_guard_box"]:
-            self.in_guard = InPeriodGuard(load_step_box(Path(cfg["domain_guard_box"])),
-                                          self.manual, self.n_agent, cfg["control_period"])
+            box, hold = load_step_box(Path(cfg["domain_guard_box"]))
+            self.in_guard = InPeriodGuard(box, self.manual, self.n_agent, cfg["control_period"],
+                                          hold)
             # and the guard's two-half step (a compile in the middle of a run stalls it)
             self.core.step(0.0, np.zeros(4), 20.0, 0.0, 0.0, np.zeros(4), np.zeros(4),
                            np.zeros(4), choose=lambda _e, _m, w: w)

@@ -6,7 +6,8 @@ observation lay inside the box (a steering step from straight driving) would run
 the policy's weights. `InPeriodGuard` closes that gap at the control rate: from the first control
 step whose error, state or friction estimate μ̂ (`STEP_ENTRIES`) leave the box of what the
 policy's control steps met on its training distribution, the rest of that agent period runs on
-the fallback (manual) W_df. The in-process loop runs the same rule in its numba kernel
+the fallback (manual) W_df, and with a ``hold`` (the guard file's, `read_hold`) so do the next
+``hold`` agent periods. The in-process loop runs the same rule in its numba kernel
 (`loop_kernels.run_steps_guarded_nb`).
 No numba here: the tuner node imports this module.
 """
@@ -36,6 +37,17 @@ STEER_ENTRIES = ("delta", "delta_rate")
 #: the controller's boxes by ``tv guard --steer-box``: none, δ, δ and its rate
 STEP_BOX_ENTRIES = {"none": STEP_ENTRIES, "angle": (*STEP_ENTRIES, "delta"),
                     "angle_rate": (*STEP_ENTRIES, *STEER_ENTRIES)}
+#: the largest hold a guard takes (agent periods on the fallback after the one that tripped)
+MAX_HOLD = 100
+
+
+def check_hold(hold: Any) -> int:
+    """``hold`` (agent periods) as an int in [0, `MAX_HOLD`]; ValueError otherwise."""
+    if isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) \
+            or not 0 <= hold <= MAX_HOLD:
+        raise ValueError(f"the guard's hold must be an integer in [0, {MAX_HOLD}] agent "
+                         f"periods, got {hold!r}")
+    return int(hold)
 
 
 @dataclass(frozen=True)
@@ -121,7 +133,8 @@ class ObservationBox:
 class InPeriodGuard:
     """Latch of the controller: from the first control step of an agent period
     (``steps_per_period`` control steps of ``dt`` s) whose force error, state and steering leave
-    ``box``, the rest of that period gets ``fallback`` — the rule of
+    ``box``, the rest of that period gets ``fallback``, and so do the next ``hold`` periods (a
+    trip in a held period starts the hold again) — the rule of
     `loop_kernels.run_steps_guarded_nb`.
 
     Per step, once its error and friction estimate are known
@@ -134,8 +147,10 @@ class InPeriodGuard:
     fallback: NDArray[np.float64]
     steps_per_period: int
     dt: float = 0.01
+    hold: int = 0
     period: int = -1
     tripped: bool = False
+    held: int = 0  # agent periods still on the fallback by the hold, the current one included
     last_replaced: bool = False
     steps_replaced: int = field(default=0)
     last_step: int | None = None
@@ -146,6 +161,9 @@ class InPeriodGuard:
         """The W_df of control step ``step``: ``w``, or the fallback once tripped."""
         period = step // self.steps_per_period
         if period != self.period:
+            if self.period >= 0:  # periods later than the next one count down the hold too
+                left = self.hold if self.tripped else max(self.held - 1, 0)
+                self.held = max(left - max(period - self.period - 1, 0), 0)
             self.period, self.tripped = period, False
         rate = 0.0
         if self.last_step is not None and step > self.last_step:
@@ -154,8 +172,8 @@ class InPeriodGuard:
         if not self.tripped and not self.box.contains_step(error, vx, vy, r, mu_hat, delta,
                                                            rate):
             self.tripped = True
-        self.last_replaced = self.tripped
-        if self.tripped:
+        self.last_replaced = self.tripped or self.held > 0
+        if self.last_replaced:
             self.steps_replaced += 1
             return self.fallback
         return w
@@ -176,10 +194,11 @@ def read_guard_file(path: Path) -> dict[str, Any]:
     return data
 
 
-def load_step_box(path: Path) -> ObservationBox:
-    """The controller's box (``step``) of a domain-guard file."""
+def load_step_box(path: Path) -> tuple[ObservationBox, int]:
+    """The controller's box (``step``) of a domain-guard file and its hold (agent periods; a
+    file without one: 0)."""
     data = read_guard_file(path)
     try:
-        return ObservationBox.from_dict(data["step"])
+        return ObservationBox.from_dict(data["step"]), check_hold(data.get("hold", 0))
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a valid domain-guard file ({exc})") from exc

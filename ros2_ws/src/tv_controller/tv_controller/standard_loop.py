@@ -114,8 +114,10 @@ class StandardInputLoop(_Base):
         k, terminated, n_clipped = 0, False, 0
         if self.sideslip_shield is not None:
             self.sideslip_shield.reset()
-        guard = None if self.in_period_guard is None else InPeriodGuard(
-            *self.in_period_guard, self.steps_per_agent, self.dt_control)
+        guard = None
+        if self.in_period_guard is not None:
+            box, fallback, hold = self.in_period_guard
+            guard = InPeriodGuard(box, fallback, self.steps_per_agent, self.dt_control, hold)
         while k < self.n_steps and not terminated:
             t = round(k * self.dt_control * 1e9) * 1e-9  # as the graph's stamp (integer ns)
             delta, tff = float(delta_seq[k]), tff_seq[k]

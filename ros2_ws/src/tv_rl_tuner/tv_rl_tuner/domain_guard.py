@@ -26,6 +26,7 @@ node loads it instead of calibrating. Measured in ``scripts/domain_guard_check.p
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ from tv_controller.observation_box import (
     STEP_BOX_ENTRIES,
     STEP_ENTRIES,
     ObservationBox,
+    check_hold,
     read_guard_file,
 )
 from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
@@ -71,7 +73,9 @@ GUARD_INPUTS = ("vehicle_state", "standard")
 class GuardBoxes:
     """The tuner's box (``period``) and the controller's (``step``) of one policy, with how they
     were made (``margin``, ``runs``, ``seed``, ``controller_params``: preset name or "";
-    ``inputs``: one of `GUARD_INPUTS`, what the calibration runs read)."""
+    ``inputs``: one of `GUARD_INPUTS`, what the calibration runs read) and the controller half's
+    ``hold``: agent periods it keeps the manual W_df after the period that tripped (written to
+    the file only when not 0, so files from before it read as 0)."""
 
     period: ObservationBox
     step: ObservationBox
@@ -80,22 +84,31 @@ class GuardBoxes:
     seed: int = CALIBRATION_SEED
     controller_params: str = ""
     inputs: str = "vehicle_state"
+    hold: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hold", check_hold(self.hold))
 
     def widened(self, margin: float) -> GuardBoxes:
         """Both boxes widened by ``margin`` × span (on top of this one's margin)."""
         return GuardBoxes(self.period.widened(margin), self.step.widened(margin),
                           self.margin + margin, self.runs, self.seed, self.controller_params,
-                          self.inputs)
+                          self.inputs, self.hold)
 
     def made_for(self, preset: str) -> bool:
         """Whether these boxes were calibrated with controller preset ``preset`` (or with no
         preset recorded)."""
         return self.controller_params in ("", preset)
 
+    def with_hold(self, hold: int) -> GuardBoxes:
+        """These boxes with the controller half's hold ``hold`` (agent periods)."""
+        return dataclasses.replace(self, hold=hold)
+
     def to_dict(self) -> dict[str, Any]:
+        hold = {"hold": self.hold} if self.hold else {}
         return {"format": GUARD_FILE_FORMAT, "margin": self.margin, "runs": self.runs,
                 "seed": self.seed, "controller_params": self.controller_params,
-                "inputs": self.inputs, "period": self.period.to_dict(),
+                "inputs": self.inputs, **hold, "period": self.period.to_dict(),
                 "step": self.step.to_dict()}
 
     @classmethod
@@ -104,7 +117,7 @@ class GuardBoxes:
         return cls(ObservationBox.from_dict(data["period"]), ObservationBox.from_dict(data["step"]),
                    float(data["margin"]), int(data["runs"]), int(data["seed"]),
                    str(data.get("controller_params", "")),
-                   _inputs(data.get("inputs", "vehicle_state")))
+                   _inputs(data.get("inputs", "vehicle_state")), check_hold(data.get("hold", 0)))
 
     def save(self, path: Path) -> None:
         """Write as JSON (atomically: a temporary file renamed)."""
@@ -292,6 +305,6 @@ def guard_as_deployed(loop: Any, tuner: Tuner, boxes: GuardBoxes) -> GuardedTune
     fall back to). Returns a new `GuardedTuner` (its counts start at 0), so call it once per
     run whose replaced periods are counted."""
     manual = np.asarray(loop.controller_params.w_df_manual, dtype=float)
-    loop.set_in_period_guard(boxes.step, manual)
+    loop.set_in_period_guard(boxes.step, manual, boxes.hold)
     return GuardedTuner(tuner, boxes.period, manual)
 
