@@ -33,7 +33,12 @@ from tv_controller.closed_loop import ClosedLoop
 from tv_controller.params import load_controller_params
 from tv_controller.sideslip_shield import shield_by_default
 from tv_controller.standard_loop import StandardInputLoop
-from tv_rl_tuner.domain_guard import GUARD_INPUTS, GuardBoxes, guard_as_deployed, guard_path
+from tv_rl_tuner.domain_guard import (
+    GUARD_INPUTS,
+    GuardBoxes,
+    deployed_guard_path,
+    guard_as_deployed,
+)
 from tv_rl_tuner.evaluation.handling import run_case, steering_calibration
 from tv_rl_tuner.shipped import shipped_policy
 from tv_rl_tuner.tuners import DeployedPolicyTuner
@@ -76,7 +81,7 @@ def main() -> int:
     policy = DeployedPolicyTuner.from_checkpoint(path)
     cp = load_controller_params(preset)
     shield = shield_by_default(preset)
-    boxes = GuardBoxes.load(guard_path(path, args.inputs))
+    boxes = GuardBoxes.load(deployed_guard_path(path, args.inputs))
     vp = load_params("paper")
     cal = steering_calibration(vp)
     cases = held_out_cases(cal) + gentle_held_out_cases(cal)

@@ -22,6 +22,7 @@ Usage: ``python scripts/steer_box_check.py [POLICY.pt] [--controller-params enve
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 from pathlib import Path
@@ -56,8 +57,7 @@ def projected(boxes: GuardBoxes, steer_box: str) -> GuardBoxes:
     entries = STEP_BOX_ENTRIES[steer_box]
     n = len(entries)
     step = ObservationBox(boxes.step.low[:n], boxes.step.high[:n], entries)
-    return GuardBoxes(boxes.period, step, boxes.margin, boxes.runs, boxes.seed,
-                      boxes.controller_params, boxes.inputs)
+    return dataclasses.replace(boxes, step=step)
 
 
 def same_boxes(a: GuardBoxes, b: GuardBoxes, rtol: float = 1e-4) -> bool:

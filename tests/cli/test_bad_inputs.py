@@ -224,6 +224,9 @@ def _table(f: Files) -> list[tuple[list[str], str]]:
         (["guard", str(SHIPPED), "--runs", "0"], "--runs"),
         (["guard", str(SHIPPED), "--controller-params", "nosuch"], CP_NOSUCH),
         (["guard", str(SHIPPED), "--out", d], "--out"),
+        (["guard", str(SHIPPED), "--hold", "-1"], "--hold: '-1' must be >= 0"),
+        (["guard", str(SHIPPED), "--hold", "101"], "--hold: '101' must be <= 100"),
+        (["guard", str(SHIPPED), "--hold", "one"], "--hold"),
         # tv handling
         (["handling", "--policy", str(f.corrupt)], "not a tv checkpoint"),
         (["handling", "--policy", str(f.wrong_bounds)], "trained for W_df"),

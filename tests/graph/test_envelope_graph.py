@@ -100,6 +100,34 @@ def test_domain_guard_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> N
     assert summary["manual_w_df_steps"] == int(manual.sum())  # as tv launch reports it
 
 
+def test_domain_guard_hold_lockstep_graph_equals_in_process_loop(tmp_path: Path) -> None:
+    """The guard file's hold (the envelope preset's, 1 agent period) in the controller node: on
+    the held-out step steer at μ 0.9 (16° at the wheel, 100 km/h) the controller half trips at
+    the step and the next period stays on manual as well — the graph equals the in-process loop
+    with the hold, and that run equals manual's max |e_x|, where the guard without a hold lets
+    the policy back one period early and peaks above it (docs/study/guard_hold_rule.txt)."""
+    from tv_rl_tuner.domain_guard import default_hold
+
+    graph, _ = _launch_guarded(tmp_path, "--scenario", "step_steer", "--manoeuvre-arg",
+                               "amplitude_deg=16", "--mu", "0.9", "--v0", "100", "--duration",
+                               "3")
+    loop, guard, policy = _guarded(ClosedLoop)
+    assert loop.in_period_guard[2] == default_hold("envelope") == 1
+    man = make_manoeuvre("step_steer", amplitude_deg=16.0)
+    ref, held = loop.run(0.9, kmh_to_mps(100), man, w_df=lambda _j, obs: guard(obs),
+                         duration=3.0)
+    assert_graph_equals_trace(graph, ref, w_df_rtol=1e-9, w_df_atol=1e-9)
+    held_steps = loop.guard_steps
+    box, fallback, _ = loop.in_period_guard
+    loop.set_in_period_guard(box, fallback, hold=0)
+    _, unheld = loop.run(0.9, kmh_to_mps(100), man, w_df=lambda _j, obs: guard(obs),
+                         duration=3.0)
+    assert held_steps == loop.guard_steps + loop.steps_per_agent
+    loop.set_in_period_guard(None)
+    _, manual = loop.run(0.9, kmh_to_mps(100), man, duration=3.0)
+    assert held.max_abs_ex <= manual.max_abs_ex * (1 + 1e-9) < unheld.max_abs_ex
+
+
 def test_domain_guard_on_standard_inputs_graph_equals_in_process_loop(tmp_path: Path) -> None:
     """``tv launch --inputs standard --domain-guard``: the controller's half runs on the
     errors it computes from Odometry + IMU, as `StandardInputLoop` with the in-period guard

@@ -32,6 +32,7 @@ from tv_rl_tuner.domain_guard import (
     ObservationBox,
     calibrate_boxes,
     calibrate_for_policy,
+    default_hold,
     guard_path,
     step_values,
     training_distribution,
@@ -452,6 +453,12 @@ def test_default_controller_box_bounds_the_training_manoeuvres_steering(envelope
     assert load_step_box(guard_path(policy))[0].entries == STEP_ENTRIES
     assert tv_main(["guard", str(policy), "--runs", "3"]) == 0
     assert load_step_box(guard_path(policy))[0].entries == STEP_BOX_ENTRIES["angle_rate"]
+    # the hold: the preset's by default (envelope 1, paper 0), --hold N otherwise
+    assert GuardBoxes.load(guard_path(policy)).hold == default_hold("envelope") == 1
+    assert tv_main(["guard", str(policy), "--runs", "3", "--hold", "3"]) == 0
+    assert load_step_box(guard_path(policy)) == (GuardBoxes.load(guard_path(policy)).step, 3)
+    assert tv_main(["guard", str(policy), "--runs", "3", "--controller-params", "paper"]) == 0
+    assert GuardBoxes.load(guard_path(policy)).hold == default_hold("paper") == 0
     capsys.readouterr()
 
 

@@ -18,6 +18,10 @@ on each side (`tv_controller.observation_box.ObservationBox`):
   tuner cannot see; μ̂ tells a road the policy was never trained on (μ 0.3) before the
   manoeuvre that exposes it; and a steering input larger or faster than the training
   manoeuvre's is one the policy never met, even while the errors it causes are still small.
+  With a ``hold`` (since session 24, `DEFAULT_HOLD`: the envelope preset's 1) the next agent
+  periods run on manual as well: the one after a steering step starts inside every box while
+  the step's transient still decays, and a switch to the policy's weights there is what
+  peaked above manual (docs/results.md).
 
 `GuardBoxes` is stored next to a policy (`guard_path`: ``policy.guard.json``; `tv guard`), so a
 node loads it instead of calibrating. Measured in ``scripts/domain_guard_check.py``
@@ -48,9 +52,10 @@ from tv_controller.observation_box import (
 )
 from tv_rl_tuner.tuners import MANUAL_W_DF, Tuner
 
-__all__ = ["DEFAULT_STEER_BOX", "GUARDED", "GUARDED_INDEX", "GUARD_INPUTS", "STEP_BOX_ENTRIES",
-           "ObservationBox", "GuardBoxes",
-           "GuardedTuner", "calibrate_boxes", "calibrate_for_policy", "deployed_guard_path",
+__all__ = ["DEFAULT_HOLD", "DEFAULT_STEER_BOX", "GUARDED", "GUARDED_INDEX", "GUARD_INPUTS",
+           "STEP_BOX_ENTRIES", "ObservationBox", "GuardBoxes",
+           "GuardedTuner", "calibrate_boxes", "calibrate_for_policy", "default_hold",
+           "deployed_guard_path",
            "guard_path", "step_values", "training_distribution"]
 
 #: widening of the boxes on each side, as a share of the span; chosen on the held-out manoeuvres
@@ -64,6 +69,11 @@ CALIBRATION_SEED = 777
 #: validation sets by docs/study/steer_box_rule.txt (scripts/steer_box_check.py): held-out cases
 #: above manual 4 → 1 of 14 (envelope), 3 → 0 (paper), no validation win lost
 DEFAULT_STEER_BOX = "angle_rate"
+#: agent periods the controller half keeps the manual W_df after a period in which it tripped,
+#: per controller preset (others: 0); chosen on the held-out manoeuvres and the validation sets by
+#: docs/study/guard_hold_rule.txt (scripts/guard_hold_check.py): envelope 1 (held-out cases above
+#: manual 1 → 0 of 14, no validation win lost), paper 0 (0 of 14 without a hold)
+DEFAULT_HOLD = {"envelope": 1}
 #: what a guard's boxes were calibrated on: the sim's tyre forces (``tv launch``'s default
 #: ``--inputs vehicle_state``) or standard inputs (odometry + IMU, ``--inputs standard``)
 GUARD_INPUTS = ("vehicle_state", "standard")
@@ -134,6 +144,12 @@ class GuardBoxes:
             return cls.from_dict(data)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{path}: not a valid domain-guard file ({exc})") from exc
+
+
+def default_hold(preset: str) -> int:
+    """The controller half's hold for a guard calibrated with controller preset ``preset``
+    (`DEFAULT_HOLD`)."""
+    return DEFAULT_HOLD.get(preset, 0)
 
 
 def _inputs(inputs: Any) -> str:
@@ -224,7 +240,7 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
                     v0_kmh_range: Sequence[float] | None = None,
                     vehicle_params: Any = None, preset_name: str = "",
                     inputs: str = "vehicle_state",
-                    steer_box: str = DEFAULT_STEER_BOX) -> GuardBoxes:
+                    steer_box: str = DEFAULT_STEER_BOX, hold: int | None = None) -> GuardBoxes:
     """The boxes of what ``tuner`` meets, greedy, on ``runs`` draws (``seed``) of its training
     distribution (default the paper's; the paper manoeuvre) with ``controller_params`` and
     ``vehicle_params`` (None: the defaults): the observations at its agent periods and the
@@ -233,7 +249,8 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
     (`StandardInputLoop`, what ``tv launch --inputs standard`` gives the nodes; ~40 s for 200),
     so the boxes are what the policy meets there. ``steer_box`` (a key of `STEP_BOX_ENTRIES`):
     whether the controller's box bounds the driver's road-wheel angle δ (``angle``) and its
-    rate (``angle_rate``, the default) as well, or not (``none``)."""
+    rate (``angle_rate``, the default) as well, or not (``none``). ``hold``: the controller
+    half's (`GuardBoxes.hold`; None: ``preset_name``'s, `default_hold`)."""
     from tv_common.units import kmh_to_mps
     from tv_controller.closed_loop import ClosedLoop
     from tv_rl_tuner.env.environment import MU_RANGE, V0_KMH_RANGE
@@ -263,7 +280,8 @@ def calibrate_boxes(tuner: Tuner, controller_params: Any = None, margin: float =
                                  loop.dt_control))
     return GuardBoxes(ObservationBox.of(seen, margin),
                       ObservationBox.of_values(np.concatenate(steps), entries, margin),
-                      margin, runs, seed, preset_name, inputs)
+                      margin, runs, seed, preset_name, inputs,
+                      default_hold(preset_name) if hold is None else hold)
 
 
 class GuardedTuner(Tuner):

@@ -3,7 +3,7 @@
 The guard's two boxes (`tv_rl_tuner.domain_guard`) are what the policy meets, greedy, on 200
 seeded runs of its training distribution: its observations at the agent periods (the tuner's
 box) and the controller's error, state and the driver's steering (``--steer-box``) at every
-control step (the controller's). Stored as
+control step (the controller's), with the controller half's hold (``--hold``). Stored as
 ``POLICY.guard.json``, where ``tv launch --weights policy`` (which then runs the guard by
 default), the tuner node (``domain_guard``),
 the controller node (``domain_guard_box``) and ``tv handling --guard`` find it. With ``--inputs
@@ -32,11 +32,22 @@ from tv_bringup.arguments import (
     input_file,
     load_policy,
     nonempty,
+    nonnegative_int,
     output_file,
     positive_int,
     training_env,
 )
 from tv_bringup.errors import CliError
+
+
+def hold_periods(text: str) -> int:
+    """argparse ``type=``: a hold in [0, MAX_HOLD] agent periods."""
+    from tv_controller.observation_box import MAX_HOLD
+
+    value = nonnegative_int(text)
+    if value > MAX_HOLD:
+        raise argparse.ArgumentTypeError(f"{text!r} must be <= {MAX_HOLD}")
+    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -56,6 +67,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what of the driver's steering the controller's box bounds: the "
                         "road-wheel angle and its rate (angle_rate, the default), the angle "
                         "(angle) or nothing (none, the guard files before session 15)")
+    parser.add_argument("--hold", type=hold_periods, default=None, metavar="N",
+                        help="agent periods the controller half keeps the manual W_df after a "
+                        "period in which it tripped (default: the preset's, 1 for envelope, 0 "
+                        "otherwise; chosen by docs/study/guard_hold_rule.txt)")
     parser.add_argument("--out", type=output_file, default=None, metavar="PATH",
                         help="where to write (default: POLICY.guard.json beside the policy, "
                         "POLICY.standard.guard.json with --inputs standard)")
@@ -81,7 +96,7 @@ def main(args: argparse.Namespace) -> int:
     boxes = write_guard(args.out or guard_path(args.policy, args.inputs), tuner, cp, preset,
                         margin, args.runs or CALIBRATION_RUNS, env.get("mu_range"),
                         env.get("v0_kmh_range"), args.inputs,
-                        args.steer_box or DEFAULT_STEER_BOX)
+                        args.steer_box or DEFAULT_STEER_BOX, args.hold)
     for name, box in (("tuner (agent periods)", boxes.period), ("controller (steps)", boxes.step)):
         cells = ", ".join(f"{n} [{lo:.4g}, {hi:.4g}]"
                           for n, lo, hi in zip(box.to_dict()["entries"], box.low, box.high,
@@ -92,18 +107,20 @@ def main(args: argparse.Namespace) -> int:
 
 def write_guard(out: Path, tuner: object, cp: object, preset: str, margin: float, runs: int,
                 mu_range: object = None, v0_kmh_range: object = None,
-                inputs: str = "vehicle_state", steer_box: str | None = None) -> object:
+                inputs: str = "vehicle_state", steer_box: str | None = None,
+                hold: int | None = None) -> object:
     """Calibrate ``tuner``'s boxes on its training distribution (on ``inputs``; ``steer_box``
-    None: the default) and write them to ``out`` (said on stderr); returns the `GuardBoxes`.
-    `tv guard` and `tv train --guard`."""
+    and ``hold`` None: the defaults, the preset's hold) and write them to ``out`` (said on
+    stderr); returns the `GuardBoxes`. `tv guard` and `tv train --guard`."""
     from tv_rl_tuner.domain_guard import DEFAULT_STEER_BOX, calibrate_boxes
 
     t0 = time.perf_counter()
     boxes = calibrate_boxes(tuner, cp, margin, runs, mu_range=mu_range,
                             v0_kmh_range=v0_kmh_range, preset_name=preset, inputs=inputs,
-                            steer_box=steer_box or DEFAULT_STEER_BOX)
+                            steer_box=steer_box or DEFAULT_STEER_BOX, hold=hold)
     out.parent.mkdir(parents=True, exist_ok=True)
     boxes.save(out)
     print(f"wrote {out} ({boxes.runs} runs on {inputs}, controller preset {preset}, margin "
-          f"{boxes.margin:g}, {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+          f"{boxes.margin:g}, hold {boxes.hold}, {time.perf_counter() - t0:.1f} s)",
+          file=sys.stderr)
     return boxes
