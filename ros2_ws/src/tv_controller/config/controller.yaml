@@ -16,7 +16,8 @@ tv_controller:
                                        # subscriber, the sim (tv launch sets it)
     stats_path: ""                     # per-step timing JSON written at shutdown (benchmarks)
     domain_guard_box: ""               # beyond the paper: tv guard's file; manual W_df for the
-                                       # rest of an agent period from a step outside its box
+                                       # rest of an agent period from a step outside its box,
+                                       # and for the file's "hold" periods after it
     sideslip_shield: auto              # beyond the paper: a period whose model prediction has a
                                        # larger peak |beta| with the tuner's W_df than with the
                                        # manual one runs on manual (auto: enabled with envelope;
