@@ -6,7 +6,7 @@ observation lay inside the box (a steering step from straight driving) would run
 the policy's weights. `InPeriodGuard` closes that gap at the control rate: from the first control
 step whose error, state or friction estimate μ̂ (`STEP_ENTRIES`) leave the box of what the
 policy's control steps met on its training distribution, the rest of that agent period runs on
-the fallback (manual) W_df, and with a ``hold`` (the guard file's, `read_hold`) so do the next
+the fallback (manual) W_df, and with a ``hold`` (the guard file's, `load_step_box`) so do the next
 ``hold`` agent periods. The in-process loop runs the same rule in its numba kernel
 (`loop_kernels.run_steps_guarded_nb`).
 No numba here: the tuner node imports this module.
@@ -158,7 +158,8 @@ class InPeriodGuard:
 
     def choose(self, step: int, w: NDArray[np.float64], error: ArrayLike, vx: float, vy: float,
                r: float, mu_hat: float, delta: float = 0.0) -> NDArray[np.float64]:
-        """The W_df of control step ``step``: ``w``, or the fallback once tripped."""
+        """The W_df of control step ``step``: ``w``, or the fallback once tripped in this period
+        or while a trip in one of the ``hold`` periods before holds it."""
         period = step // self.steps_per_period
         if period != self.period:
             if self.period >= 0:  # periods later than the next one count down the hold too
