@@ -4,11 +4,13 @@
 manual weights, on the held-out manoeuvres of `ood_validation.py` that the policy loses (max
 |e_x| above manual's), with |e_x|, δ and the applied W_df every ``--every`` control steps.
 
-A diagnostic of the envelope preset's remaining out-of-distribution miss (docs/results.md, "One
-held-out case is still above manual"); it chooses nothing.
+A diagnostic of the envelope preset's out-of-distribution miss of session 23 (docs/results.md,
+"One held-out case is still above manual"); it chooses nothing. Since session 24 the shipped
+guard's hold removes that miss; ``--hold 0`` runs the guard as it was then
+(docs/study/ood_case_trace_envelope.json).
 
-Usage: ``python scripts/ood_case_trace.py [--controller-params envelope] [--every 60]
-[--json P]``
+Usage: ``python scripts/ood_case_trace.py [--controller-params envelope] [--hold N]
+[--every 60] [--json P]``
 """
 
 from __future__ import annotations
@@ -30,13 +32,16 @@ from tv_rl_tuner.tuners import DeployedPolicyTuner
 from tv_sim.params import load_params
 
 
-def lost_cases(preset: str, every: int) -> list[dict]:
-    """Every held-out case the deployed policy loses on max |e_x|, with its sampled traces."""
+def lost_cases(preset: str, every: int, hold: int | None = None) -> list[dict]:
+    """Every held-out case the deployed policy loses on max |e_x|, with its sampled traces
+    (``hold``: the guard's, None: its file's)."""
     path = shipped_policy(preset)
     policy = DeployedPolicyTuner.from_checkpoint(path)
     cp, vp = load_controller_params(preset), load_params("paper")
     cal = steering_calibration(vp)
     boxes = GuardBoxes.load(guard_path(path, "vehicle_state"))
+    if hold is not None:
+        boxes = boxes.with_hold(hold)
     out = []
     for case in held_out_cases(cal) + gentle_held_out_cases(cal):
         plain = ClosedLoop(vp, cp)
@@ -70,11 +75,13 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--controller-params", default="envelope")
     ap.add_argument("--every", type=int, default=60, help="control steps between samples")
+    ap.add_argument("--hold", type=int, default=None, help="the guard's hold (agent periods; "
+                    "default: the guard file's)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     if args.every < 1:
         ap.error("--every must be >= 1")
-    cases = lost_cases(args.controller_params, args.every)
+    cases = lost_cases(args.controller_params, args.every, args.hold)
     for c in cases:
         k = c["case"]
         print(f"{k['kind']} μ {k['mu']} {k['v0_kmh']} km/h {k['amplitude_deg']}°: ratio "
