@@ -26,6 +26,7 @@ from tv_controller.params import load_controller_params  # noqa: E402
 from tv_controller.sideslip_shield import shield_by_default  # noqa: E402
 from tv_rl_tuner.domain_guard import GuardBoxes, guard_as_deployed, guard_path  # noqa: E402
 from tv_rl_tuner.evaluation.handling import Case, run_case  # noqa: E402
+from tv_rl_tuner.evaluation.plots import save_figure  # noqa: E402
 from tv_rl_tuner.shipped import shipped_policy  # noqa: E402
 from tv_rl_tuner.tuners import DeployedPolicyTuner  # noqa: E402
 from tv_sim.params import load_params  # noqa: E402
@@ -79,12 +80,7 @@ def draw(runs: dict[str, dict], out: Path, title: str, until: float) -> None:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(out)
+    save_figure(fig, out)
 
 
 def main() -> int:

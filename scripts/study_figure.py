@@ -21,6 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tv_rl_tuner.evaluation.plots import save_figure  # noqa: E402
+
 
 def settings(spec: str) -> list[tuple[str, list[dict]]]:
     """``FILE`` (every folder, labelled by its last path part) or ``FILE:SUBSTRING=LABEL`` (the
@@ -54,12 +56,7 @@ def draw(groups: list[tuple[str, list[dict]]], out: Path, title: str) -> None:
     axes[1].yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     axes[1].yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%.1f"))
     fig.suptitle(title)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(out)
+    save_figure(fig, out)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,7 +19,7 @@ from tv_rl_tuner.evaluation.evaluate import (
     make_grid,
     run_tuner,
 )
-from tv_rl_tuner.evaluation.plots import moving_average, plot_reward_curve
+from tv_rl_tuner.evaluation.plots import moving_average, plot_reward_curve, save_figure
 from tv_rl_tuner.rl.checkpoint import save_checkpoint
 from tv_rl_tuner.rl.ddpg import DDPGAgent, DDPGConfig
 from tv_rl_tuner.tuners import (
@@ -194,6 +194,33 @@ def test_reward_curve_png(tmp_path):
     png = plot_reward_curve(csv, tmp_path / "curve.png", window=5)
     assert png.stat().st_size > 1000
     np.testing.assert_allclose(moving_average(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1, 2, 4, 6])
+
+
+def test_save_figure_replaces_atomically_and_a_failed_write_keeps_the_old_file(tmp_path):
+    """`save_figure` (every figure's writer): a real PNG in a folder it makes, no temporary
+    file left; a figure that fails to render leaves the previous PNG as it was, and no
+    temporary file either."""
+    import matplotlib.pyplot as plt
+
+    png = tmp_path / "sub" / "fig.png"
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    assert save_figure(fig, png) == png
+    before = png.read_bytes()
+    assert before[:8] == b"\x89PNG\r\n\x1a\n"
+    from matplotlib.artist import Artist
+
+    class Broken(Artist):
+        def draw(self, renderer):
+            raise RuntimeError("cannot draw")
+
+    bad = plt.figure()
+    bad.add_artist(Broken())
+    with pytest.raises(RuntimeError, match="cannot draw"):
+        save_figure(bad, png)
+    assert png.read_bytes() == before
+    assert sorted(p.name for p in png.parent.iterdir()) == ["fig.png"]
+    assert not plt.fignum_exists(bad.number)
 
 
 def test_validation_conditions_are_training_draws_disjoint_from_the_test_grid():

@@ -130,6 +130,7 @@ def plot_run(data: dict[str, np.ndarray], c: np.ndarray,
     import matplotlib.pyplot as plt
 
     from tv_controller.params import C_IZ, C_TAUR
+    from tv_rl_tuner.evaluation.plots import save_figure
 
     t_state, steps = data["t"], data["state_step"]
     at = np.searchsorted(steps, data["step"])  # the state of each control step
@@ -162,8 +163,4 @@ def plot_run(data: dict[str, np.ndarray], c: np.ndarray,
         a.grid(alpha=0.3)
         a.legend(loc="upper right", fontsize=8, ncol=4)
     fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)

@@ -99,6 +99,8 @@ def plot_trace(trace: Any, path: Path, title: str = "") -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from tv_rl_tuner.evaluation.plots import save_figure
+
     t = trace.t
     fig, ax = plt.subplots(7, 1, figsize=(9, 15), sharex=True)
     labels = [("F_x", "N"), ("F_y", "N"), ("G_z", "N m")]
@@ -127,9 +129,7 @@ def plot_trace(trace: Any, path: Path, title: str = "") -> None:
     for a in ax:
         a.grid(alpha=0.3)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def format_metrics(m: Any) -> str:

@@ -22,18 +22,10 @@ from tv_rl_tuner.evaluation.handling import (  # noqa: E402
     HandlingSuite,
     run_case,
 )
+from tv_rl_tuner.evaluation.plots import save_figure  # noqa: E402
 from tv_sim.params import VehicleParams, load_params  # noqa: E402
 
-_DPI = 110
 BETA_SPIN_DEG = 8.0
-
-
-def _save(fig: plt.Figure, png: Path) -> Path:
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(png, dpi=_DPI)
-    plt.close(fig)
-    return png
 
 
 def plot_yaw_and_beta(traces: Mapping[str, Trace], title: str, png: str | os.PathLike[str],
@@ -59,7 +51,7 @@ def plot_yaw_and_beta(traces: Mapping[str, Trace], title: str, png: str | os.Pat
     ax_r.legend(fontsize=7, ncol=2)
     ax_r.grid(alpha=0.3)
     ax_b.grid(alpha=0.3)
-    return _save(fig, Path(png))
+    return save_figure(fig, png)
 
 
 def figure_cases(suite: HandlingSuite) -> list[Case]:

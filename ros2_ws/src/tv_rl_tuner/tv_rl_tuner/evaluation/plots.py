@@ -27,12 +27,20 @@ _RETURN_COLUMNS = ("return", "episode_return", "reward", "ep_return", "total_rew
 _DPI = 110
 
 
-def _save(fig: plt.Figure, png: str | os.PathLike[str]) -> Path:
+def save_figure(fig: plt.Figure, png: str | os.PathLike[str], dpi: float = _DPI) -> Path:
+    """Lay ``fig`` out, write it to ``png`` (its folder made) and close it. Atomic: written to a
+    temporary file beside it and renamed, so a reader never sees half a figure and a failed or
+    interrupted write leaves none. Every figure of the project goes through here."""
     png = Path(png)
     png.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(png, dpi=_DPI)
-    plt.close(fig)
+    tmp = png.with_name(png.stem + ".tmp" + png.suffix)
+    try:
+        fig.tight_layout()
+        fig.savefig(tmp, dpi=dpi, format=png.suffix[1:] or plt.rcParams["savefig.format"])
+        tmp.replace(png)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
     return png
 
 
@@ -79,7 +87,7 @@ def plot_reward_curve(csv_path: str | os.PathLike[str], png: str | os.PathLike[s
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def plot_wdf(trace: Trace, png: str | os.PathLike[str], title: str) -> Path:
@@ -102,7 +110,7 @@ def plot_wdf(trace: Trace, png: str | os.PathLike[str], title: str) -> Path:
     steer = drv.twinx()
     steer.plot(trace.t, np.degrees(trace.delta), color="tab:red", ls="--", label="δ (°)")
     steer.set_ylabel("δ (°)", color="tab:red")
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def plot_torques(trace: Trace, png: str | os.PathLike[str], title: str) -> Path:
@@ -114,7 +122,7 @@ def plot_torques(trace: Trace, png: str | os.PathLike[str], title: str) -> Path:
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(ncol=4)
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def plot_forces(trace: Trace, png: str | os.PathLike[str], title: str) -> Path:
@@ -128,7 +136,7 @@ def plot_forces(trace: Trace, png: str | os.PathLike[str], title: str) -> Path:
         ax.legend(loc="upper right")
     axes[0].set_title(title)
     axes[-1].set_xlabel("t (s)")
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def plot_compare(traces: Mapping[str, Trace], quantity: str, png: str | os.PathLike[str],
@@ -154,7 +162,7 @@ def plot_compare(traces: Mapping[str, Trace], quantity: str, png: str | os.PathL
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def make_figures(case_traces: Mapping[str, Mapping[str, Trace]], out_dir: str | os.PathLike[str],

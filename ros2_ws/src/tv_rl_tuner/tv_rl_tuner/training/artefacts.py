@@ -123,10 +123,6 @@ def write_outputs(out: str | os.PathLike[str], result: TrainResult, threads: int
     if plot and result.records:
         from tv_rl_tuner.evaluation.plots import plot_reward_curve
 
-        png = out / "reward_curve.png"
-        tmp = out / "reward_curve.tmp.png"
-        plot_reward_curve(paths["returns"], tmp,
-                          title=f"DDPG training, seed {result.seed}")
-        os.replace(tmp, png)
-        paths["reward_curve"] = png
+        paths["reward_curve"] = plot_reward_curve(paths["returns"], out / "reward_curve.png",
+                                                  title=f"DDPG training, seed {result.seed}")
     return paths
